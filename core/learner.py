@@ -136,6 +136,25 @@ def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return (rewards * gamma ** np.arange(rewards.shape[-1])).sum(-1)
 
 
+# Layout: the env batch is run-major [B = K*E, n, ...]; the networks are [G = K*n, E, ...].
+def to_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
+    E = x.shape[0] // K
+    return x.reshape((K, E, n) + x.shape[2:]).swapaxes(1, 2).reshape((K * n, E) + x.shape[2:])
+
+
+def from_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
+    E = x.shape[1]
+    return x.reshape((K, n, E) + x.shape[2:]).swapaxes(1, 2).reshape((K * E, n) + x.shape[2:])
+
+
+def q_values(net: StackedMLP, belief: np.ndarray, K: int, n: int) -> np.ndarray:
+    """[B, n, p] Q-values of every agent's own network on its own belief."""
+    x = torch.from_numpy(to_groups(env.observation_vector(belief), K, n).astype(np.float32))
+    with torch.no_grad():
+        q = net(x)
+    return from_groups(q.numpy(), K, n)
+
+
 class Trainer:
     """K runs stacked: rows of the env batch are run-major (run k owns rows k*E..k*E+E-1)."""
 
@@ -182,21 +201,8 @@ class Trainer:
         self.env_steps = 0
         self.curves: list[list[dict]] = [[] for _ in configs]
 
-    # -- layout helpers: env batch [B=K*E, n, ...] <-> networks [G=K*n, E, ...]
-    def to_groups(self, x: np.ndarray) -> np.ndarray:
-        K, E, n = self.K, self.E, self.n
-        return x.reshape((K, E, n) + x.shape[2:]).swapaxes(1, 2).reshape((K * n, E) + x.shape[2:])
-
-    def from_groups(self, x: np.ndarray) -> np.ndarray:
-        K, E, n = self.K, self.E, self.n
-        return x.reshape((K, n, E) + x.shape[2:]).swapaxes(1, 2).reshape((K * E, n) + x.shape[2:])
-
     def q_values(self, belief: np.ndarray, net: StackedMLP | None = None) -> np.ndarray:
-        """[B, n, p] Q-values of every agent's own network on its own belief."""
-        x = torch.from_numpy(self.to_groups(env.observation_vector(belief)).astype(np.float32))
-        with torch.no_grad():
-            q = (net or self.online)(x)
-        return self.from_groups(q.numpy())
+        return q_values(net or self.online, belief, self.K, self.n)
 
     @property
     def episodes_done(self) -> int:
@@ -239,11 +245,14 @@ class Trainer:
         E, M = self.E, self.lp.buffer_size
         idx = (self.buf_ptr + np.arange(E)) % M
         idx_t = torch.from_numpy(idx)
-        self.buf_obs[:, idx_t] = torch.from_numpy(self.to_groups(env.observation_vector(obs)).astype(np.float32))
-        self.buf_next[:, idx_t] = torch.from_numpy(
-            self.to_groups(env.observation_vector(next_obs)).astype(np.float32))
-        self.buf_act[:, idx_t] = torch.from_numpy(self.to_groups(actions))
-        self.buf_rew[:, idx_t] = torch.from_numpy(self.to_groups(reward).astype(np.float32))
+
+        def grouped(x, dtype=np.float32):
+            return torch.from_numpy(to_groups(x, self.K, self.n).astype(dtype))
+
+        self.buf_obs[:, idx_t] = grouped(env.observation_vector(obs))
+        self.buf_next[:, idx_t] = grouped(env.observation_vector(next_obs))
+        self.buf_act[:, idx_t] = grouped(actions, np.int64)
+        self.buf_rew[:, idx_t] = grouped(reward)
         self.buf_ptr = (self.buf_ptr + E) % M
         self.buf_size = min(self.buf_size + E, M)
 

@@ -1,2 +1,56 @@
-def main(argv=None):
-    raise SystemExit("htlab: not implemented yet")
+"""The `htlab` console script: serve, train, evaluate, reproduce, bench, model.
+
+Each subcommand lives in its own module (server/cmd_*.py, bench/) and is
+imported lazily, so `htlab model` does not pay for torch or FastAPI imports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from core.specs import SpecError
+
+# subcommand -> module with add_parsers(sub) (several commands) or add_parser(sub) + run(args)
+MODULES = ["server.cmd_train", "server.cmd_model", "server.cmd_serve", "server.cmd_reproduce", "bench.cli"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="htlab", description="htlab: design heterogeneous multi-agent teams")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:
+                continue  # a subcommand not built yet
+            raise
+        if hasattr(mod, "add_parsers"):
+            mod.add_parsers(sub)
+        else:
+            p = mod.add_parser(sub)
+            if p is not None and not p.get_default("func"):
+                p.set_defaults(func=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        rc = args.func(args)
+    except SpecError as e:
+        print(f"htlab {args.command}: {e}", file=sys.stderr)
+        rc = 2
+    except KeyboardInterrupt:
+        print(f"htlab {args.command}: interrupted", file=sys.stderr)
+        rc = 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def run() -> None:
+    sys.exit(main())

@@ -1,0 +1,173 @@
+"""Evaluation protocol (Sec. III): N trials of a trained team in one batched call.
+
+Per trial: the discounted system score, the first step at which all demands
+are 0 (from the sudden event on, if any), and whether the team failed (not
+done by the deadline). The baselines (random, stay, worst-believed house)
+run on the very same trials: same keys, so same initial states and, where
+their actions agree, same draws.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import env, rng
+from .policies import BASELINES, decide, random_policy, stay_policy, worst_believed_policy
+from .specs import ScenarioSpec, SpecError, TeamSpec, _int
+
+S_EVAL = 9001
+EVAL_SEED = 20_000  # evaluation keys live apart from every training episode's keys
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    trials: int = 2000
+    seed: int = EVAL_SEED
+    auxiliary: bool | None = None  # None: active when the scenario has auxiliary houses
+    heavy: bool = False
+    sudden_event: int | None = None  # None: the scenario's own (if any)
+    deadline: int | None = None  # None: the scenario's deadline, else the horizon
+    horizon: int | None = None  # None: the scenario's horizon
+    baselines: tuple[str, ...] = BASELINES
+
+    def validate(self, scenario: ScenarioSpec, prefix: str = "evaluation") -> EvalConfig:
+        h = _int(f"{prefix}.horizon", self.horizon, 1, 500) if self.horizon is not None else scenario.horizon
+        ev = self.sudden_event
+        ev = None if ev is None else _int(f"{prefix}.sudden_event", ev, 1, h)
+        dl = None if self.deadline is None else _int(f"{prefix}.deadline", self.deadline, 1, h)
+        bad = [b for b in self.baselines if b not in BASELINES]
+        if bad:
+            raise SpecError(f"{prefix}.baselines", f"must be among {', '.join(BASELINES)}, got {bad[0]!r}")
+        return replace(self, trials=_int(f"{prefix}.trials", self.trials, 1, 100_000),
+                       seed=_int(f"{prefix}.seed", self.seed, 0, 2**63 - 1), sudden_event=ev, deadline=dl,
+                       horizon=h, baselines=tuple(self.baselines))
+
+    def scenario_for(self, scenario: ScenarioSpec) -> ScenarioSpec:
+        h = self.horizon or scenario.horizon
+        return replace(scenario, horizon=h,
+                       sudden_event=self.sudden_event if self.sudden_event is not None else scenario.sudden_event,
+                       deadline=self.deadline if self.deadline is not None else scenario.deadline).validate()
+
+
+@dataclass(frozen=True)
+class TrialResults:
+    score: np.ndarray  # [N] discounted system score
+    completion_step: np.ndarray  # [N] int, -1 if never complete
+    failed: np.ndarray  # [N] bool
+
+    def summary(self) -> dict:
+        return summarize(self.score, self.completion_step, self.failed)
+
+    def rows(self) -> list[dict]:
+        return [
+            {"trial": i, "score": float(s), "completion_step": (int(c) if c >= 0 else None), "failed": bool(f)}
+            for i, (s, c, f) in enumerate(zip(self.score, self.completion_step, self.failed, strict=True))
+        ]
+
+
+def mean_ci(x: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean, std and the normal 95% confidence interval of the mean."""
+    x = np.asarray(x, dtype=float)
+    if len(x) == 0:
+        return (math.nan,) * 4
+    m = float(x.mean())
+    s = float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    half = 1.96 * s / math.sqrt(len(x))
+    return m, s, m - half, m + half
+
+
+def summarize(score, completion, failed) -> dict:
+    m, s, lo, hi = mean_ci(score)
+    done = completion >= 0
+    cm, cs, clo, chi = mean_ci(completion[done]) if done.any() else (None,) * 4
+    fr = float(np.mean(failed))
+    half = 1.96 * math.sqrt(max(fr * (1 - fr), 0.0) / len(failed))
+    return {
+        "trials": int(len(score)), "mean": m, "std": s, "ci95": [lo, hi],
+        "failure_rate": fr, "failure_ci95": [max(0.0, fr - half), min(1.0, fr + half)],
+        "completed": float(done.mean()), "completion_step_mean": cm, "completion_step_std": cs,
+        "completion_step_ci95": [clo, chi] if cm is not None else None,
+    }
+
+
+Policy = Callable[[env.EnvState, int], np.ndarray]
+
+
+def rollout(params: env.EnvParams, keys: np.ndarray, policy: Policy, deadline: int) -> TrialResults:
+    """Run the batch to the horizon; the score discounts the system reward by the scenario's discount."""
+    s = params.scenario
+    state = env.reset(keys, params)
+    score = np.zeros(params.batch)
+    for t in range(s.horizon):
+        state, info = env.step(state, policy(state, t), params)
+        score += s.discount**t * info.system_reward
+    comp = state.completion
+    failed = (comp < 0) | (comp > deadline)
+    return TrialResults(score, comp, failed)
+
+
+def eval_params(scenario: ScenarioSpec, teams: list[TeamSpec], cfg: EvalConfig) -> env.EnvParams:
+    sc = cfg.scenario_for(scenario)
+    return env.make_params(sc, teams, cfg.trials, evaluation=True, heavy=cfg.heavy or None,
+                           auxiliary=cfg.auxiliary, sudden_event=sc.sudden_event)
+
+
+def trial_keys(cfg: EvalConfig, n_teams: int) -> np.ndarray:
+    """Every team is evaluated on the same trials: trial i has the same key for all teams."""
+    return np.tile(rng.seed_keys(cfg.seed, cfg.trials), n_teams)
+
+
+def learned_policy(q_fn: Callable[[np.ndarray], np.ndarray], theta: np.ndarray) -> Policy:
+    """Greedy for rational agents, Eq. 7 for noisy-rational ones; no exploration."""
+
+    def policy(state: env.EnvState, t: int) -> np.ndarray:
+        u = rng.uniform(rng.derive(state.keys, S_EVAL, t), 0, (theta.shape[1],))
+        return decide(q_fn(state.belief), theta, u)
+
+    return policy
+
+
+def baseline_policy(name: str, params: env.EnvParams) -> Policy:
+    p = params.scenario.houses
+
+    def policy(state: env.EnvState, t: int) -> np.ndarray:
+        if name == "random":
+            return random_policy(rng.uniform(rng.derive(state.keys, S_EVAL + 1, t), 0, (params.n,)), p)
+        if name == "stay":
+            return stay_policy(params.batch, params.n, p)
+        return worst_believed_policy(state.belief)
+
+    return policy
+
+
+def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) -> dict[str, TrialResults]:
+    cfg = cfg.validate(scenario)
+    params = eval_params(scenario, [team], cfg)
+    deadline = params.scenario.deadline or params.scenario.horizon
+    keys = trial_keys(cfg, 1)
+    return {b: rollout(params, keys, baseline_policy(b, params), deadline) for b in cfg.baselines}
+
+
+def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalConfig) -> list[TrialResults]:
+    """Evaluate K stacked teams (net has K*n groups) on the same N trials, in one batched call."""
+    from .learner import q_values  # learner imports evaluation's callers, not the other way round
+
+    cfg = cfg.validate(scenario)
+    K, n = len(teams), teams[0].n
+    params = eval_params(scenario, teams, cfg)
+    theta = np.array([[np.nan if a.theta is None else a.theta for a in t.agents] for t in teams])
+    theta = np.repeat(theta, cfg.trials, axis=0)
+    policy = learned_policy(lambda b: q_values(net, b, K, n), theta)
+    res = rollout(params, trial_keys(cfg, K), policy, params.scenario.deadline or params.scenario.horizon)
+    N = cfg.trials
+    return [TrialResults(res.score[k * N:(k + 1) * N], res.completion_step[k * N:(k + 1) * N],
+                         res.failed[k * N:(k + 1) * N]) for k in range(K)]
+
+
+def report(learned: TrialResults, baselines: dict[str, TrialResults]) -> dict:
+    """Summary of a team beside its baselines on the same trials."""
+    return {"team": learned.summary(), "baselines": {k: v.summary() for k, v in baselines.items()}}
