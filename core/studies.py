@@ -1,0 +1,340 @@
+"""The paper's studies (Sec. III) as presets, and the claims each one tests.
+
+A study is a set of variants (team / reward / scenario) x seeds, trained and
+then evaluated under the study's protocol. `plan(name, quick)` lays out the
+runs in stackable groups (one `Trainer` per group); `run(plan)` trains and
+evaluates them; `summarize` turns per-run results into per-variant statistics
+and the study's claims. Values carry 95% confidence intervals: across seeds
+when there are at least 3 (seed-to-seed spread is the larger noise), else
+across trials, which the claim's note says.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .evaluation import EvalConfig, TrialResults, evaluate_nets, mean_ci
+from .learner import LearnerParams, TrainConfig, Trainer, rolling
+from .presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
+from .specs import ScenarioSpec, TeamSpec
+
+T_CRIT = {2: 12.71, 3: 4.30, 4: 3.18, 5: 2.78, 6: 2.57, 7: 2.45, 8: 2.36, 9: 2.31, 10: 2.26}
+
+
+@dataclass(frozen=True)
+class Variant:
+    label: str
+    x: float | str  # the value on the study's x axis
+    team: TeamSpec
+    reward: str = "belief"
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    name: str
+    title: str
+    figure: str
+    x_label: str
+    scenario: ScenarioSpec
+    variants: tuple[Variant, ...]
+    eval: EvalConfig
+    full: dict = field(default_factory=dict)  # episodes, seeds, trials of the full run
+    quick: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StudyGroup:
+    labels: list[str]  # "<variant>/s<seed>", one per config
+    variants: list[str]
+    seeds: list[int]
+    configs: list[TrainConfig]
+    eval: EvalConfig
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    name: str
+    quick: bool
+    spec: StudySpec
+    groups: list[StudyGroup]
+    episodes: int
+    seeds: int
+    trials: int
+
+    @property
+    def total_episodes(self) -> int:
+        return sum(c.episodes for g in self.groups for c in g.configs)
+
+
+FULL = {"episodes": 3000, "seeds": 5}
+QUICK = {"episodes": 800, "seeds": 2}
+U_LEVELS = {"low": 0.01, "medium": 0.1, "high": 1.0}
+FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+FIG5B_NOISY = 2  # agents made noisy in Fig. 5b (the middle of Fig. 5a's sweep)
+FIG6_BTH = (0.1, 0.3, 0.5, 0.7, 0.9, 0.99)
+
+
+def _fig4(noisy: bool) -> tuple[Variant, ...]:
+    return tuple(Variant(f"nh{n}", n, fig4_team(n, noisy)) for n in range(4))
+
+
+def _noisy_team(n_noisy: int, theta: float, n: int = 4) -> TeamSpec:
+    t = uniform_team(n)
+    agents = tuple(replace(a, theta=theta if i < n_noisy else None) for i, a in enumerate(t.agents))
+    return TeamSpec(agents, name=f"{n_noisy}-noisy-theta{theta:g}").validate()
+
+
+def _specs() -> dict[str, StudySpec]:
+    heavy = EvalConfig(trials=1000, heavy=True)
+    sudden = EvalConfig(trials=1000, sudden_event=10, deadline=30)
+    fig78 = tuple(Variant(k, k, uniform_team(3, u=v)) for k, v in U_LEVELS.items())
+    specs = [
+        StudySpec("fig4a", "Heterogeneity in capabilities, all agents rational", "Fig. 4a", "n_h",
+                  DISASTER_RELIEF, _fig4(False), EvalConfig(trials=2000)),
+        StudySpec("fig4b", "Heterogeneity in capabilities and decision models (n_h agents noisy)", "Fig. 4b",
+                  "n_h", DISASTER_RELIEF, _fig4(True), EvalConfig(trials=2000)),
+        StudySpec("fig5a", "Number of noisy decision-makers, with auxiliary tasks", "Fig. 5a", "noisy agents",
+                  DISASTER_RELIEF_AUX,
+                  tuple(Variant(f"noisy{m}", m, _noisy_team(m, NOISY_THETA)) for m in range(5)),
+                  EvalConfig(trials=1000, auxiliary=True)),
+        StudySpec("fig5b", "Rationality theta of the noisy agents, with auxiliary tasks", "Fig. 5b", "theta",
+                  DISASTER_RELIEF_AUX,
+                  tuple(Variant(f"theta{th:g}", th, _noisy_team(FIG5B_NOISY, th)) for th in FIG5B_THETAS)
+                  + (Variant("rational", "rational", _noisy_team(0, NOISY_THETA)),),
+                  EvalConfig(trials=1000, auxiliary=True)),
+        StudySpec("fig6", "Belief reward threshold b_th against the system reward", "Fig. 6", "b_th",
+                  DISASTER_RELIEF,
+                  tuple(Variant(f"bth{b:g}", b, uniform_team(3, b_th=b)) for b in FIG6_BTH)
+                  + (Variant("full", "full", uniform_team(3), reward="system"),),
+                  heavy),
+        StudySpec("fig7", "Uniform prior u: training curves, belief reward beside system reward", "Fig. 7", "u",
+                  DISASTER_RELIEF, fig78, sudden),
+        StudySpec("fig8", "Uniform prior u: failure under a sudden event at step 10, deadline 30", "Fig. 8", "u",
+                  DISASTER_RELIEF, fig78, sudden),
+    ]
+    return {s.name: s for s in specs}
+
+
+STUDIES: dict[str, StudySpec] = _specs()
+
+
+def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: int | None = None,
+         trials: int | None = None, learner: LearnerParams | None = None) -> StudyPlan:
+    if name not in STUDIES:
+        raise KeyError(f"study: unknown {name!r}; known: {', '.join(STUDIES)}")
+    spec = STUDIES[name]
+    base = QUICK if quick else FULL
+    own = spec.quick if quick else spec.full
+    episodes = episodes or own.get("episodes", base["episodes"])
+    seeds = seeds or own.get("seeds", base["seeds"])
+    trials = trials or (min(spec.eval.trials, 300) if quick else spec.eval.trials)
+    lp = learner or LearnerParams()
+    configs, labels, vs, ss = [], [], [], []
+    for v in spec.variants:
+        for s in range(seeds):
+            configs.append(TrainConfig(spec.scenario, v.team, episodes=episodes, seed=s, reward=v.reward,
+                                       learner=lp, preset=f"{name}:{v.label}").validate())
+            labels.append(f"{v.label}/s{s}")
+            vs.append(v.label)
+            ss.append(s)
+    group = StudyGroup(labels, vs, ss, configs, replace(spec.eval, trials=trials))
+    return StudyPlan(name, quick, spec, [group], episodes, seeds, trials)
+
+
+ProgressFn = Callable[[int, int], None]  # (episodes done, total)
+
+
+def run(p: StudyPlan, on_progress: ProgressFn | None = None,
+        should_stop: Callable[[], bool] | None = None) -> dict[str, dict]:
+    """Train every group stacked, then evaluate all its runs in one batched call."""
+    results: dict[str, dict] = {}
+    done, total = 0, p.total_episodes
+    for g in p.groups:
+        trainer = Trainer(g.configs)
+        while not trainer.finished:
+            if should_stop and should_stop():
+                raise InterruptedError("study stopped")
+            rows = trainer.run_round()
+            done += sum(len(r) for r in rows)
+            if on_progress:
+                on_progress(done, total)
+        trials = evaluate_nets(trainer.online, [c.team for c in g.configs], p.spec.scenario, g.eval)
+        for k, label in enumerate(g.labels):
+            results[label] = {"curve": trainer.curves[k], "trials": trials[k]}
+    return results
+
+
+# ---------------------------------------------------------------- statistics
+
+def seed_ci(per_seed: list[float], pooled: np.ndarray) -> tuple[float, float, float, str]:
+    """Mean with a 95% CI across seeds (t-interval) when there are >= 3, else across pooled trials."""
+    m = float(np.mean(pooled))
+    if len(per_seed) >= 3:
+        s = float(np.std(per_seed, ddof=1))
+        half = T_CRIT.get(len(per_seed), 1.96) * s / math.sqrt(len(per_seed))
+        return m, m - half, m + half, "seeds"
+    _, _, lo, hi = mean_ci(pooled)
+    return m, lo, hi, "trials"
+
+
+def variant_stats(trials: list[TrialResults]) -> dict:
+    score = np.concatenate([t.score for t in trials])
+    comp = np.concatenate([t.completion_step for t in trials])
+    failed = np.concatenate([t.failed for t in trials])
+    m, lo, hi, basis = seed_ci([float(t.score.mean()) for t in trials], score)
+    fr, flo, fhi, _ = seed_ci([float(t.failed.mean()) for t in trials], failed.astype(float))
+    done = comp >= 0
+    cm = float(comp[done].mean()) if done.any() else None
+    cs = float(comp[done].std(ddof=1)) if done.sum() > 1 else None
+    per_seed_std = [float(t.score.std(ddof=1)) for t in trials]
+    sd, sdlo, sdhi, _ = seed_ci(per_seed_std, np.array(per_seed_std))
+    return {
+        "mean": m, "ci95": [lo, hi], "ci_basis": basis, "std": float(score.std(ddof=1)),
+        "std_ci95": [sdlo, sdhi] if len(trials) >= 3 else None,
+        "failure_rate": fr, "failure_ci95": [max(0.0, flo), min(1.0, fhi)],
+        "completion_step_mean": cm, "completion_step_std": cs, "completed": float(done.mean()),
+        "seeds": len(trials), "trials": int(len(score)),
+        "seed_means": [float(t.score.mean()) for t in trials],
+    }
+
+
+def histogram(scores: np.ndarray, bins: int = 30, lo: float | None = None, hi: float | None = None) -> dict:
+    counts, edges = np.histogram(scores, bins=bins, range=(lo, hi) if lo is not None else None)
+    return {"counts": counts.tolist(), "edges": edges.tolist()}
+
+
+def curve_band(curves: list[list[dict]], key: str, points: int = 150, window: int = 20) -> dict:
+    """Rolling mean per seed, then mean and std across seeds, downsampled to <= `points`."""
+    rolled = np.stack([rolling([r[key] for r in c], window)[0] for c in curves])
+    idx = np.unique(np.linspace(0, rolled.shape[1] - 1, min(points, rolled.shape[1])).astype(int))
+    return {"episode": idx.tolist(), "mean": rolled.mean(0)[idx].tolist(), "std": rolled.std(0)[idx].tolist()}
+
+
+def onset_episode(curve: list[dict], threshold: float, key: str = "system_score", window: int = 20) -> int | None:
+    """First episode whose rolling mean reaches `threshold`: when a team "starts getting reward"."""
+    m, _ = rolling([r[key] for r in curve], window)
+    hit = np.nonzero(m >= threshold)[0]
+    return int(hit[0]) if len(hit) else None
+
+
+def _claim(cid, statement, metric, values, agrees, note):
+    return {"id": cid, "statement": statement, "metric": metric, "values": values, "agrees": bool(agrees),
+            "note": note}
+
+
+def _best(stats: dict[str, dict]) -> tuple[str, str]:
+    order = sorted(stats, key=lambda k: stats[k]["mean"], reverse=True)
+    best, second = order[0], order[1]
+    sep = stats[best]["ci95"][0] > stats[second]["ci95"][1]
+    return best, ("clearly" if sep else "but its 95% CI overlaps the runner-up " + second)
+
+
+def _scores(stats: dict[str, dict], key: str = "mean") -> dict:
+    return {k: {"mean": v[key], "ci95": v["ci95" if key == "mean" else "failure_ci95"]} for k, v in stats.items()}
+
+
+def claims_for(name: str, stats: dict[str, dict], curves: dict[str, list[list[dict]]]) -> list[dict]:
+    basis = next(iter(stats.values()))["ci_basis"]
+    ci_note = "" if basis == "seeds" else " CIs cover trial noise only (fewer than 3 seeds)."
+    if name == "fig4a":
+        best, how = _best(stats)
+        return [_claim("C1", "Fig. 4a: the heterogeneous team n_h = 1 has the best mean score.",
+                       "mean discounted system score over evaluation trials", _scores(stats), best == "nh1",
+                       f"best: {best}, {how}.{ci_note}")]
+    if name == "fig4b":
+        best, how = _best(stats)
+        top = max(rolling([r["system_score"] for r in c], 20)[0].max() for cs in curves.values() for c in cs)
+        thr = 0.5 * top
+        onset = {k: [onset_episode(c, thr) for c in cs] for k, cs in curves.items()}
+        horizon_ep = max(len(c) for cs in curves.values() for c in cs)
+        mean_on = {k: float(np.mean([o if o is not None else horizon_ep for o in v])) for k, v in onset.items()}
+        later = min(mean_on["nh0"], mean_on["nh3"]) > max(mean_on["nh1"], mean_on["nh2"])
+        return [_claim(
+            "C2", "Fig. 4b: n_h = 1 is still best, and the homogeneous teams (n_h = 0, 3) start getting "
+            "reward later in training.",
+            "mean score; onset = first episode whose 20-episode rolling system score reaches half the best "
+            "rolling score of any team", {"score": _scores(stats), "onset_episode": mean_on},
+            best == "nh1" and later,
+            f"best: {best}, {how}; homogeneous teams {'do' if later else 'do not'} start later "
+            f"(onset threshold {thr:.3f}).{ci_note}")]
+    if name in ("fig5a", "fig5b"):
+        best, how = _best(stats)
+        ends = {list(stats)[0], list(stats)[-1]}
+        what = "number of noisy agents" if name == "fig5a" else "theta"
+        return [_claim("C3" if name == "fig5a" else "C4",
+                       f"{'Fig. 5a' if name == 'fig5a' else 'Fig. 5b'}: an interior {what} gives the best score.",
+                       "mean discounted system score, auxiliary tasks active", _scores(stats), best not in ends,
+                       f"best: {best}, {how}.{ci_note}")]
+    if name == "fig6":
+        best, how = _best(stats)
+        bth = {k: v for k, v in stats.items() if k != "full"}
+        hi_best = best in ("bth0.9", "bth0.99")
+        top_hi = max(stats["bth0.9"]["mean"], stats["bth0.99"]["mean"])
+        beats_full = top_hi > stats["full"]["mean"]
+        xs = [float(k[3:]) for k in bth]
+        stds = [v["std"] for v in bth.values()]
+        rho = float(np.corrcoef(np.argsort(np.argsort(xs)), np.argsort(np.argsort(stds)))[0, 1])
+        return [_claim(
+            "C5", "Fig. 6: b_th 0.9 / 0.99 give the best score, better than training on the system reward, and "
+            "larger b_th gives a smaller score std.",
+            "mean and std of the discounted score, heavy initial demands",
+            {"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()}, "spearman_bth_std": rho},
+            hi_best and beats_full and rho < 0,
+            f"best: {best} ({how}); 0.9/0.99 {'beat' if beats_full else 'do not beat'} 'full'; Spearman(b_th, "
+            f"std) = {rho:.2f}.{ci_note}")]
+    if name == "fig7":
+        return []
+    if name == "fig8":
+        order = sorted(stats, key=lambda k: stats[k]["failure_rate"])
+        best = order[0]
+        sep = stats[best]["failure_ci95"][1] < stats[order[1]]["failure_ci95"][0]
+        return [_claim("C6", "Fig. 8: a medium uniform prior u gives the lowest failure rate under a sudden event.",
+                       "failure rate (not all demands 0 by step 30; all fires to max at step 10)",
+                       _scores(stats, "failure_rate"), best == "medium",
+                       f"lowest: {best}, {'clearly' if sep else 'but its CI overlaps ' + order[1]}.{ci_note}")]
+    return []
+
+
+def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
+    spec = p.spec
+    by_variant: dict[str, list[str]] = {}
+    for g in p.groups:
+        for label, v in zip(g.labels, g.variants, strict=True):
+            by_variant.setdefault(v, []).append(label)
+    stats = {v: variant_stats([results[lab]["trials"] for lab in labs]) for v, labs in by_variant.items()}
+    curves = {v: [results[lab]["curve"] for lab in labs] for v, labs in by_variant.items()}
+    all_scores = np.concatenate([results[lab]["trials"].score for labs in by_variant.values() for lab in labs])
+    lo, hi = float(all_scores.min()), float(all_scores.max()) + 1e-9
+    variants = []
+    for v in spec.variants:
+        labs = by_variant[v.label]
+        pooled = np.concatenate([results[lab]["trials"].score for lab in labs])
+        variants.append({
+            "label": v.label, "x": v.x, "reward": v.reward, "team": _team_brief(v.team),
+            **stats[v.label],
+            "histogram": histogram(pooled, 30, lo, hi),
+            "curve": {"system_score": curve_band(curves[v.label], "system_score"),
+                      "belief_reward": curve_band(curves[v.label], "belief_reward")},
+        })
+    study = {
+        "name": name, "title": spec.title, "figure": spec.figure, "x_label": spec.x_label, "quick": p.quick,
+        "episodes": p.episodes, "seeds": p.seeds, "trials": p.trials,
+        "protocol": {k: getattr(p.groups[0].eval, k) for k in ("trials", "heavy", "auxiliary", "sudden_event",
+                                                                "deadline")},
+        "scenario": spec.scenario.name, "variants": variants,
+    }
+    return {"studies": {name: study}, "claims": claims_for(name, stats, curves)}
+
+
+def _team_brief(t: TeamSpec) -> list[dict]:
+    return [{"fire": a.fire, "rescue": a.rescue, "sensing": a.sensing, "comm": a.comm, "theta": a.theta,
+             "b_th": a.b_th, "u": a.u, "w": a.w} for a in t.agents]
+
+
+def run_study(name: str, quick: bool = True, on_progress: ProgressFn | None = None, **plan_kw) -> dict:
+    p = plan(name, quick, **plan_kw)
+    return summarize(name, p, run(p, on_progress))
