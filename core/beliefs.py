@@ -56,11 +56,14 @@ def add_uniform_prior(bbar: np.ndarray, u: np.ndarray) -> np.ndarray:
 def apply_evidence(bbar: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
     """Bayes' rule on the last axis. Evidence that the belief ruled out entirely
     (normaliser 0, possible with u = 0) falls back to the normalised likelihood:
-    what was seen wins over what was predicted impossible."""
+    what was seen wins over what was predicted impossible. Evidence that rules
+    out every level by itself (reports that contradict each other, impossible
+    under the model unless corrupt_share = 0 or reliability = 1 meet inputs the
+    env never produces) is ignored: the prediction is kept, so beliefs always sum to 1."""
     post = bbar * likelihood
     z = post.sum(-1, keepdims=True)
     lz = likelihood.sum(-1, keepdims=True)
-    fallback = likelihood / np.maximum(lz, TINY)
+    fallback = np.where(lz > TINY, likelihood / np.maximum(lz, TINY), bbar)
     return np.where(z > TINY, post / np.maximum(z, TINY), fallback)
 
 

@@ -60,4 +60,7 @@ def categorical(u: np.ndarray, probs: np.ndarray) -> np.ndarray:
     """Inverse-CDF draw: index into the last axis of `probs` for uniforms `u` (shape probs.shape[:-1])."""
     cdf = np.cumsum(probs, axis=-1)
     idx = (u[..., None] >= cdf[..., :-1]).sum(-1)
-    return idx
+    # Rounding can leave the cdf a hair below 1 before trailing zeros (e.g. 0.47 + 0.53);
+    # a u above it must not land on a zero-probability index.
+    last = probs.shape[-1] - 1 - np.argmax(probs[..., ::-1] > 0, axis=-1)
+    return np.minimum(idx, last)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,8 +31,9 @@ class SpecError(ValueError):
 
 
 def _int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | float) or (
-        isinstance(value, float) and not value.is_integer()
+    # numbers.Real, not int | float: numpy scalars (np.int64 from an array) are valid integers too.
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or (
+        not math.isfinite(value) or not float(value).is_integer()
     ):
         raise SpecError(name, f"must be an integer{_range(lo, hi)}, got {value!r}")
     value = int(value)
@@ -41,7 +43,7 @@ def _int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
 
 
 def _float(name: str, value: Any, lo: float, hi: float | None = None, lo_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise SpecError(name, f"must be a finite number{_frange(lo, hi, lo_open)}, got {value!r}")
     value = float(value)
     if value < lo or (lo_open and value == lo) or (hi is not None and value > hi):
@@ -289,7 +291,8 @@ def _from_dict(cls, data: Any, prefix: str):
         raise SpecError(prefix, f"must be an object with fields {', '.join(_fields(cls))}")
     unknown = set(data) - set(_fields(cls))
     if unknown:
-        raise SpecError(f"{prefix}.{sorted(unknown)[0]}", f"unknown field; allowed: {', '.join(_fields(cls))}")
+        first = sorted(map(str, unknown))[0]  # str: a non-string key must not make sorted() raise
+        raise SpecError(f"{prefix}.{first}", f"unknown field; allowed: {', '.join(_fields(cls))}")
     return cls(**data)
 
 
