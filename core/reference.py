@@ -124,21 +124,19 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
        the normalised likelihood; if the evidence contradicts itself, keep the
        prediction.
     """
-    belief = np.asarray(belief, dtype=float)
-    p, D, L = belief.shape
+    p, D, L = np.shape(belief)
+    b = np.asarray(belief, dtype=float).tolist()  # plain lists: element access stays cheap in the loops
     if inert is None:
         inert = [False] * p
     Z = tables.n_obs
     present = [(own_house, own_caps)] + [(m.house, m.caps) for m in messages]
-    new = np.zeros_like(belief)
+    new = np.zeros((p, D, L))
     for h in range(p):
         # 1. predict
-        bbar = np.zeros((D, L))
         if inert[h]:
-            for d in range(D):
-                for l in range(L):
-                    bbar[d, l] = belief[h, d, l]
+            bbar = [list(b[h][d]) for d in range(D)]
         else:
+            bbar = [[0.0] * L for _ in range(D)]
             k = [0] * D
             for house, caps in present:
                 if house == h:
@@ -147,31 +145,33 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
             k = [min(x, tables.kmax) for x in k]
             p_all_out = 1.0
             for g in neighbours(h, p):
-                p_all_out *= belief[g, FIRE, 0]
+                p_all_out *= b[g][FIRE][0]
             p_nb = 1.0 - p_all_out
+            T_fire = tables.fire[k[FIRE]].tolist()  # [neighbour burning][l][l2]
             for l in range(L):
                 for l2 in range(L):
-                    t = p_nb * tables.fire[k[FIRE], 1, l, l2] + (1.0 - p_nb) * tables.fire[k[FIRE], 0, l, l2]
-                    bbar[FIRE, l2] += belief[h, FIRE, l] * t
+                    t = p_nb * T_fire[1][l][l2] + (1.0 - p_nb) * T_fire[0][l][l2]
+                    bbar[FIRE][l2] += b[h][FIRE][l] * t
             if D > 1:
+                T_rescue = tables.rescue[k[RESCUE]].tolist()  # [fire level][l][l2]
                 for l in range(L):
                     for l2 in range(L):
                         t = 0.0
                         for f in range(L):
-                            t += belief[h, FIRE, f] * tables.rescue[k[RESCUE], f, l, l2]
-                        bbar[RESCUE, l2] += belief[h, RESCUE, l] * t
+                            t += b[h][FIRE][f] * T_rescue[f][l][l2]
+                        bbar[RESCUE][l2] += b[h][RESCUE][l] * t
         for d in range(D):
             # 2. uniform prior
-            prior = [(bbar[d, l] + u) / (1.0 + L * u) for l in range(L)]
+            prior = [(bbar[d][l] + u) / (1.0 + L * u) for l in range(L)]
             # 3. evidence
             lik = [1.0] * L
             for l in range(L):
                 if own_house == h:
-                    lik[l] *= tables.obs[d, own_sensing, l, int(own_obs[d])]
+                    lik[l] *= float(tables.obs[d, own_sensing, l, int(own_obs[d])])
                 for m in messages:
                     if m.house == h:
-                        rel, cor = tables.comm[m.comm, INTACT], tables.comm[m.comm, CORRUPTED]
-                        lik[l] *= rel * tables.obs[d, m.sensing, l, int(m.obs[d])] + cor / Z
+                        rel, cor = float(tables.comm[m.comm, INTACT]), float(tables.comm[m.comm, CORRUPTED])
+                        lik[l] *= rel * float(tables.obs[d, m.sensing, l, int(m.obs[d])]) + cor / Z
             # 4. normalise
             post = [prior[l] * lik[l] for l in range(L)]
             total, total_lik = sum(post), sum(lik)
@@ -265,7 +265,16 @@ class ReferenceEnv:
         self.completion = -1
 
     def _draw(self, probs) -> int:
-        return int(self.rng.choice(len(probs), p=np.asarray(probs) / np.sum(probs)))
+        """An index of `probs` drawn with those probabilities (never one of probability 0)."""
+        x = self.rng.random() * float(sum(probs))
+        acc, last = 0.0, 0
+        for i, p in enumerate(probs):
+            if p > 0:
+                acc += p
+                last = i
+                if x < acc:
+                    return i
+        return last
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         s, tb = self.scenario, self.tables
