@@ -48,7 +48,7 @@ class LearnerParams:
     buffer_size: int = 20_000  # transitions per agent
     learning_starts: int = 1_000  # transitions per agent before the first update
     train_every: int = 1  # environment steps per gradient update
-    target_every: int = 250  # gradient updates between target-network copies
+    target_every: int = 100  # gradient updates between target-network copies
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_fraction: float = 0.5  # share of the episodes over which epsilon anneals linearly

@@ -236,7 +236,7 @@ class ScenarioSpec:
     sudden_event: int | None = None
     deadline: int | None = None
     system_reward: str = "completion"
-    system_w: float = 0.0
+    system_w: float = 0.4  # partial credit of the system reward: "computed the same way" as the belief reward
     transition: TransitionParams = field(default_factory=TransitionParams)
     observation: ObservationParams = field(default_factory=ObservationParams)
     comm: CommParams = field(default_factory=CommParams)

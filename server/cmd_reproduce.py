@@ -1,0 +1,98 @@
+"""`htlab reproduce`: run the paper's studies and write the report beside the claims."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from core import studies
+
+from .progress import Progress
+from .report import write_report
+from .versioning import code_version
+
+
+def add_parser(sub):
+    p = sub.add_parser("reproduce", help="reproduce the paper's figures and check its claims")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="fewer episodes, seeds and trials (minutes)")
+    mode.add_argument("--full", action="store_true", help="the paper's evaluation counts (the default)")
+    p.add_argument("--only", help=f"comma-separated studies among {','.join(studies.STUDIES)}")
+    p.add_argument("--episodes", type=int, help="override training episodes per run")
+    p.add_argument("--seeds", type=int, help="override seeds per variant")
+    p.add_argument("--trials", type=int, help="override evaluation trials per run")
+    p.add_argument("--executor", choices=["local", "ray"], default="local")
+    p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=run)
+    return p
+
+
+def machine() -> str:
+    return f"{platform.machine()} {os.cpu_count()} cores, {platform.python_implementation()} " \
+           f"{platform.python_version()}"
+
+
+def selected(only: str | None) -> list[str]:
+    names = list(studies.STUDIES) if not only else [s.strip() for s in only.split(",") if s.strip()]
+    bad = [n for n in names if n not in studies.STUDIES]
+    if bad:
+        raise SystemExit(f"htlab reproduce: --only: unknown study {bad[0]!r}; known: {', '.join(studies.STUDIES)}")
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    names = selected(args.only)
+    quick = bool(args.quick)
+    plans = {n: studies.plan(n, quick, episodes=args.episodes, seeds=args.seeds, trials=args.trials)
+             for n in names}
+    # Studies with identical runs (Fig. 7 and 8 share theirs) are trained once.
+    unique: dict[tuple, str] = {}
+    for n, p in plans.items():
+        unique.setdefault(plan_key(p), n)
+    total = sum(plans[n].total_episodes for n in unique.values())
+    bar = Progress(total, f"reproduce ({'quick' if quick else 'full'})")
+    t0 = time.monotonic()
+    runner = executor(args)
+    cache: dict[tuple, dict] = {}
+    results = {"claims": [], "studies": {}}
+    for n in names:
+        key = plan_key(plans[n])
+        if key not in cache:
+            last = [0]
+
+            def progress(done, _total, last=last):
+                bar.update(done - last[0])
+                last[0] = done
+
+            cache[key] = runner(plans[n], progress)
+        s = studies.summarize(n, plans[n], cache[key])
+        results["studies"].update(s["studies"])
+        results["claims"].extend(s["claims"])
+    bar.close()
+    results["claims"].sort(key=lambda c: int(c["id"][1:]))
+    results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
+                       "machine": machine(), "executor": args.executor, "studies": names}
+    write_report(results, args.out)
+    agree = sum(c["agrees"] for c in results["claims"])
+    print(f"{agree}/{len(results['claims'])} claims agree; report in {args.out}/report.html "
+          f"({results['meta']['elapsed_s']:.0f} s)", file=sys.stdout)
+    for c in results["claims"]:
+        print(f"  {c['id']}: {'agrees' if c['agrees'] else 'disagrees'} - {c['note']}")
+    return 0
+
+
+def plan_key(p: studies.StudyPlan) -> tuple:
+    return tuple((tuple(g.configs), g.eval) for g in p.groups)
+
+
+def executor(args):
+    if args.executor == "ray":
+        from .executors.ray_study import run_plan_on_ray  # optional extra
+
+        return lambda plan, progress: run_plan_on_ray(plan, progress, address=args.ray_address)
+    return lambda plan, progress: studies.run(plan, progress)

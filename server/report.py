@@ -1,0 +1,181 @@
+"""The reproduction report: results.json, report.md and one self-contained report.html
+(plotly.js from the installed package, inlined, so it opens offline)."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import plotly.graph_objects as go
+from plotly.offline import get_plotlyjs
+from plotly.subplots import make_subplots
+
+PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
+
+
+def _rgba(hex_color: str, alpha: float) -> str:
+    h = hex_color.lstrip("#")
+    return f"rgba({int(h[0:2], 16)},{int(h[2:4], 16)},{int(h[4:6], 16)},{alpha})"
+
+
+def _band(fig, x, mean, std, name, color, row=None, col=None, showlegend=True, dash=None):
+    upper = [m + s for m, s in zip(mean, std, strict=True)]
+    lower = [m - s for m, s in zip(mean, std, strict=True)]
+    kw = {"row": row, "col": col} if row else {}
+    fig.add_trace(go.Scatter(x=list(x) + list(x)[::-1], y=upper + lower[::-1], fill="toself",
+                             fillcolor=_rgba(color, 0.15), line={"width": 0}, hoverinfo="skip",
+                             showlegend=False, legendgroup=name), **kw)
+    fig.add_trace(go.Scatter(x=x, y=mean, name=name, line={"color": color, "dash": dash}, legendgroup=name,
+                             showlegend=showlegend), **kw)
+
+
+def curves_figure(study: dict, key: str = "system_score", title: str = "") -> go.Figure:
+    fig = go.Figure()
+    for i, v in enumerate(study["variants"]):
+        c = v["curve"][key]
+        _band(fig, c["episode"], c["mean"], c["std"], v["label"], PALETTE[i % len(PALETTE)])
+    fig.update_layout(title=title or f"{study['figure']}: learning curves ({key.replace('_', ' ')}, rolling 20, "
+                      "mean ± std across seeds)", xaxis_title="episode", yaxis_title=key.replace("_", " "))
+    return fig
+
+
+def histogram_figure(study: dict) -> go.Figure:
+    fig = go.Figure()
+    for i, v in enumerate(study["variants"]):
+        h = v["histogram"]
+        mids = [(a + b) / 2 for a, b in zip(h["edges"][:-1], h["edges"][1:], strict=True)]
+        fig.add_trace(go.Bar(x=mids, y=h["counts"], name=v["label"], opacity=0.55,
+                             marker_color=PALETTE[i % len(PALETTE)]))
+    fig.update_layout(barmode="overlay", title=f"{study['figure']}: evaluation scores ({study['trials']} trials "
+                      f"x {study['seeds']} seeds)", xaxis_title="discounted score", yaxis_title="trials")
+    return fig
+
+
+def sweep_figure(study: dict, metric: str = "mean") -> go.Figure:
+    xs = [str(v["x"]) for v in study["variants"]]
+    if metric == "failure_rate":
+        y = [v["failure_rate"] for v in study["variants"]]
+        lo = [v["failure_rate"] - v["failure_ci95"][0] for v in study["variants"]]
+        hi = [v["failure_ci95"][1] - v["failure_rate"] for v in study["variants"]]
+        label = "failure rate"
+    else:
+        y = [v["mean"] for v in study["variants"]]
+        lo = [v["mean"] - v["ci95"][0] for v in study["variants"]]
+        hi = [v["ci95"][1] - v["mean"] for v in study["variants"]]
+        label = "mean score"
+    fig = go.Figure(go.Bar(x=xs, y=y, error_y={"type": "data", "array": hi, "arrayminus": lo},
+                           marker_color=PALETTE[0], name=label))
+    fig.update_layout(title=f"{study['figure']}: {label} with 95% CI", xaxis_title=study["x_label"],
+                      yaxis_title=label, xaxis_type="category")
+    return fig
+
+
+def std_figure(study: dict) -> go.Figure:
+    xs = [str(v["x"]) for v in study["variants"]]
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("cumulative discounted score", "first completion step"))
+    fig.add_trace(go.Scatter(x=xs, y=[v["mean"] for v in study["variants"]], mode="markers+lines",
+                             error_y={"type": "data", "array": [v["std"] for v in study["variants"]]},
+                             name="score mean ± std"), row=1, col=1)
+    fig.add_trace(go.Scatter(x=xs, y=[v["completion_step_mean"] for v in study["variants"]], mode="markers+lines",
+                             error_y={"type": "data", "array": [v["completion_step_std"] or 0
+                                                               for v in study["variants"]]},
+                             name="completion step mean ± std"), row=1, col=2)
+    fig.update_xaxes(type="category", title_text=study["x_label"])
+    fig.update_layout(title=f"{study['figure']}: mean ± std over evaluation trials")
+    return fig
+
+
+def belief_vs_system_figure(study: dict) -> go.Figure:
+    vs = study["variants"]
+    fig = make_subplots(rows=1, cols=len(vs), subplot_titles=[f"u {v['label']}" for v in vs], shared_yaxes=True)
+    for i, v in enumerate(vs):
+        for key, color, name in (("belief_reward", "#1f77b4", "agent belief reward"),
+                                 ("system_score", "#2ca02c", "system reward")):
+            c = v["curve"][key]
+            _band(fig, c["episode"], c["mean"], c["std"], name, color, row=1, col=i + 1, showlegend=(i == 0))
+    fig.update_layout(title=f"{study['figure']}: belief reward beside the system reward in training")
+    return fig
+
+
+def figures_for(name: str, study: dict) -> list[go.Figure]:
+    if name in ("fig4a", "fig4b"):
+        return [curves_figure(study), curves_figure(study, "belief_reward"), histogram_figure(study),
+                sweep_figure(study)]
+    if name in ("fig5a", "fig5b"):
+        return [sweep_figure(study), histogram_figure(study)]
+    if name == "fig6":
+        return [std_figure(study), sweep_figure(study)]
+    if name == "fig7":
+        return [belief_vs_system_figure(study)]
+    if name == "fig8":
+        return [sweep_figure(study, "failure_rate"), sweep_figure(study)]
+    return []
+
+
+def _fmt(x, digits=3):
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str]]:
+    return [(c["id"], c["statement"], "yes" if c["agrees"] else "no", c["note"]) for c in claims]
+
+
+def markdown(results: dict) -> str:
+    meta = results["meta"]
+    lines = [
+        "# htlab reproduction report", "",
+        f"Mode: {'quick' if meta['quick'] else 'full'}; code {meta['code_version']}; "
+        f"{meta['elapsed_s']:.0f} s on {meta['machine']}.", "",
+        "## Claims", "", "| id | paper's claim | agrees | our measurement |", "|---|---|---|---|",
+    ]
+    for cid, st, ok, note in claim_rows(results["claims"]):
+        lines.append(f"| {cid} | {st} | {ok} | {note} |")
+    for name, s in results["studies"].items():
+        lines += ["", f"## {s['figure']} ({name}): {s['title']}", "",
+                  f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
+                  f"trials per run; protocol {json.dumps(s['protocol'])}.", "",
+                  f"| {s['x_label']} | mean score | 95% CI | std | failure rate | first completion step |",
+                  "|---|---|---|---|---|---|"]
+        for v in s["variants"]:
+            lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
+                         f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} |")
+    return "\n".join(lines) + "\n"
+
+
+def html_report(results: dict) -> str:
+    parts = []
+    rows = "".join(
+        f"<tr><td>{html.escape(c)}</td><td>{html.escape(s)}</td><td class='{ 'ok' if ok == 'yes' else 'no'}'>"
+        f"{ok}</td><td>{html.escape(n)}</td></tr>" for c, s, ok, n in claim_rows(results["claims"]))
+    parts.append(f"<h2>Claims</h2><table><tr><th>id</th><th>paper's claim</th><th>agrees</th>"
+                 f"<th>our measurement</th></tr>{rows}</table>")
+    first = True
+    for name, s in results["studies"].items():
+        parts.append(f"<h2>{html.escape(s['figure'])} ({name}): {html.escape(s['title'])}</h2>"
+                     f"<p>{s['episodes']} episodes x {s['seeds']} seeds per variant; {s['trials']} trials per run."
+                     f"</p>")
+        for fig in figures_for(name, s):
+            fig.update_layout(template="plotly_white", height=420, margin={"t": 60})
+            parts.append(fig.to_html(full_html=False, include_plotlyjs=False, default_width="100%"))
+            first = False
+    del first
+    meta = results["meta"]
+    return f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>htlab reproduction report</title>
+<style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
+table{{border-collapse:collapse;width:100%}}td,th{{border:1px solid #ccc;padding:6px;vertical-align:top;
+text-align:left}}.ok{{color:#1a7f37;font-weight:600}}.no{{color:#b42318;font-weight:600}}</style>
+<script>{get_plotlyjs()}</script></head><body>
+<h1>htlab reproduction report</h1>
+<p>Mode: {'quick' if meta['quick'] else 'full'}; code {html.escape(meta['code_version'])};
+{meta['elapsed_s']:.0f} s on {html.escape(meta['machine'])}.</p>
+{''.join(parts)}
+</body></html>"""
+
+
+def write_report(results: dict, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1))
+    (out / "report.md").write_text(markdown(results))
+    (out / "report.html").write_text(html_report(results))

@@ -1,0 +1,60 @@
+"""Evaluation protocol: same trials for team and baselines, summaries, options."""
+
+import numpy as np
+import pytest
+
+from core import env, presets
+from core.evaluation import EvalConfig, eval_params, evaluate_baselines, mean_ci, summarize, trial_keys
+
+
+def test_baselines_run_on_the_same_trials():
+    p = presets.get_preset("disaster-relief")
+    cfg = EvalConfig(trials=200).validate(p.scenario)
+    params = eval_params(p.scenario, [p.team, p.team], cfg)
+    keys = trial_keys(cfg, 2)
+    s0 = env.reset(keys, params)
+    np.testing.assert_array_equal(s0.levels[:200], s0.levels[200:])  # trial i is the same for every team
+
+
+def test_summary_statistics():
+    rng = np.random.default_rng(0)
+    score = rng.normal(3, 2, size=4000)
+    comp = np.where(rng.random(4000) < 0.8, rng.integers(1, 30, 4000), -1)
+    s = summarize(score, comp, comp < 0)
+    assert s["ci95"][0] < 3 < s["ci95"][1]
+    assert s["failure_rate"] == pytest.approx(0.2, abs=0.03)
+    assert s["completed"] == pytest.approx(0.8, abs=0.03)
+    m, sd, lo, hi = mean_ci(np.array([1.0, 2.0, 3.0]))
+    assert m == 2 and sd == 1 and lo < 2 < hi
+
+
+def test_options_change_the_protocol():
+    p = presets.get_preset("disaster-relief")
+    base = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=300, baselines=("stay",)))["stay"]
+    heavy = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=300, heavy=True, baselines=("stay",)))["stay"]
+    event = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=300, sudden_event=10, deadline=30,
+                                                              baselines=("stay",)))["stay"]
+    assert heavy.score.mean() < base.score.mean()
+    assert (event.completion_step[event.completion_step >= 0] >= 10).all()
+    assert event.failed.mean() > base.failed.mean()
+
+
+def test_auxiliary_houses_start_at_max_in_evaluation_only():
+    p = presets.get_preset("disaster-relief-aux")
+    cfg = EvalConfig(trials=10).validate(p.scenario)
+    s = env.reset(trial_keys(cfg, 1), eval_params(p.scenario, [p.team], cfg))
+    assert (s.levels[:, -2:, :] == p.scenario.levels - 1).all()
+    train = env.make_params(p.scenario, p.team, 10)
+    assert (env.reset(trial_keys(cfg, 1), train).levels[:, -2:, :] == 0).all()
+    off = EvalConfig(trials=10, auxiliary=False).validate(p.scenario)
+    assert (env.reset(trial_keys(off, 1), eval_params(p.scenario, [p.team], off)).levels[:, -2:] == 0).all()
+
+
+def test_bad_evaluation_options_name_the_field():
+    from core.specs import SpecError
+
+    p = presets.get_preset("disaster-relief")
+    for kw, name in [({"trials": 0}, "trials"), ({"sudden_event": 99}, "sudden_event"),
+                     ({"baselines": ("oracle",)}, "baselines")]:
+        with pytest.raises(SpecError, match=name):
+            EvalConfig(**kw).validate(p.scenario)
