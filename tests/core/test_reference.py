@@ -59,13 +59,15 @@ def test_firefighting_batched_episode_frequencies_are_madp():
     state = E.reset(rng.seed_keys(8, B), params)
     actions = np.random.default_rng(8).integers(0, 3, (B, 2))
     new, _ = E.step(state, actions, params)
-    # Condition on one (s1, ja) pair with a rich next-state distribution and on all others in aggregate.
     s1_all, s2_all = state.levels[..., 0], new.levels[..., 0]
     counts, expected = np.zeros(27), np.zeros(27)
     var = np.zeros(27)
+    rows: dict[tuple, np.ndarray] = {}
     for b in range(B):
         s1, ja = tuple(s1_all[b]), tuple(actions[b])
-        p = np.array([madp_joint(s1, ja, s2) for s2 in itertools.product(range(3), repeat=3)])
+        if (s1, ja) not in rows:
+            rows[s1, ja] = np.array([madp_joint(s1, ja, s2) for s2 in itertools.product(range(3), repeat=3)])
+        p = rows[s1, ja]
         counts[np.ravel_multi_index(tuple(s2_all[b]), (3, 3, 3))] += 1
         expected += p
         var += p * (1 - p)
