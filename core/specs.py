@@ -293,6 +293,10 @@ def _from_dict(cls, data: Any, prefix: str):
     if unknown:
         first = sorted(map(str, unknown))[0]  # str: a non-string key must not make sorted() raise
         raise SpecError(f"{prefix}.{first}", f"unknown field; allowed: {', '.join(_fields(cls))}")
+    missing = [f.name for f in dataclasses.fields(cls) if f.name not in data
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise SpecError(f"{prefix}.{missing[0]}", "is required")
     return cls(**data)
 
 

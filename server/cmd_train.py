@@ -20,7 +20,7 @@ from .versioning import code_version
 
 def add_parsers(sub) -> None:
     t = sub.add_parser("train", help="train a team (decentralised DQN on beliefs)")
-    src = t.add_mutually_exclusive_group(required=True)
+    src = t.add_mutually_exclusive_group()
     src.add_argument("--config", type=Path, help="JSON file with a full TrainConfig")
     src.add_argument("--preset", help="a named preset, e.g. fig4-nh1 (see `htlab model --list`)")
     t.add_argument("--episodes", type=int)
@@ -66,6 +66,9 @@ def run_train(args: argparse.Namespace) -> int:
             cfg = build_config(config=cfg.to_dict(), episodes=args.episodes)
         trainer = checkpoint.resume([out], [cfg])
     else:
+        if not (args.config or args.preset):
+            print("htlab train: give --preset NAME or --config FILE.json (or --resume)", file=sys.stderr)
+            return 2
         if checkpoint.has_checkpoint(out):
             print(f"htlab train: {out} already holds a run; use --resume or another --out", file=sys.stderr)
             return 2

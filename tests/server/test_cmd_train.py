@@ -1,0 +1,79 @@
+"""`htlab train` / `htlab evaluate` / `htlab reproduce` as a user runs them."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from server.cli import main
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_train_then_evaluate(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "fig4-nh1", "--episodes", "16", "--seed", "0", "--horizon", "10",
+                 "--out", str(out)]) == 0
+    assert {"config.json", "state.pt", "curve.csv"} <= {p.name for p in out.iterdir()}
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["config"]["seed"] == 0 and cfg["config"]["preset"] == "fig4-nh1" and cfg["code_version"]
+    curve = read_csv(out / "curve.csv")
+    assert len(curve) == 16 and "system_score_mean20" in curve[0]
+    assert main(["evaluate", str(out), "--trials", "50", "--sudden-event", "5", "--deadline", "10"]) == 0
+    printed = capsys.readouterr().out
+    assert "team" in printed and "random" in printed and "stay" in printed
+    rows = read_csv(out / "evaluation.csv")
+    assert len(rows) == 50 and list(rows[0]) == ["trial", "score", "completion_step", "failed"]
+    summary = json.loads((out / "evaluation.json").read_text())
+    assert summary["protocol"]["sudden_event"] == 5 and set(summary["baselines"]) == {"random", "stay", "worst"}
+    assert summary["team"]["trials"] == 50
+
+
+def test_train_resume_extends_the_run(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "firefighting-classic", "--episodes", "8", "--out", str(out)]) == 0
+    assert main(["train", "--preset", "firefighting-classic", "--episodes", "8", "--out", str(out)]) == 2
+    assert main(["train", "--resume", "--episodes", "16", "--out", str(out)]) == 0
+    assert len(read_csv(out / "curve.csv")) == 16
+
+
+def test_train_from_config_file_and_bad_values(tmp_path, capsys):
+    conf = tmp_path / "c.json"
+    conf.write_text(json.dumps({"scenario": {"houses": 2, "horizon": 5},
+                                "team": {"agents": [{"fire": 3, "rescue": 1}, {"fire": 1, "rescue": 3}]},
+                                "episodes": 8, "learner": {"num_envs": 4}}))
+    assert main(["train", "--config", str(conf), "--out", str(tmp_path / "r")]) == 0
+    conf.write_text(json.dumps({"scenario": {}, "team": {"agents": [{"fire": 9}]}}))
+    assert main(["train", "--config", str(conf), "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "team.agents[0].fire" in err and "0..5" in err
+    conf.write_text(json.dumps({"team": {"agents": [{"fire": 1}]}}))
+    assert main(["train", "--config", str(conf), "--out", str(tmp_path / "bad")]) == 2
+    assert "config.scenario: is required" in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path / "missing")]) == 2
+
+
+def test_console_script_progress_lines_when_not_a_tty(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "server.cli", "train", "--preset", "fig4-nh0", "--episodes", "16",
+                           "--horizon", "5", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "16/16 ep (100%" in proc.stderr
+
+
+@pytest.mark.slow
+def test_reproduce_tiny_writes_all_three_files(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--episodes", "8", "--seeds", "1", "--trials", "16", "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert [c["id"] for c in res["claims"]] == ["C1", "C2", "C3", "C4", "C5", "C6"]
+    assert set(res["studies"]) == {"fig4a", "fig4b", "fig5a", "fig5b", "fig6", "fig7", "fig8"}
+    md = (out / "report.md").read_text()
+    assert "| C6 |" in md
+    page = (out / "report.html").read_text()
+    assert "<script>" in page and "<script src=" not in page and page.count("plotly-graph-div") >= 10
