@@ -106,19 +106,21 @@ def test_unknown_preset_is_a_clear_error(capsys):
     assert cmd_model.run(parse(["model", "--agents", "0"])) == 2
 
 
-def test_subprocess_module_and_console_script():
+def test_python_dash_m():
     out = subprocess.run([sys.executable, "-m", "server.cmd_model", "--preset", "firefighting-classic", "--json"],
                          capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert fire_entry(json.loads(out), 0, True)[0] == [0.2, 0.8, 0.0]
+
+
+def test_htlab_model_through_the_cli(capsys):
     from server import cli
 
     try:
-        args = cli.build_parser().parse_args(["model", "--preset", "firefighting-classic", "--json"])
+        cli.build_parser().parse_args(["model", "--preset", "firefighting-classic", "--json"])
     except SystemExit:
         pytest.skip("htlab model is not wired into server/cli.py yet")
-    assert args.func is cmd_model.run
-    script = Path(sys.executable).with_name("htlab")
-    if script.exists():
-        out = subprocess.run([str(script), "model", "--preset", "firefighting-classic", "--json"],
-                             capture_output=True, text=True, cwd=ROOT, check=True).stdout
-        assert fire_entry(json.loads(out), 1, True)[1] == [0.6, 0.4, 0.0]
+    capsys.readouterr()
+    assert cli.main(["model", "--preset", "firefighting-classic", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert fire_entry(data, 1, True)[1] == [0.6, 0.4, 0.0]
+    assert data["observation"]["fire"][0]["matrix"][0] == [0.8, 0.2]
