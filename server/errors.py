@@ -1,0 +1,146 @@
+"""Every error is JSON `{"detail": "<field>: <what is allowed, what was given>", "field": "<field>"}`.
+
+pydantic validation errors and core `SpecError`s become 422 naming the field;
+HTTP errors keep their status; anything unexpected is a 500 with a JSON body
+(and a log line), never an HTML page or a traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from core.specs import SpecError
+from storage import StorageError
+
+log = logging.getLogger("htlab.api")
+KINDS = ("train", "evaluate", "study")
+SOURCES = ("body", "query", "path", "header", "cookie")
+
+
+class ApiError(Exception):
+    """An error with a status, a one-line message and the field it is about."""
+
+    def __init__(self, status: int, detail: str, field: str | None = None, headers: dict | None = None):
+        self.status, self.detail, self.field, self.headers = status, detail, field, headers
+        super().__init__(detail)
+
+    @classmethod
+    def from_spec(cls, e: SpecError, prefix: str = "", strip: str = "") -> ApiError:
+        field = e.field
+        msg = str(e)[len(e.field) + 2:] if str(e).startswith(e.field + ": ") else str(e)
+        if strip and (field == strip or field.startswith(strip + ".")):
+            field = field[len(strip) + 1:]
+        if prefix:
+            field = f"{prefix}.{field}" if field else prefix
+        return cls(422, f"{field}: {msg}", field)
+
+
+def field_path(loc: tuple | list) -> str | None:
+    parts = list(loc)
+    if parts and parts[0] in SOURCES:
+        parts.pop(0)
+    if parts and parts[0] in KINDS:  # the discriminated union's tag
+        parts.pop(0)
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or None
+
+
+def _message(err: dict[str, Any]) -> tuple[str | None, str]:
+    t, ctx, msg = err.get("type", ""), err.get("ctx") or {}, err.get("msg", "invalid")
+    field = field_path(err.get("loc", ()))
+    got = err.get("input")
+    if t in ("int_range", "float_range", "bool_type"):
+        return field, msg
+    if t == "missing":
+        return field, "required"
+    if t == "extra_forbidden":
+        return field, "unknown field"
+    if t == "literal_error":
+        return field, f"must be one of {ctx.get('expected', '?')}, got {got!r}"
+    if t == "union_tag_invalid":
+        return "kind", f"must be one of {', '.join(KINDS)}, got {ctx.get('tag')!r}"
+    if t == "union_tag_not_found":
+        return "kind", f"required: one of {', '.join(KINDS)}"
+    if t in ("too_short", "too_long"):
+        n = ctx.get("min_length") if t == "too_short" else ctx.get("max_length")
+        bound = "at least" if t == "too_short" else "at most"
+        return field, f"must have {bound} {n} item{'s' if n != 1 else ''}, got {ctx.get('actual_length')}"
+    if t == "string_too_long":
+        return field, f"must be at most {ctx.get('max_length')} characters"
+    if t == "string_too_short":
+        return field, f"must be at least {ctx.get('min_length')} characters"
+    if t == "string_pattern_mismatch":
+        return field, f"must match {ctx.get('pattern')}, got {got!r}"
+    if t == "string_type":
+        return field, f"must be a string, got {got!r}"
+    if t in ("model_type", "model_attributes_type", "dict_type"):
+        if field is None:
+            return None, "request body must be a JSON object (Content-Type: application/json)"
+        return field, "must be an object"
+    if t == "list_type":
+        return field, "must be a list"
+    if t == "json_invalid":
+        return None, f"request body is not valid JSON ({ctx.get('error', 'parse error')})"
+    if t == "value_error":
+        msg = msg.removeprefix("Value error, ")
+        m = re.match(r"^([A-Za-z_][\w.\[\]]*): (.*)$", msg)
+        if m:
+            sub = m.group(1)
+            return (f"{field}.{sub}" if field else sub), m.group(2)
+    return field, msg
+
+
+def validation_error(errors: list[dict]) -> tuple[str, str | None]:
+    field, msg = _message(errors[0]) if errors else (None, "invalid request")
+    detail = f"{field}: {msg}" if field else msg
+    if len(errors) > 1:
+        detail += f" (and {len(errors) - 1} more)"
+    return detail, field
+
+
+def _json(status: int, detail: str, field: str | None, headers: dict | None = None) -> JSONResponse:
+    return JSONResponse({"detail": detail, "field": field}, status_code=status, headers=headers)
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError):
+        detail, field = validation_error(list(exc.errors()))
+        return _json(422, detail, field)
+
+    @app.exception_handler(ApiError)
+    async def _api(request: Request, exc: ApiError):
+        return _json(exc.status, exc.detail, exc.field, exc.headers)
+
+    @app.exception_handler(SpecError)
+    async def _spec(request: Request, exc: SpecError):
+        e = ApiError.from_spec(exc)
+        return _json(e.status, e.detail, e.field)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        if exc.status_code == 404 and detail == "Not Found":
+            detail = f"not found: {request.url.path}"
+        elif exc.status_code == 405:
+            detail = f"method {request.method} not allowed on {request.url.path}"
+        return _json(exc.status_code, detail, None, getattr(exc, "headers", None))
+
+    @app.exception_handler(StorageError)
+    async def _storage(request: Request, exc: StorageError):
+        log.error("storage: %s", exc)
+        return _json(503, f"storage unavailable: {exc}", None)
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception):
+        log.exception("unexpected error on %s %s", request.method, request.url.path)
+        return _json(500, f"internal error: {type(exc).__name__}", None)

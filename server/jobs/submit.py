@@ -1,0 +1,164 @@
+"""Turn a validated job request into a queued job and its runs (in the web process).
+
+Everything that can be checked before training is checked here, so a bad
+request is a 4xx at submit time, not a failed job later: configs are built and
+validated by the core, evaluation protocols against their scenario, and the
+work and memory bounds of server.limits applied.
+"""
+
+from __future__ import annotations
+
+from core import checkpoint
+from core.configs import build_config
+from core.evaluation import EvalConfig
+from core.learner import TrainConfig, config_from_dict, stack_key
+from core.specs import SpecError
+from storage import Storage
+
+from .. import limits
+from ..errors import ApiError
+from ..schemas.jobs import EvaluateJobCreate, StudyJobCreate, TrainJobCreate, TrainSpec
+from ..schemas.specs import EvaluationIn
+from ..settings import Settings
+from ..versioning import code_version
+from .units import eval_to_dict
+
+CUSTOM_STUDY_TRIALS = 500
+
+
+def build_train_config(spec: TrainSpec, prefix: str = "") -> TrainConfig:
+    config = spec.config.model_dump(exclude_unset=True) if spec.config is not None else None
+    if spec.preset is None:
+        for key in ("scenario", "team"):
+            if key not in (config or {}):
+                f = f"{prefix}.config.{key}" if prefix else f"config.{key}"
+                raise ApiError(422, f"{f}: required when no preset is given", f)
+    try:
+        cfg = build_config(spec.preset, config, episodes=spec.episodes, seed=spec.seed, horizon=spec.horizon,
+                           reward=spec.reward, num_envs=spec.num_envs)
+        limits.check_config(cfg)
+    except SpecError as e:
+        # core names config fields "config.<path>"; the body's top-level fields map to themselves
+        raise ApiError.from_spec(e, prefix=prefix) from None
+    except (TypeError, ValueError) as e:
+        f = f"{prefix}.config" if prefix else "config"
+        raise ApiError(422, f"{f}: {e}", f) from None
+    return cfg
+
+
+def build_eval(ev: EvaluationIn | None, cfg: TrainConfig, *, prefix: str, strip: str = "evaluation",
+               teams: int = 1, default_trials: int | None = None) -> EvalConfig | None:
+    if ev is None and default_trials is None:
+        return None
+    d = ev.model_dump(exclude_none=True, exclude={"kind", "run_id"}) if ev is not None else {}
+    if ev is None:
+        d["trials"] = default_trials
+    try:
+        ec = EvalConfig(**d).validate(cfg.scenario, prefix="evaluation")
+        limits.check_eval(ec, cfg.scenario, cfg.team.n, teams, field="evaluation.trials")
+    except SpecError as e:
+        raise ApiError.from_spec(e, prefix=prefix, strip=strip) from None
+    return ec
+
+
+def _run(cfg: TrainConfig, label: str, tags: list[str]) -> dict:
+    return {"label": label, "preset": cfg.preset, "tags": list(tags), "config": cfg.to_dict(), "seed": cfg.seed,
+            "code_version": code_version(), "episodes_total": cfg.episodes}
+
+
+def submit_train(storage: Storage, settings: Settings, body: TrainJobCreate) -> dict:
+    cfg = build_train_config(body)
+    ec = build_eval(body.evaluation, cfg, prefix="evaluation")
+    plan = {"units": [{"runs": [0], "eval": eval_to_dict(ec) if ec else None}],
+            "checkpoint_every": body.checkpoint_every}
+    run = _run(cfg, body.label or cfg.preset or "custom", body.tags)
+    return storage.create_job("train", body.model_dump(exclude_none=True), plan=plan, runs_new=[run],
+                              episodes_total=cfg.episodes, max_attempts=settings.max_attempts)
+
+
+def submit_evaluate(storage: Storage, settings: Settings, body: EvaluateJobCreate) -> dict:
+    run = storage.get_run(body.run_id)
+    if run is None:
+        raise ApiError(404, f"run_id: run {body.run_id} not found", "run_id")
+    if run["status"] != "succeeded" or not checkpoint.has_checkpoint(settings.run_dir(run["id"])):
+        raise ApiError(409, f"run_id: run {run['id']} is not trained (status {run['status']}); "
+                       "evaluate a succeeded run", "run_id")
+    cfg = config_from_dict(run["config"])
+    ec = build_eval(body, cfg, prefix="")
+    plan = {"run_id": run["id"], "eval": eval_to_dict(ec)}
+    return storage.create_job("evaluate", body.model_dump(exclude_none=True), plan=plan, run_ids=[run["id"]],
+                              max_attempts=settings.max_attempts)
+
+
+def submit_study(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
+    return _study_preset(storage, settings, body) if body.study else _study_configs(storage, settings, body)
+
+
+def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
+    try:
+        from core import studies
+    except ModuleNotFoundError:
+        raise ApiError(503, "study: the paper's studies (core.studies) are not available in this build",
+                       "study") from None
+    if body.study not in studies.STUDIES:
+        raise ApiError(422, f"study: unknown {body.study!r}; known: {', '.join(studies.STUDIES)}", "study")
+    plan_kw = {k: getattr(body, k) for k in ("episodes", "seeds", "trials") if getattr(body, k) is not None}
+    try:
+        sp = studies.plan(body.study, body.quick, **plan_kw)
+    except SpecError as e:
+        raise ApiError.from_spec(e) from None
+    runs_new, units = [], []
+    try:
+        for g in sp.groups:
+            idx = []
+            for label, cfg in zip(g.labels, g.configs, strict=True):
+                limits.check_config(cfg)
+                idx.append(len(runs_new))
+                runs_new.append(_run(cfg, label, body.tags))
+            ec = g.eval.validate(g.configs[0].scenario)
+            limits.check_eval(ec, g.configs[0].scenario, g.configs[0].team.n, len(g.configs))
+            units.append({"runs": idx, "eval": eval_to_dict(ec)})
+        total = sum(r["episodes_total"] for r in runs_new)
+        limits.check_episodes(total, "episodes")
+    except SpecError as e:
+        raise ApiError.from_spec(e) from None
+    plan = {"study": body.study, "quick": body.quick, "plan_kw": plan_kw, "units": units,
+            "checkpoint_every": body.checkpoint_every}
+    return storage.create_job("study", body.model_dump(exclude_none=True), plan=plan, runs_new=runs_new,
+                              episodes_total=total, max_attempts=settings.max_attempts)
+
+
+def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
+    cfgs = [build_train_config(item, prefix=f"configs[{i}]") for i, item in enumerate(body.configs)]
+    variants = [item.label or f"c{i}" for i, item in enumerate(body.configs)]
+    labels, seen = [], set()
+    for i, (v, cfg) in enumerate(zip(variants, cfgs, strict=True)):
+        label = v if variants.count(v) == 1 else f"{v}/s{cfg.seed}"
+        if label in seen:
+            label = f"{label}#{i}"
+        seen.add(label)
+        labels.append(label)
+    try:
+        limits.check_episodes(sum(c.episodes for c in cfgs))
+    except SpecError as e:
+        raise ApiError.from_spec(e) from None
+    groups: dict[tuple, list[int]] = {}
+    for i, cfg in enumerate(cfgs):
+        groups.setdefault(stack_key(cfg), []).append(i)
+    units = []
+    for idx in groups.values():
+        ec = build_eval(body.evaluation, cfgs[idx[0]], prefix="evaluation", teams=len(idx),
+                        default_trials=CUSTOM_STUDY_TRIALS)
+        units.append({"runs": idx, "eval": eval_to_dict(ec)})
+    runs_new = [_run(c, lab, body.tags) for c, lab in zip(cfgs, labels, strict=True)]
+    plan = {"name": body.name or "custom", "variants": dict(zip(labels, variants, strict=True)), "units": units,
+            "checkpoint_every": body.checkpoint_every}
+    return storage.create_job("study", body.model_dump(exclude_none=True), plan=plan, runs_new=runs_new,
+                              episodes_total=sum(c.episodes for c in cfgs), max_attempts=settings.max_attempts)
+
+
+SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study}
+
+
+def submit(storage: Storage, settings: Settings, body) -> dict:
+    return SUBMITTERS[body.kind](storage, settings, body)

@@ -1,0 +1,66 @@
+"""GET /api/health, /api/presets, /api/model."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+
+from core.learner import LearnerParams
+from core.presets import PRESETS, SCENARIOS
+from core.specs import CAPABILITY_MAX, to_dict
+
+from ..deps import StorageDep
+from ..errors import ApiError
+from ..schemas.common import PresetName
+from ..schemas.jobs import MAX_STUDY_CONFIGS
+from ..schemas.meta import HealthPublic, PresetsPublic
+from ..schemas.specs import MAX_EPISODES, MAX_TRIALS
+from ..versioning import code_version
+
+router = APIRouter(tags=["meta"])
+
+
+@router.get("/health", response_model=HealthPublic)
+def health(request: Request, storage: StorageDep):
+    ex = getattr(request.app.state, "executor", None)
+    return {"status": "ok", "version": code_version(), "schema_version": storage.schema_version(),
+            "jobs": storage.job_counts(), "executor": ex.info() if ex is not None else None}
+
+
+def _studies() -> list[dict]:
+    try:
+        from core import studies
+    except ModuleNotFoundError:
+        return []
+    out = []
+    for name, s in studies.STUDIES.items():
+        out.append({"name": name, "title": s.title, "figure": getattr(s, "figure", ""),
+                    "x_label": getattr(s, "x_label", ""),
+                    "variants": [v.label for v in getattr(s, "variants", ())],
+                    "scenario": getattr(getattr(s, "scenario", None), "name", None)})
+    return out
+
+
+@router.get("/presets", response_model=PresetsPublic)
+def presets():
+    teams = [{"name": p.name, "description": p.description, "scenario": p.scenario.name, "reward": p.reward,
+              "agents": p.team.n, "team": to_dict(p.team)} for p in PRESETS.values()]
+    scenarios = [{**to_dict(s), "name": name} for name, s in SCENARIOS.items()]
+    limits = {"episodes": [1, MAX_EPISODES], "trials": [1, MAX_TRIALS], "capability": [0, CAPABILITY_MAX],
+              "agents": [1, 16], "houses": [1, 32], "horizon": [1, 500], "study_configs": [1, MAX_STUDY_CONFIGS]}
+    return {"teams": teams, "scenarios": scenarios, "studies": _studies(), "limits": limits,
+            "defaults": {"learner": to_dict(LearnerParams())}}
+
+
+@router.get("/model")
+def model(preset: Annotated[PresetName, Query(description="a preset name (GET /api/presets)")]):
+    """The model's tables for a preset's scenario and team size (what `htlab model --json` prints)."""
+    if preset not in PRESETS:
+        raise ApiError(422, f"preset: unknown {preset!r}; known: {', '.join(PRESETS)}", "preset")
+    try:
+        from core.model_tables import model_json
+    except ModuleNotFoundError:
+        raise ApiError(503, "model tables are not available yet in this build (core.model_tables)") from None
+    p = PRESETS[preset]
+    return model_json(p.scenario, p.team.n)

@@ -1,0 +1,137 @@
+"""Runs: list, detail, delete, learning curve (JSON, CSV), evaluation (JSON, CSV)."""
+
+from __future__ import annotations
+
+import shutil
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response
+
+from core.learner import curve_table
+from storage import RunBusy
+
+from ..csvout import csv_response
+from ..deps import SettingsDep, StorageDep
+from ..errors import ApiError
+from ..present import curve_points, iso, run_detail, run_public
+from ..schemas.common import MAX_ID, ErrorPublic, IntIn, PresetName, Tag
+from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunsPublic
+from .jobs import parse_statuses
+
+router = APIRouter(prefix="/runs", tags=["runs"])
+Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
+Window = Annotated[IntIn(1, 1000), Query(description="episodes in the rolling mean / std")]
+After = Annotated[IntIn(-1, 10**9) | None, Query(description="only points with episode > after (live polling)")]
+EvalId = Annotated[IntIn(1, MAX_ID) | None, Query(description="a specific evaluation; default the latest")]
+ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+SORT_VALUES = [*RUN_SORTS, *(f"-{s}" for s in RUN_SORTS)]
+
+
+def get_or_404(storage, run_id: int) -> dict:
+    run = storage.get_run(run_id)
+    if run is None:
+        raise ApiError(404, f"run {run_id} not found", "run_id")
+    return run
+
+
+@router.get("", response_model=RunsPublic, responses=ERRORS)
+def list_runs(storage: StorageDep,
+              status: Annotated[str | None, Query(max_length=64, description="one or more, comma-separated")] = None,
+              preset: Annotated[PresetName | None, Query()] = None,
+              tag: Annotated[Tag | None, Query()] = None,
+              job_id: Annotated[IntIn(1, MAX_ID) | None, Query()] = None,
+              sort: Annotated[str, Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")]
+              = "-id",
+              limit: Annotated[IntIn(1, 1000), Query()] = 100,
+              offset: Annotated[IntIn(0, 10**9), Query()] = 0):
+    if sort not in SORT_VALUES:
+        raise ApiError(422, f"sort: must be one of {', '.join(RUN_SORTS)} (prefix - for descending), got {sort!r}",
+                       "sort")
+    items, total = storage.list_runs(status=parse_statuses(status), preset=preset, tag=tag, job_id=job_id,
+                                     sort=sort, limit=limit, offset=offset)
+    return {"items": [run_public(r) for r in items], "count": total}
+
+
+@router.get("/{run_id}", response_model=RunDetail, responses=ERRORS)
+def get_run(storage: StorageDep, run_id: Id):
+    run = get_or_404(storage, run_id)
+    return run_detail(run, storage.evaluations_for_run(run_id))
+
+
+@router.delete("/{run_id}", status_code=204, responses=ERRORS)
+def delete_run(storage: StorageDep, settings: SettingsDep, run_id: Id):
+    """Delete a run, its curve, its evaluations and its checkpoint. 409 while a job uses it."""
+    get_or_404(storage, run_id)
+    try:
+        storage.delete_run(run_id)
+    except RunBusy as e:
+        raise ApiError(409, f"run_id: {e}", "run_id") from None
+    shutil.rmtree(settings.run_dir(run_id), ignore_errors=True)
+    return Response(status_code=204)
+
+
+def _curve(storage, run_id: int, window: int, after: int | None) -> tuple[dict, list[dict]]:
+    ctx_after = None if after is None else after - window + 1  # earlier points give the rolling stats context
+    run, pts = storage.run_with_curve(run_id, ctx_after)
+    if run is None:
+        raise ApiError(404, f"run {run_id} not found", "run_id")
+    return run, curve_points(pts, window, after)
+
+
+@router.get("/{run_id}/curve", response_model=CurvePublic, responses=ERRORS)
+def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After = None):
+    """The learning curve, one point per episode, with a trailing rolling mean / std.
+    Poll with ?after=<last_episode> to get only the points written since."""
+    run, pts = _curve(storage, run_id, window, after)
+    last = pts[-1]["episode"] if pts else after
+    return {"run_id": run_id, "status": run["status"], "episodes_done": run["episodes_done"],
+            "episodes_total": run["episodes_total"], "window": window, "after": after, "last_episode": last,
+            "points": pts}
+
+
+@router.get("/{run_id}/curve.csv", responses=ERRORS, response_class=Response)
+def get_curve_csv(storage: StorageDep, run_id: Id, window: Window = 20):
+    """Columns: episode, system_score, belief_reward, belief_reward_a<i> per agent, epsilon, and the rolling
+    system_score_mean<w>, system_score_std<w>, belief_reward_mean<w>, belief_reward_std<w>."""
+    run, pts = storage.run_with_curve(run_id)
+    if run is None:
+        raise ApiError(404, f"run {run_id} not found", "run_id")
+    rows = curve_table(pts, window)
+    n = len(run["config"]["team"]["agents"])
+    cols = ["episode", "system_score", "belief_reward", *(f"belief_reward_a{i}" for i in range(n)), "epsilon",
+            f"system_score_mean{window}", f"system_score_std{window}", f"belief_reward_mean{window}",
+            f"belief_reward_std{window}"]
+    # curve_table's rolling columns are named for its default window of 20
+    rename = {f"{b}_{s}20": f"{b}_{s}{window}" for b in ("system_score", "belief_reward") for s in ("mean", "std")}
+    rows = [{rename.get(k, k): v for k, v in r.items()} for r in rows]
+    return csv_response(rows, f"htlab-run{run_id}-{run['label'] or 'run'}-curve.csv", cols)
+
+
+def _evaluation(storage, run_id: int, eval_id: int | None) -> dict:
+    get_or_404(storage, run_id)
+    ev = storage.evaluation(run_id, eval_id)
+    if ev is None:
+        what = f"evaluation {eval_id} of run {run_id}" if eval_id else f"an evaluation of run {run_id}"
+        raise ApiError(404, f"no {what}; submit {{\"kind\": \"evaluate\", \"run_id\": {run_id}}}",
+                       "eval_id" if eval_id else "run_id")
+    return ev
+
+
+@router.get("/{run_id}/evaluation", response_model=EvaluationPublic, responses=ERRORS)
+def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
+    """Per-trial results of the team and of the baselines on the same trials, and their summaries."""
+    ev = _evaluation(storage, run_id, eval_id)
+    trials = ev["trials"]
+    return {"run_id": run_id, "eval_id": ev["id"], "job_id": ev["job_id"], "protocol": ev["protocol"],
+            "summary": ev["summary"], "code_version": ev["code_version"], "created_at": iso(ev["created_at"]),
+            "trials": trials.get("team", []), "baseline_trials": {k: v for k, v in trials.items() if k != "team"}}
+
+
+@router.get("/{run_id}/evaluation.csv", responses=ERRORS, response_class=Response)
+def get_evaluation_csv(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
+    """One row per trial and policy: policy (team or a baseline), trial, score, completion_step, failed."""
+    ev = _evaluation(storage, run_id, eval_id)
+    order = ["team", *sorted(k for k in ev["trials"] if k != "team")]
+    rows = [{"policy": p, **r} for p in order for r in ev["trials"].get(p, [])]
+    return csv_response(rows, f"htlab-run{run_id}-eval{ev['id']}-trials.csv",
+                        ["policy", "trial", "score", "completion_step", "failed"])

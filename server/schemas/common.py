@@ -1,0 +1,95 @@
+"""Bounded field types. Each rejects a bad value with a message naming the allowed
+range ("must be an integer in 0..5, got 7"); the error handler prefixes the field."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic_core import PydanticCustomError
+
+
+class Strict(BaseModel):
+    """Unknown fields are an error, not silently ignored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+def _fmt(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
+
+def _int_check(lo: int, hi: int | None):
+    rng = f" in {lo}..{hi}" if hi is not None else f" >= {lo}"
+
+    def check(v: Any) -> int:
+        if isinstance(v, str):
+            with contextlib.suppress(ValueError):
+                v = int(v.strip())
+        if isinstance(v, bool) or not isinstance(v, int | float) or (
+                isinstance(v, float) and not (math.isfinite(v) and v.is_integer())):
+            raise PydanticCustomError("int_range", "must be an integer{rng}, got {got}", {"rng": rng, "got": repr(v)})
+        v = int(v)
+        if v < lo or (hi is not None and v > hi):
+            raise PydanticCustomError("int_range", "must be an integer{rng}, got {got}", {"rng": rng, "got": str(v)})
+        return v
+
+    return check
+
+
+def _float_check(lo: float, hi: float | None, lo_open: bool):
+    if hi is None:
+        rng = f" {'>' if lo_open else '>='} {_fmt(lo)}"
+    else:
+        rng = f" in {'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}]"
+
+    def check(v: Any) -> float:
+        if isinstance(v, str):
+            with contextlib.suppress(ValueError):
+                v = float(v.strip())
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise PydanticCustomError("float_range", "must be a finite number{rng}, got {got}",
+                                      {"rng": rng, "got": repr(v)})
+        v = float(v)
+        if v < lo or (lo_open and v == lo) or (hi is not None and v > hi):
+            raise PydanticCustomError("float_range", "must be a number{rng}, got {got}", {"rng": rng, "got": _fmt(v)})
+        return v
+
+    return check
+
+
+def IntIn(lo: int, hi: int | None = None, description: str | None = None):  # noqa: N802 - a type factory
+    return Annotated[int, Field(ge=lo, le=hi, description=description), BeforeValidator(_int_check(lo, hi))]
+
+
+def FloatIn(lo: float, hi: float | None = None, *, lo_open: bool = False,  # noqa: N802
+            description: str | None = None):
+    bounds = {"gt": lo} if lo_open else {"ge": lo}
+    return Annotated[float, Field(**bounds, le=hi, description=description),
+                     BeforeValidator(_float_check(lo, hi, lo_open))]
+
+
+def _bool_check(v: Any) -> bool:
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, str) and v.lower() in ("true", "false", "1", "0"):
+        return v.lower() in ("true", "1")
+    raise PydanticCustomError("bool_type", "must be true or false, got {got}", {"got": repr(v)})
+
+
+Bool = Annotated[bool, BeforeValidator(_bool_check)]
+
+SEED_MAX = 2**63 - 1
+MAX_ID = 10**12  # row ids
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:+/ -]*$"
+Seed = IntIn(0, SEED_MAX, "random seed")
+Label = Annotated[str, Field(max_length=64, description="free text, at most 64 characters")]
+Tag = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.:-]+$")]
+PresetName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
+
+
+class ErrorPublic(BaseModel):
+    detail: str = Field(description="one line: the field, what is allowed, what was given")
+    field: str | None = Field(None, description="dotted path of the offending field, if any")

@@ -1,0 +1,106 @@
+"""Job request and response models: JobBase -> {Train,Evaluate,Study}JobCreate, JobPublic."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, Field, model_validator
+
+from .common import MAX_ID, Bool, IntIn, Label, PresetName, Seed, Strict, Tag
+from .specs import MAX_EPISODES, ConfigIn, EvaluationIn
+
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+JobKind = Literal["train", "evaluate", "study"]
+MAX_STUDY_CONFIGS = 64
+
+
+class TrainSpec(Strict):
+    """A preset and/or a config, plus the common overrides."""
+
+    preset: PresetName | None = Field(None, description="a preset name from GET /api/presets (teams)")
+    config: ConfigIn | None = Field(None, description="a full TrainConfig, or overrides of the preset's")
+    episodes: IntIn(1, MAX_EPISODES) | None = None
+    seed: Seed | None = None
+    horizon: IntIn(1, 500) | None = None
+    reward: Literal["belief", "system"] | None = None
+    num_envs: IntIn(1, 1024) | None = Field(None, description="parallel episodes per training round")
+    label: Label | None = None
+
+    @model_validator(mode="after")
+    def _source(self):
+        if self.preset is None and self.config is None:
+            raise ValueError("preset: give a preset name or a config")
+        return self
+
+
+class JobBase(Strict):
+    kind: JobKind
+
+
+class TrainJobCreate(TrainSpec):
+    kind: Literal["train"]
+    tags: list[Tag] = Field(default_factory=list, max_length=16)
+    checkpoint_every: IntIn(1, MAX_EPISODES) | None = Field(None, description="episodes between checkpoints")
+    evaluation: EvaluationIn | None = Field(None, description="evaluate the team once trained")
+
+
+class EvaluateJobCreate(EvaluationIn):
+    kind: Literal["evaluate"]
+    run_id: IntIn(1, MAX_ID) = Field(description="a trained run")
+
+
+class StudyConfig(TrainSpec):
+    """One entry of a config-list study; entries with the same label are seeds of one variant."""
+
+
+class StudyJobCreate(Strict):
+    kind: Literal["study"]
+    study: PresetName | None = Field(None, description="a study name from GET /api/presets (studies)")
+    quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
+    episodes: IntIn(1, MAX_EPISODES) | None = Field(None, description="override the study's episodes per run")
+    seeds: IntIn(1, 10) | None = Field(None, description="override the study's seeds per variant")
+    trials: IntIn(1, 100_000) | None = Field(None, description="override the study's evaluation trials")
+    configs: list[StudyConfig] | None = Field(None, min_length=1, max_length=MAX_STUDY_CONFIGS,
+                                              description="a custom study: configs trained stacked where they can")
+    evaluation: EvaluationIn | None = Field(None, description="protocol for a custom study (default 500 trials)")
+    name: Label | None = Field(None, description="name of a custom study")
+    tags: list[Tag] = Field(default_factory=list, max_length=16)
+    checkpoint_every: IntIn(1, MAX_EPISODES) | None = None
+
+    @model_validator(mode="after")
+    def _source(self):
+        if (self.study is None) == (self.configs is None):
+            raise ValueError("study: give either a study name or a list of configs")
+        return self
+
+
+JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate, Field(discriminator="kind")]
+
+
+class JobPublic(BaseModel):
+    id: int
+    kind: JobKind
+    status: JobStatus
+    progress: float = Field(description="fraction done, 0..1")
+    phase: str | None = Field(description="training | evaluating | summarizing while running")
+    episodes_done: int
+    episodes_total: int
+    elapsed: float | None = Field(description="seconds since the current attempt started (to the end if finished)")
+    eta: float | None = Field(description="estimated seconds left, while running")
+    run_id: int | None = Field(description="the job's run (train with one run, evaluate)")
+    run_ids: list[int]
+    result: dict[str, Any]
+    error: str | None
+    note: str | None = Field(description="the last requeue / recovery message")
+    pid: int | None = Field(description="process running the job, while it runs")
+    attempts: int
+    cancel_requested: bool
+    request: dict[str, Any]
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+
+
+class JobsPublic(BaseModel):
+    items: list[JobPublic]
+    count: int

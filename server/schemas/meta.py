@@ -1,0 +1,48 @@
+"""Health, presets and study responses."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel
+
+
+class HealthPublic(BaseModel):
+    status: str
+    version: str
+    schema_version: int
+    jobs: dict[str, int]
+    executor: dict[str, Any] | None
+
+
+class PresetsPublic(BaseModel):
+    teams: list[dict[str, Any]]
+    scenarios: list[dict[str, Any]]
+    studies: list[dict[str, Any]]
+    limits: dict[str, Any]
+    defaults: dict[str, Any]
+
+
+class StudyBrief(BaseModel):
+    job_id: int
+    name: str
+    quick: bool
+    status: str
+    progress: float
+    has_results: bool
+    created_at: str
+    finished_at: str | None
+
+
+class StudiesPublic(BaseModel):
+    items: list[StudyBrief]
+    count: int
+
+
+class StudyPublic(BaseModel):
+    job_id: int
+    name: str
+    quick: bool
+    status: str
+    progress: float
+    results: dict[str, Any] | None
