@@ -25,6 +25,7 @@ from .tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE, Tables, build_tables,
 
 # Streams of core.rng, one per kind of draw.
 S_INIT, S_FIRE, S_RESCUE, S_OBS, S_COMM, S_CORRUPT = 1, 2, 3, 4, 5, 6
+S_STEP = 0x57E9  # step keys: derive(episode key, S_STEP, t), apart from the initial-state stream
 
 
 @dataclass(frozen=True)
@@ -213,7 +214,7 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
     actions = np.asarray(actions, dtype=np.int64)
     if actions.shape != (params.batch, params.n) or actions.min() < 0 or actions.max() >= s.houses:
         raise ValueError(f"actions: expected shape ({params.batch}, {params.n}) with houses in 0..{s.houses - 1}")
-    keys = rng.derive(state.keys, state.t + 1)
+    keys = rng.derive(state.keys, S_STEP, state.t + 1)
     k = joint_capability(actions, params.caps, s.houses)
     levels = transition(state.levels, k, keys, params)
     t_next = state.t + 1
