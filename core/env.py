@@ -209,12 +209,17 @@ def system_reward(levels: np.ndarray, scenario: ScenarioSpec) -> np.ndarray:
     return np.where(frac >= 1.0, 1.0, scenario.system_w * frac)
 
 
+def step_keys(state: EnvState) -> np.ndarray:
+    """The keys of the step about to be taken: derive(episode key, S_STEP, t + 1)."""
+    return rng.derive(state.keys, S_STEP, state.t + 1)
+
+
 def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvState, StepInfo]:
     s, t = params.scenario, params.tables
     actions = np.asarray(actions, dtype=np.int64)
     if actions.shape != (params.batch, params.n) or actions.min() < 0 or actions.max() >= s.houses:
         raise ValueError(f"actions: expected shape ({params.batch}, {params.n}) with houses in 0..{s.houses - 1}")
-    keys = rng.derive(state.keys, S_STEP, state.t + 1)
+    keys = step_keys(state)
     k = joint_capability(actions, params.caps, s.houses)
     levels = transition(state.levels, k, keys, params)
     t_next = state.t + 1

@@ -221,7 +221,7 @@ def test_env_beliefs_are_the_reference_update_of_what_was_delivered():
     inert = params.aux
     for _ in range(5):
         actions = r.integers(0, s.houses, (B, 4))
-        keys = rng.derive(state.keys, state.t + 1)
+        keys = E.step_keys(state)
         new, info = E.step(state, actions, params)
         _, heard_obs = E.communicate(info.obs, keys, params)
         for b in range(B):
