@@ -34,6 +34,7 @@ log = logging.getLogger("htlab.executor")
 
 
 def pid_alive(pid: int | None) -> bool:
+    """Whether a process runs with this pid (a zombie, dead but not yet reaped, does not count)."""
     if not pid:
         return False
     try:
@@ -42,7 +43,11 @@ def pid_alive(pid: int | None) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return True
 
 
 def worker_host(worker: str | None) -> str | None:

@@ -84,7 +84,9 @@ class LocalExecutor(Executor):
 
     # ------------------------------------------------------------------ supervisor
     def _spawn(self, slot: Slot) -> None:
-        threads = max(1, (os.cpu_count() or 1) // self.n)
+        # One torch thread per worker: the networks are tiny, and intra-op threads only fight over the cores
+        # (ten times slower on a busy 2-core machine). Parallelism comes from the workers.
+        threads = 1
         cmd = [sys.executable, "-m", "server.executors.worker", "--settings", self.settings.to_json(),
                "--worker-id", slot.worker_id, "--parent", str(os.getpid()), "--threads", str(threads)]
         env = dict(os.environ if self.env is None else self.env)

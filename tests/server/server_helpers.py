@@ -1,0 +1,149 @@
+"""Helpers of the server tests: `drain()` runs queued jobs in this process exactly as a
+worker process would; `wait_for()` polls with a generous timeout; CSV parsing."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+from server.executors.worker import Worker
+from server.settings import Settings
+
+__all__ = ["FAST", "Serve", "TestClient", "drain", "free_port", "num", "parse_csv", "pid_alive", "train_body",
+           "wait_for"]
+
+# A learner small enough that a few dozen episodes train in a second, with gradient updates.
+FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
+
+
+def train_body(episodes: int = 16, preset: str = "fig4-nh1", **kw) -> dict:
+    return {"kind": "train", "preset": preset, "episodes": episodes, "num_envs": 8, "config": FAST, **kw}
+
+
+def drain(settings: Settings, max_jobs: int = 20) -> list[str]:
+    """Run every queued job to the end in this process; returns their outcomes."""
+    w = Worker(settings, f"test:{socket.gethostname()}:{os.getpid()}:0", None)
+    out = []
+    try:
+        while len(out) < max_jobs and (job := w.storage.claim_job(w.worker_id, os.getpid())) is not None:
+            out.append(w.run_one(job))
+            if w.stopper.reason == "shutdown":
+                break
+            w.stopper.clear_cancel()
+    finally:
+        w.storage.close()
+    return out
+
+
+def wait_for(fn, timeout: float = 90.0, interval: float = 0.2, what: str = "condition"):
+    """Poll fn() until it returns something truthy (generous timeouts, no timing assertions)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        v = fn()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+        time.sleep(interval)
+
+
+def parse_csv(text: str) -> list[dict]:
+    import csv
+    import io
+
+    return list(csv.DictReader(io.StringIO(text)))
+
+
+def num(s: str):
+    return None if s == "" else float(s)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def pid_alive(pid: int) -> bool:
+    from server.executors.base import pid_alive as alive
+
+    return alive(pid)
+
+
+class Serve:
+    """A real `htlab serve` subprocess on a free loopback port, with its own database."""
+
+    def __init__(self, tmp_path, db=None, workers: int = 1, checkpoint_every: int = 16):
+        import httpx
+
+        self.tmp_path = tmp_path
+        self.db = db or tmp_path / "htlab.sqlite"
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log_path = tmp_path / f"serve-{self.port}.log"
+        cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--db", str(self.db),
+               "--workers", str(workers), "--checkpoint-every", str(checkpoint_every), "--log-level", "warning"]
+        self.log = open(self.log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=self.log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+        self.client = httpx.Client(base_url=self.url, timeout=30)
+        self.worker_pids: list[int] = []
+        try:
+            health = wait_for(self._health, 120, 0.25, "htlab serve to answer /api/health")
+            self.worker_pids = [w["pid"] for w in health["executor"]["workers"]]
+        except BaseException:
+            self.kill()
+            raise
+
+    def _health(self):
+        import httpx
+
+        if self.proc.poll() is not None:
+            raise AssertionError(f"htlab serve exited with {self.proc.returncode}:\n{self.output()}")
+        try:
+            r = self.client.get("/api/health")
+        except httpx.TransportError:
+            return None
+        h = r.json()
+        return h if h["executor"] and all(w["alive"] for w in h["executor"]["workers"]) else None
+
+    def output(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text(errors="replace")[-4000:]
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 60) -> int:
+        self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            self.client.close()
+            self.log.close()
+
+    def kill(self) -> None:
+        """SIGKILL the server (and, in a cleanup, any worker it left)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(30)
+        self.client.close()
+        self.log.close()
+
+    def cleanup(self) -> None:
+        self.kill()
+        for pid in self.worker_pids:
+            if pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.cleanup()

@@ -1,0 +1,99 @@
+"""A training job stopped mid-way (worker crash, server shutdown) resumes from its checkpoint and ends with
+exactly the curve and the result of an uninterrupted run: counter-based randomness plus checkpoints."""
+
+from __future__ import annotations
+
+import pytest
+from server_helpers import drain, train_body
+
+from server.jobs.context import StorageContext
+
+
+class Crash(BaseException):  # noqa: N818 - not an Exception: nothing in the worker catches it, like SIGKILL
+    pass
+
+
+def _stop_after(monkeypatch, n_reports: int, action):
+    real = StorageContext.progress
+    calls = {"n": 0}
+
+    def progress(self, *a, **kw):
+        out = real(self, *a, **kw)
+        if kw.get("curves"):
+            calls["n"] += 1
+            if calls["n"] == n_reports:
+                action(self)
+        return out
+
+    monkeypatch.setattr(StorageContext, "progress", progress)
+
+
+def _reference(client, settings, body):
+    """The same config trained without interruption, in its own job."""
+    monkeypatch_free = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    return client.get(f"/api/runs/{monkeypatch_free['run_id']}/curve").json()["points"]
+
+
+def test_crash_mid_training_resumes_from_the_last_checkpoint(client, settings, storage, monkeypatch):
+    body = train_body(48, checkpoint_every=16, evaluation={"trials": 25})
+    job = client.post("/api/jobs", json=body).json()
+
+    def crash(ctx):
+        raise Crash
+
+    _stop_after(monkeypatch, 5, crash)  # 5 rounds = 40 episodes written, last checkpoint at 32
+    with pytest.raises(Crash):
+        drain(settings)
+    monkeypatch.undo()
+    assert storage.get_job(job["id"])["status"] == "running"  # what a killed worker leaves behind
+    run = storage.get_run(job["run_id"])
+    assert run["checkpoint_episode"] == 32 and len(storage.curve(job["run_id"])) == 40
+    assert storage.recover_job(job["id"], "worker pid 0 is gone") == "requeued"
+    assert drain(settings) == ["succeeded"]
+    got = client.get(f"/api/jobs/{job['id']}").json()
+    assert got["attempts"] == 2 and "requeued" in got["note"]
+    resumed = client.get(f"/api/runs/{job['run_id']}/curve").json()["points"]
+    assert [p["episode"] for p in resumed] == list(range(48))
+    ref_job = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    assert resumed == client.get(f"/api/runs/{ref_job['run_id']}/curve").json()["points"]
+    ev, ref_ev = (client.get(f"/api/runs/{r}/evaluation").json() for r in (job["run_id"], ref_job["run_id"]))
+    assert ev["trials"] == ref_ev["trials"] and ev["summary"] == ref_ev["summary"]
+
+
+def test_shutdown_checkpoints_and_requeues_without_using_an_attempt(client, settings, storage, monkeypatch):
+    body = train_body(40, checkpoint_every=100)
+    job = client.post("/api/jobs", json=body).json()
+    _stop_after(monkeypatch, 3, lambda ctx: ctx.stopper.request("shutdown"))
+    assert drain(settings) == ["requeued"]
+    monkeypatch.undo()
+    j = storage.get_job(job["id"])
+    assert j["status"] == "queued" and j["attempts"] == 0 and "shutdown" in j["note"]
+    run = storage.get_run(job["run_id"])
+    assert run["status"] == "queued" and run["checkpoint_episode"] == 24  # saved on the way out
+    assert drain(settings) == ["succeeded"]
+    resumed = client.get(f"/api/runs/{job['run_id']}/curve").json()["points"]
+    assert resumed == _reference(client, settings, body)
+
+
+def test_stacked_group_resumes_together(client, settings, storage, monkeypatch):
+    cfg = train_body()["config"]
+    body = {"kind": "study", "name": "pair", "evaluation": {"trials": 10}, "checkpoint_every": 8, "configs": [
+        {"preset": "fig4-nh1", "episodes": 32, "num_envs": 8, "config": cfg, "seed": s} for s in (0, 1)]}
+    job = client.post("/api/jobs", json=body).json()
+
+    def crash(ctx):
+        raise Crash
+
+    _stop_after(monkeypatch, 3, crash)
+    with pytest.raises(Crash):
+        drain(settings)
+    monkeypatch.undo()
+    storage.recover_job(job["id"], "gone")
+    assert drain(settings) == ["succeeded"]
+    curves = [client.get(f"/api/runs/{r}/curve").json()["points"] for r in job["run_ids"]]
+    assert all([p["episode"] for p in c] == list(range(32)) for c in curves)
+    assert curves[0] != curves[1]  # two seeds
+    ref = _reference(client, settings, train_body(32, seed=1))
+    assert curves[1] == ref  # stacked or alone, resumed or not: the same run
