@@ -322,3 +322,14 @@ def test_study_results_before_the_job_finishes(client):
 
 
 FAST_CFG = train_body()["config"]
+
+
+def test_a_run_reruns_from_its_recorded_config(client, settings):
+    first = client.post("/api/jobs", json=train_body(16, seed=7)).json()
+    drain(settings)
+    run = client.get(f"/api/runs/{first['run_id']}").json()
+    again = client.post("/api/jobs", json={"kind": "train", "config": run["config"]})
+    assert again.status_code == 201, again.text
+    drain(settings)
+    a, b = (client.get(f"/api/runs/{r}/curve").json()["points"] for r in (first["run_id"], again.json()["run_id"]))
+    assert a == b and client.get(f"/api/runs/{again.json()['run_id']}").json()["preset"] == "fig4-nh1"
