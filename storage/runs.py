@@ -73,6 +73,12 @@ def update(c: sqlite3.Connection, run_id: int, now: float, **fields: Any) -> Non
     c.execute(f"UPDATE runs SET {cols} WHERE id = ?", (*fields.values(), run_id))
 
 
+def set_checkpoint(c: sqlite3.Connection, run_id: int, episode: int, now: float) -> None:
+    """A stacked group's last round may run past a run's own episode count: clamp to it."""
+    c.execute("UPDATE runs SET checkpoint_episode = MIN(?, episodes_total), updated_at = ? WHERE id = ?",
+              (episode, now, run_id))
+
+
 def merge_summary(c: sqlite3.Connection, run_id: int, patch: dict, now: float) -> None:
     row = c.execute("SELECT summary FROM runs WHERE id = ?", (run_id,)).fetchone()
     if row is None:

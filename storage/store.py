@@ -143,7 +143,7 @@ class Storage:
         with self.db.write() as c:
             jobs.fence(c, job_id, attempt)
             for rid in run_ids:
-                runs.update(c, rid, now, checkpoint_episode=episode)
+                runs.set_checkpoint(c, rid, episode, now)
 
     def finish_runs(self, job_id: int, attempt: int, summaries: dict[int, dict], status: str = "succeeded") -> None:
         now = time.time()

@@ -333,3 +333,11 @@ def test_a_run_reruns_from_its_recorded_config(client, settings):
     drain(settings)
     a, b = (client.get(f"/api/runs/{r}/curve").json()["points"] for r in (first["run_id"], again.json()["run_id"]))
     assert a == b and client.get(f"/api/runs/{again.json()['run_id']}").json()["preset"] == "fig4-nh1"
+
+
+def test_checkpoint_episode_never_exceeds_the_run(client, settings):
+    job = client.post("/api/jobs", json=train_body(12)).json()  # 2 rounds of 8 episodes: 16 played
+    drain(settings)
+    run = client.get(f"/api/runs/{job['run_id']}").json()
+    assert run["episodes_done"] == 12 and run["checkpoint_episode"] == 12
+    assert len(client.get(f"/api/runs/{job['run_id']}/curve").json()["points"]) == 12
