@@ -43,7 +43,7 @@ S_ACT, S_REPLAY = 7001, 7002
 @dataclass(frozen=True)
 class LearnerParams:
     hidden: tuple[int, ...] = (64, 64)
-    lr: float = 1e-3
+    lr: float = 3e-4
     batch_size: int = 64
     buffer_size: int = 20_000  # transitions per agent
     learning_starts: int = 1_000  # transitions per agent before the first update
