@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .evaluation import EvalConfig, TrialResults, evaluate_nets, mean_ci
+from .evaluation import EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, mean_ci
 from .learner import LearnerParams, TrainConfig, Trainer, rolling
 from .presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from .specs import ScenarioSpec, TeamSpec
@@ -71,6 +71,7 @@ class StudyPlan:
 
 
 FULL = {"episodes": 3000, "seeds": 5}
+BASELINES_SHOWN = ("stay", "random")
 QUICK = {"episodes": 800, "seeds": 2}
 U_LEVELS = {"low": 0.01, "medium": 0.1, "high": 1.0}
 FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
@@ -165,6 +166,11 @@ def run(p: StudyPlan, on_progress: ProgressFn | None = None,
         trials = evaluate_nets(trainer.online, [c.team for c in g.configs], p.spec.scenario, g.eval)
         for k, label in enumerate(g.labels):
             results[label] = {"curve": trainer.curves[k], "trials": trials[k]}
+        # The trivial policies on the same trials, once per variant: the yardstick a learned team must beat.
+        for k, (label, seed) in enumerate(zip(g.labels, g.seeds, strict=True)):
+            if seed == min(g.seeds):
+                results[label]["baselines"] = evaluate_baselines(
+                    p.spec.scenario, g.configs[k].team, replace(g.eval, baselines=BASELINES_SHOWN))
     return results
 
 
@@ -313,9 +319,11 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
     for v in spec.variants:
         labs = by_variant[v.label]
         pooled = np.concatenate([results[lab]["trials"].score for lab in labs])
+        base = next((results[lab]["baselines"] for lab in labs if "baselines" in results[lab]), {})
         variants.append({
             "label": v.label, "x": v.x, "reward": v.reward, "team": _team_brief(v.team),
             **stats[v.label],
+            "baselines": {k: _brief(r) for k, r in base.items()},
             "histogram": histogram(pooled, 30, lo, hi),
             "curve": {"system_score": curve_band(curves[v.label], "system_score"),
                       "belief_reward": curve_band(curves[v.label], "belief_reward")},
@@ -328,6 +336,11 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
         "scenario": spec.scenario.name, "variants": variants,
     }
     return {"studies": {name: study}, "claims": claims_for(name, stats, curves)}
+
+
+def _brief(r: TrialResults) -> dict:
+    m = r.summary()
+    return {k: m[k] for k in ("mean", "ci95", "std", "failure_rate", "completion_step_mean")}
 
 
 def _team_brief(t: TeamSpec) -> list[dict]:

@@ -65,7 +65,14 @@ def sweep_figure(study: dict, metric: str = "mean") -> go.Figure:
         hi = [v["ci95"][1] - v["mean"] for v in study["variants"]]
         label = "mean score"
     fig = go.Figure(go.Bar(x=xs, y=y, error_y={"type": "data", "array": hi, "arrayminus": lo},
-                           marker_color=PALETTE[0], name=label))
+                           marker_color=PALETTE[0], name=f"learned team: {label}"))
+    key = "failure_rate" if metric == "failure_rate" else "mean"
+    for i, b in enumerate(("stay", "random")):
+        ys = [v.get("baselines", {}).get(b, {}).get(key) for v in study["variants"]]
+        if any(y is not None for y in ys):
+            fig.add_trace(go.Scatter(x=xs, y=ys, mode="markers", name=f"baseline: {b}",
+                                     marker={"symbol": "line-ew-open", "size": 28, "line": {"width": 3},
+                                             "color": PALETTE[i + 1]}))
     fig.update_layout(title=f"{study['figure']}: {label} with 95% CI", xaxis_title=study["x_label"],
                       yaxis_title=label, xaxis_type="category")
     return fig
@@ -135,11 +142,16 @@ def markdown(results: dict) -> str:
         lines += ["", f"## {s['figure']} ({name}): {s['title']}", "",
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
                   f"trials per run; protocol {json.dumps(s['protocol'])}.", "",
-                  f"| {s['x_label']} | mean score | 95% CI | std | failure rate | first completion step |",
-                  "|---|---|---|---|---|---|"]
+                  f"| {s['x_label']} | mean score | 95% CI | std | failure rate | first completion step "
+                  "| stay: score / failure | random: score / failure |",
+                  "|---|---|---|---|---|---|---|---|"]
         for v in s["variants"]:
+            b = v.get("baselines", {})
+            base = " | ".join(f"{_fmt(b[k]['mean'])} / {_fmt(b[k]['failure_rate'])}" if k in b else "-"
+                              for k in ("stay", "random"))
             lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
-                         f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} |")
+                         f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} "
+                         f"| {base} |")
     return "\n".join(lines) + "\n"
 
 

@@ -19,6 +19,7 @@ def test_tiny_study_end_to_end(name):
         assert sum(v["histogram"]["counts"]) == 16
         assert len(v["curve"]["system_score"]["mean"]) == 8
         assert v["ci95"][0] <= v["mean"] <= v["ci95"][1]
+        assert set(v["baselines"]) == {"stay", "random"}
     ids = [c["id"] for c in out["claims"]]
     assert ids == ([CLAIMS[name]] if CLAIMS[name] else [])
     for c in out["claims"]:
