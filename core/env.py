@@ -14,7 +14,8 @@ each agent observes its house -> messages cross the channel -> beliefs update
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from .tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE, Tables, build_tables,
 
 # Streams of core.rng, one per kind of draw.
 S_INIT, S_FIRE, S_RESCUE, S_OBS, S_COMM, S_CORRUPT = 1, 2, 3, 4, 5, 6
+S_STEP = 0x57E9  # step keys: derive(episode key, S_STEP, t), apart from the initial-state stream
 S_STEP = 0x57E9  # step keys: derive(episode key, S_STEP, t), apart from the initial-state stream
 
 
@@ -50,9 +52,71 @@ class EnvParams:
     def batch(self) -> int:
         return self.caps.shape[0]
 
+    @cached_property
+    def fast(self) -> _Fast:
+        """Tables arranged for `step`, derived once from these params (not a field)."""
+        return _Fast(self)
+
     @property
     def n(self) -> int:
         return self.caps.shape[1]
+
+
+class _Draws:
+    """A table of distributions (last axis) ready for inverse-CDF draws by flat row index:
+    the very draws rng.categorical makes on those rows, as a few contiguous array operations."""
+
+    def __init__(self, probs: np.ndarray):
+        cdf, last = rng.cdf_table(probs)
+        self.cdf = np.ascontiguousarray(cdf.reshape(-1, cdf.shape[-1]).T)  # [C-1, rows]
+        self.last = np.ascontiguousarray(last.reshape(-1))
+
+    def __call__(self, u: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        out = (u >= self.cdf[0].take(rows)).astype(np.int64)
+        for c in range(1, len(self.cdf)):
+            out += u >= self.cdf[c].take(rows)
+        np.minimum(out, self.last.take(rows), out=out)
+        return out
+
+
+class _Fast:
+    """Per-params lookup tables and index arrays for `step`, built once per EnvParams."""
+
+    def __init__(self, params: EnvParams):
+        t = params.tables
+        B, n, p = params.batch, params.n, params.scenario.houses
+        D, L, Z = params.scenario.demands, t.levels, t.n_obs
+        S, C = t.obs.shape[1], t.comm.shape[0]
+        self.fire = _Draws(t.fire)  # rows (k, nb, l)
+        self.rescue = _Draws(t.rescue)  # rows (k, f, l)
+        self.obs = _Draws(t.obs)  # rows (d, s, l)
+        self.obs_base = (((np.arange(D) * S)[None, None, :] + params.sensing[..., None]) * L).reshape(-1)
+        house = np.arange(B * p) % p
+        self.not_first, self.not_last = house != 0, house != p - 1
+        self.row_base = np.arange(B)[:, None] * p
+        # Links i <- j by the sender's comm; links the channel does not have are always lost.
+        cdf, last = rng.cdf_table(t.comm)
+        c = np.broadcast_to(params.comm[:, None, :], (B, n, n))
+        adj = np.broadcast_to(params.adj[None], (B, n, n))
+        self.comm_cdf = [np.where(adj, cdf[c, m], -1.0).reshape(-1) for m in range(cdf.shape[-1])]
+        self.comm_last = np.where(adj, last[c], LOST).reshape(-1)
+        self.eye = np.eye(n, dtype=bool)
+        self.any_aux = bool(params.aux.any())
+        self.b_th = params.b_th.reshape(-1)
+        self.w = params.w.reshape(-1)
+        # Link likelihoods lik_table[d][l, kind * Z + z]: kind s < S is the own observation with
+        # sensing s, S + c S + s a message from a sender with comm c and sensing s, the last 1 (unheard).
+        obs_t = t.obs.transpose(1, 0, 3, 2)  # [s, d, z, l]
+        rel = t.comm[:, INTACT][:, None, None, None, None]
+        cor = t.comm[:, CORRUPTED][:, None, None, None, None]
+        msg = B_.message_likelihood(obs_t[None], rel, cor, Z).reshape(C * S, D, Z, L)
+        table = np.concatenate([obs_t, msg, np.ones((1, D, Z, L))])  # [kind, d, z, l]
+        self.lik_table = np.ascontiguousarray(table.transpose(1, 3, 0, 2).reshape(D, L, -1))
+        self.lik_ones = S + C * S
+        kind = S + params.comm[:, None, :] * S + params.sensing[:, None, :]  # [B, i, j]: sender j's message
+        kind = np.broadcast_to(kind, (B, n, n)).copy()
+        kind[:, np.arange(n), np.arange(n)] = params.sensing
+        self.lik_kind = kind
 
 
 @dataclass(frozen=True)
@@ -62,6 +126,9 @@ class EnvState:
     keys: np.ndarray  # [B] uint64 episode keys
     t: int  # steps taken (all episodes in lockstep)
     completion: np.ndarray  # [B] first step with all demands 0 (from completion_after on), -1 if none
+    # (belief, the same belief level-major [D, L, p, B*n]) as `step` left it: the form the update
+    # computes in, kept so the next step need not convert again. Used only while `belief` is that object.
+    belief_lm: tuple | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -150,47 +217,70 @@ def reset(keys: np.ndarray, params: EnvParams) -> EnvState:
 
 def joint_capability(actions: np.ndarray, caps: np.ndarray, houses: int) -> np.ndarray:
     """[B, p, D]: sum of the assigned agents' capability for each demand."""
-    onehot = (actions[..., None] == np.arange(houses)).astype(np.int64)  # [B, n, p]
-    return np.einsum("bnp,bnd->bpd", onehot, caps)
+    Bn, n = actions.shape
+    rows = (np.arange(Bn)[:, None] * houses + actions).reshape(-1)
+    k = np.empty((Bn, houses, caps.shape[-1]), dtype=np.int64)
+    for d in range(caps.shape[-1]):
+        k[..., d] = np.bincount(rows, weights=caps[..., d].reshape(-1), minlength=Bn * houses).reshape(Bn, houses)
+    return k
+
+
+def _burning_neighbour(fire: np.ndarray, f: _Fast) -> np.ndarray:
+    """[B * p] bool: a line neighbour of the house burns (fire level > 0); fire is [B * p]."""
+    burning = fire > 0
+    nb = np.zeros_like(burning)
+    np.logical_and(burning[:-1], f.not_first[1:], out=nb[1:])
+    nb[:-1] |= burning[1:] & f.not_last[:-1]
+    return nb
 
 
 def transition(levels: np.ndarray, k: np.ndarray, keys: np.ndarray, params: EnvParams) -> np.ndarray:
-    t = params.tables
+    t, f = params.tables, params.fast
+    Bn, p, D = levels.shape
+    L = t.levels
     k = np.minimum(k, t.kmax)
-    fire = levels[..., FIRE]
-    nb = (B_.neighbour_burning_prob((fire == 0).astype(float)) > 0.5).astype(np.int64)
-    probs = t.fire[k[..., FIRE], nb, fire]  # [B, p, L]
+    fire = levels[..., FIRE].reshape(-1)
+    nb = _burning_neighbour(fire, f)
     new = np.empty_like(levels)
-    new[..., FIRE] = rng.categorical(rng.uniform(keys, S_FIRE, fire.shape[1:]), probs)
-    if levels.shape[-1] > 1:
-        probs_r = t.rescue[k[..., RESCUE], fire, levels[..., RESCUE]]
-        new[..., RESCUE] = rng.categorical(rng.uniform(keys, S_RESCUE, fire.shape[1:]), probs_r)
-    if not params.aux_active:
+    u = rng.uniform(keys, S_FIRE, (p,)).reshape(-1)
+    new[..., FIRE] = f.fire(u, (k[..., FIRE].reshape(-1) * 2 + nb) * L + fire).reshape(Bn, p)
+    if D > 1:
+        u = rng.uniform(keys, S_RESCUE, (p,)).reshape(-1)
+        rows = (k[..., RESCUE].reshape(-1) * L + fire) * L + levels[..., RESCUE].reshape(-1)
+        new[..., RESCUE] = f.rescue(u, rows).reshape(Bn, p)
+    if not params.aux_active and f.any_aux:
         new[:, params.aux, :] = 0
     return new
 
 
 def observe(levels: np.ndarray, actions: np.ndarray, keys: np.ndarray, params: EnvParams) -> np.ndarray:
     """[B, n, D]: each agent's observation of the house it is at."""
-    t = params.tables
-    D = levels.shape[-1]
-    at = np.take_along_axis(levels, actions[..., None], axis=1)  # [B, n, D]
-    sens = np.broadcast_to(params.sensing[..., None], at.shape)
-    probs = t.obs[np.arange(D), sens, at]  # [B, n, D, Z]
-    return rng.categorical(rng.uniform(keys, S_OBS, at.shape[1:]), probs)
+    f = params.fast
+    Bn, p, D = levels.shape
+    n = actions.shape[1]
+    at = np.take(levels.reshape(Bn * p, D), (f.row_base + actions).reshape(-1), axis=0)  # [B*n, D]
+    u = rng.uniform(keys, S_OBS, (n, D)).reshape(-1)
+    return f.obs(u, f.obs_base + at.reshape(-1)).reshape(Bn, n, D)
 
 
 def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams):
     """Per link i <- j: outcome (intact / corrupted / lost) by the sender's comm.
-    Returns heard [B,i,j] and the observation each receiver got [B,i,j,D]."""
-    t = params.tables
+    Returns heard [B,i,j] and the observation each receiver got [B,i,j,D]
+    (on the diagonal, never a message, the agent's own observation)."""
+    t, f = params.tables, params.fast
     Bn, n, D = obs.shape
-    probs = np.broadcast_to(t.comm[params.comm][:, None, :, :], (Bn, n, n, 3))
-    outcome = rng.categorical(rng.uniform(keys, S_COMM, (n, n)), probs)
-    outcome = np.where(params.adj[None], outcome, LOST)
-    random_z = np.floor(rng.uniform(keys, S_CORRUPT, (n, n, D)) * t.n_obs).astype(np.int64)
-    heard_obs = np.where((outcome == CORRUPTED)[..., None], random_z, obs[:, None, :, :])
-    return outcome != LOST, heard_obs
+    u = rng.uniform(keys, S_COMM, (n, n)).reshape(-1)
+    outcome = (u >= f.comm_cdf[0]).astype(np.int64)
+    for c in f.comm_cdf[1:]:
+        outcome += u >= c
+    np.minimum(outcome, f.comm_last, out=outcome)
+    heard_obs = np.broadcast_to(obs[:, None, :, :], (Bn, n, n, D)).copy()
+    corrupted = np.flatnonzero(outcome == CORRUPTED)  # a corrupted report is a uniformly random observation
+    if corrupted.size:
+        rows, link = np.divmod(corrupted, n * n)
+        u = rng.uniform_at(keys, S_CORRUPT, rows[:, None], link[:, None] * D + np.arange(D))
+        heard_obs.reshape(-1, D)[corrupted] = np.floor(u * t.n_obs).astype(np.int64)
+    return (outcome != LOST).reshape(Bn, n, n), heard_obs
 
 
 def belief_reward(belief: np.ndarray, b_th: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -215,12 +305,13 @@ def step_keys(state: EnvState) -> np.ndarray:
 
 
 def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvState, StepInfo]:
-    s, t = params.scenario, params.tables
+    s, t, f = params.scenario, params.tables, params.fast
     actions = np.asarray(actions, dtype=np.int64)
     if actions.shape != (params.batch, params.n) or actions.min() < 0 or actions.max() >= s.houses:
         raise ValueError(f"actions: expected shape ({params.batch}, {params.n}) with houses in 0..{s.houses - 1}")
+    Bn, n, p, D = params.batch, params.n, s.houses, s.demands
     keys = step_keys(state)
-    k = joint_capability(actions, params.caps, s.houses)
+    k = joint_capability(actions, params.caps, p)
     levels = transition(state.levels, k, keys, params)
     t_next = state.t + 1
     if params.sudden_event is not None and t_next == params.sudden_event:
@@ -229,21 +320,31 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
             levels[:, params.aux, :] = 0
     obs = observe(levels, actions, keys, params)
     heard, heard_obs = communicate(obs, keys, params)
-    probs = t.comm[params.comm]  # [B, n, 3]
-    belief = B_.update(
-        state.belief, actions, params.caps, params.sensing, params.u, obs, heard, heard_obs,
-        probs[..., INTACT], probs[..., CORRUPTED], t, params.aux,
-    )
-    all_zero = (levels == 0).reshape(levels.shape[0], -1).all(-1)
+    known = heard | f.eye
+    # What each link's report says about the levels, gathered from the precomputed likelihood
+    # table: the own observation, a message by its sender's comm and sensing, or 1 if unheard.
+    kind = np.where(known, f.lik_kind, f.lik_ones)  # [B, i, j]
+    col = (kind[..., None] * t.n_obs + heard_obs).transpose(2, 3, 0, 1).reshape(n, D, Bn * n)
+
+    def lik(j: int) -> np.ndarray:
+        out = np.empty((D, t.levels, Bn * n))
+        for d in range(D):
+            np.take(f.lik_table[d], col[j, d], axis=1, out=out[d])
+        return out
+
+    cached = state.belief_lm
+    lm = cached[1] if cached is not None and cached[0] is state.belief else B_.to_lm(state.belief)
+    post = B_.update_lm(lm, actions, params.caps, params.u, known, lik, t, params.aux)
+    belief = B_.from_lm(post, (Bn, n))
+    belief.setflags(write=False)  # the level-major copy must stay the same belief
+    done = (post[:, 0] >= f.b_th).sum((0, 1)) / (p * D)  # Eq. 6, as belief_reward() on the same numbers
+    b_reward = np.where(done >= 1.0, 1.0, f.w * done).reshape(Bn, n)
+    all_zero = (levels == 0).reshape(Bn, -1).all(-1)
     newly = all_zero & (state.completion < 0) & (t_next >= params.completion_after)
     completion = np.where(newly, t_next, state.completion)
-    info = StepInfo(
-        system_reward=system_reward(levels, s),
-        belief_reward=belief_reward(belief, params.b_th, params.w),
-        obs=obs,
-        heard=heard,
-    )
-    return replace(state, levels=levels, belief=belief, t=t_next, completion=completion), info
+    info = StepInfo(system_reward=system_reward(levels, s), belief_reward=b_reward, obs=obs, heard=heard)
+    new_state = replace(state, levels=levels, belief=belief, t=t_next, completion=completion, belief_lm=(belief, post))
+    return new_state, info
 
 
 def observation_vector(belief: np.ndarray) -> np.ndarray:
