@@ -253,11 +253,12 @@ class Storage:
         with self.db.read() as c:
             return curves.points(c, run_id, after, limit)
 
-    def run_with_curve(self, run_id: int, after: int | None = None) -> tuple[dict | None, list[dict]]:
+    def run_with_curve(self, run_id: int, after: int | None = None,
+                       limit: int | None = None) -> tuple[dict | None, list[dict]]:
         """The run and its points in one snapshot (status and points agree)."""
         with self.db.read() as c:
             run = runs.get(c, run_id)
-            return run, (curves.points(c, run_id, after) if run else [])
+            return run, (curves.points(c, run_id, after, limit) if run else [])
 
     def evaluation(self, run_id: int, eval_id: int | None = None, with_trials: bool = True) -> dict | None:
         with self.db.read() as c:

@@ -70,19 +70,21 @@ def delete_run(storage: StorageDep, settings: SettingsDep, run_id: Id):
     return Response(status_code=204)
 
 
-def _curve(storage, run_id: int, window: int, after: int | None) -> tuple[dict, list[dict]]:
-    ctx_after = None if after is None else after - window + 1  # earlier points give the rolling stats context
-    run, pts = storage.run_with_curve(run_id, ctx_after)
+def _curve(storage, run_id: int, window: int, after: int | None, limit: int | None) -> tuple[dict, list[dict]]:
+    ctx_after = None if after is None else after - window  # earlier points give the rolling stats context
+    run, pts = storage.run_with_curve(run_id, ctx_after, None if limit is None else limit + window)
     if run is None:
         raise ApiError(404, f"run {run_id} not found", "run_id")
-    return run, curve_points(pts, window, after)
+    out = curve_points(pts, window, after)
+    return run, out if limit is None else out[:limit]
 
 
 @router.get("/{run_id}/curve", response_model=CurvePublic, responses=ERRORS)
-def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After = None):
+def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After = None,
+              limit: Annotated[IntIn(1, 1_000_000) | None, Query(description="at most this many points")] = None):
     """The learning curve, one point per episode, with a trailing rolling mean / std.
-    Poll with ?after=<last_episode> to get only the points written since."""
-    run, pts = _curve(storage, run_id, window, after)
+    Poll with ?after=<last_episode> to get only the points written since; page with ?after=&limit=."""
+    run, pts = _curve(storage, run_id, window, after, limit)
     last = pts[-1]["episode"] if pts else after
     return {"run_id": run_id, "status": run["status"], "episodes_done": run["episodes_done"],
             "episodes_total": run["episodes_total"], "window": window, "after": after, "last_episode": last,

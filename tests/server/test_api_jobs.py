@@ -88,6 +88,8 @@ def test_curve_json_polling_and_csv_agree(client, trained):
     assert [p["episode"] for p in newer["points"]] == list(range(18, 24))
     assert newer["points"] == pts[18:]  # rolling stats see the earlier points too
     assert client.get(f"/api/runs/{rid}/curve", params={"after": 23}).json()["points"] == []
+    page = client.get(f"/api/runs/{rid}/curve", params={"after": 4, "limit": 3}).json()
+    assert page["points"] == pts[5:8] and page["last_episode"] == 7
     w5 = client.get(f"/api/runs/{rid}/curve", params={"window": 5, "after": 10}).json()["points"]
     m5, _ = rolling([p["system_score"] for p in pts], 5)
     assert close(w5[0]["system_score_mean"], m5[11])

@@ -17,7 +17,10 @@ from server_helpers import Serve, pid_alive, train_body, wait_for
 from storage import Storage
 
 pytestmark = pytest.mark.slow
-EPISODES = 2400
+EPISODES = 800
+# The long job plays episodes without gradient updates (the checkpoint still holds replay memory and counters):
+# the machinery under test is the same, the job just goes faster.
+NO_UPDATES = {"learner": {"learning_starts": 1_000_000, "buffer_size": 2000, "hidden": [16]}}
 
 
 def _job(c, jid):
@@ -44,7 +47,7 @@ def test_restart_after_kills_loses_nothing(tmp_path):
         done = c.post("/api/jobs", json=train_body(24, label="done", evaluation={"trials": 30})).json()
         wait_for(lambda: _job(c, done["id"])["status"] == "succeeded", what="the first job")
         before = _snapshot(c, done["run_id"])
-        mid = c.post("/api/jobs", json=train_body(EPISODES, label="mid")).json()
+        mid = c.post("/api/jobs", json={**train_body(EPISODES, label="mid"), "config": NO_UPDATES}).json()
         wait_for(lambda: (c.get(f"/api/runs/{mid['run_id']}").json()["checkpoint_episode"] or 0) >= 32,
                  what="a checkpoint of the long job")
         worker = _job(c, mid["id"])["pid"]
