@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 
 import pytest
 from server_helpers import Serve, num, parse_csv, pid_alive, train_body, wait_for
@@ -21,19 +22,9 @@ def test_serve_train_watch_cancel_download_stop(tmp_path):
                                                      evaluation={"trials": 100})).json()
         assert long["status"] == small["status"] == "queued"
 
-        # Cancel the long job once it is really running: a worker's cooperative stop, within seconds.
-        running = wait_for(lambda: (j := c.get(f"/api/jobs/{long['id']}").json())["episodes_done"] > 0 and j,
-                           what="the long job to train")
-        assert running["status"] == "running" and running["pid"] in s.worker_pids
-        r = c.post(f"/api/jobs/{long['id']}/cancel")
-        assert r.status_code == 200 and r.json()["cancel_requested"]
-        done = wait_for(lambda: (j := c.get(f"/api/jobs/{long['id']}").json())["status"] != "running" and j,
-                        what="the cancel to take effect")
-        assert done["status"] == "cancelled" and done["pid"] is None and done["episodes_done"] < 20_000
-        assert c.get(f"/api/runs/{long['run_id']}").json()["status"] == "cancelled"
-
         # Watch the small job: progress rises, the curve grows while it runs, ?after= gives only new points.
-        seen_progress, live_batches, points, last = [], 0, [], None
+        # Meanwhile, cancel the long job as soon as it is really training.
+        seen_progress, live_batches, points, last, cancelled_at = [], 0, [], None, None
         while True:
             job = c.get(f"/api/jobs/{small['id']}").json()
             params = {} if last is None else {"after": last}
@@ -44,15 +35,32 @@ def test_serve_train_watch_cancel_download_stop(tmp_path):
                 last = cur["last_episode"]
                 live_batches += job["status"] == "running"
             seen_progress.append(job["progress"])
+            if cancelled_at is None:
+                lj = c.get(f"/api/jobs/{long['id']}").json()
+                if lj["status"] == "running" and lj["episodes_done"] > 0:
+                    assert lj["pid"] in s.worker_pids
+                    r = c.post(f"/api/jobs/{long['id']}/cancel")
+                    assert r.status_code == 200 and r.json()["cancel_requested"]
+                    cancelled_at = lj["episodes_done"]
             if job["status"] in ("succeeded", "failed", "cancelled"):
                 break
             if job["status"] == "running":
                 assert job["pid"] in s.worker_pids and job["episodes_total"] == 1600
                 assert job["elapsed"] is not None and job["elapsed"] >= 0
+            time.sleep(0.05)
         assert job["status"] == "succeeded", job
         assert seen_progress == sorted(seen_progress) and seen_progress[-1] == 1.0
         assert any(0 < p < 1 for p in seen_progress)
         assert live_batches >= 2  # points arrived while the job was running, in more than one batch
+        if cancelled_at is None:  # the small job was quicker than the long one's first round
+            wait_for(lambda: c.get(f"/api/jobs/{long['id']}").json()["episodes_done"] > 0, what="the long job")
+            assert c.post(f"/api/jobs/{long['id']}/cancel").json()["cancel_requested"]
+        done = wait_for(lambda: (j := c.get(f"/api/jobs/{long['id']}").json())["status"] != "running" and j,
+                        what="the cancel to take effect")
+        assert done["status"] == "cancelled" and done["pid"] is None and done["episodes_done"] < 20_000
+        assert c.get(f"/api/runs/{long['run_id']}").json()["status"] == "cancelled"
+        assert all(w["alive"] for w in c.get("/api/health").json()["executor"]["workers"])  # cooperative stop
+
         tail = c.get(f"/api/runs/{small['run_id']}/curve", params={"after": last}).json()["points"]
         points += tail
         full = c.get(f"/api/runs/{small['run_id']}/curve").json()["points"]
