@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import re
+import sqlite3
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -139,6 +140,11 @@ def install(app: FastAPI) -> None:
     async def _storage(request: Request, exc: StorageError):
         log.error("storage: %s", exc)
         return _json(503, f"storage unavailable: {exc}", None)
+
+    @app.exception_handler(sqlite3.Error)
+    async def _sqlite(request: Request, exc: sqlite3.Error):  # read-only file, disk full, ...
+        log.error("sqlite: %s", exc)
+        return _json(503, f"storage unavailable: {' '.join(str(exc).split())}", None)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):

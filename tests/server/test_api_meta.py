@@ -58,3 +58,15 @@ def test_unknown_api_paths_are_json_404(client):
         assert r.status_code == 404 and r.json()["detail"].startswith("not found")
     r = client.put("/api/jobs")
     assert r.status_code in (404, 405) and "detail" in r.json()
+
+
+def test_a_read_only_database_gives_503_not_500(client, storage, monkeypatch):
+    import sqlite3
+
+    def readonly(*a, **k):
+        raise sqlite3.OperationalError("attempt to write a readonly database")
+
+    monkeypatch.setattr(storage, "create_job", readonly)
+    r = client.post("/api/jobs", json={"kind": "train", "preset": "fig4-nh1", "episodes": 8})
+    assert r.status_code == 503 and "readonly" in r.json()["detail"]
+    assert client.get("/api/health").status_code == 200  # reads still work
