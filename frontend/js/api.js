@@ -1,0 +1,139 @@
+// The REST API under /api (see docs/api.md). Every error comes back as ApiError carrying the server's
+// one-line message and the dotted field it names, so forms can mark the offending input.
+
+export class ApiError extends Error {
+  constructor(status, detail, field = null) {
+    super(detail);
+    this.status = status;
+    this.detail = detail;
+    this.field = field;
+  }
+}
+
+async function request(method, path, body, { signal } = {}) {
+  const opts = { method, headers: { Accept: "application/json" }, signal };
+  if (body !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(path, opts);
+  } catch (e) {
+    if (e.name === "AbortError") throw e;
+    throw new ApiError(0, `server unreachable (${e.message})`);
+  }
+  const text = await res.text();
+  let data = null;
+  try {
+    data = text ? JSON.parse(text) : null;
+  } catch {
+    data = null;
+  }
+  if (!res.ok) {
+    const detail = data && typeof data.detail === "string" ? data.detail : `${res.status} ${res.statusText}`;
+    throw new ApiError(res.status, detail, data ? data.field ?? null : null);
+  }
+  return data;
+}
+
+function qs(params) {
+  const q = new URLSearchParams();
+  for (const [k, v] of Object.entries(params || {})) {
+    if (v !== null && v !== undefined && v !== "") q.set(k, String(v));
+  }
+  const s = q.toString().replace(/%2C/g, ",");
+  return s ? `?${s}` : "";
+}
+
+let presetsPromise = null;
+
+export const api = {
+  health: () => request("GET", "/api/health"),
+  presets() {
+    presetsPromise = presetsPromise || request("GET", "/api/presets").catch((e) => {
+      presetsPromise = null;
+      throw e;
+    });
+    return presetsPromise;
+  },
+  model: (preset) => request("GET", `/api/model${qs({ preset })}`),
+
+  jobs: (params) => request("GET", `/api/jobs${qs(params)}`),
+  job: (id) => request("GET", `/api/jobs/${id}`),
+  submit: (body) => request("POST", "/api/jobs", body),
+  cancel: (id) => request("POST", `/api/jobs/${id}/cancel`),
+
+  runs: (params) => request("GET", `/api/runs${qs(params)}`),
+  run: (id) => request("GET", `/api/runs/${id}`),
+  deleteRun: (id) => request("DELETE", `/api/runs/${id}`),
+  curve: (id, { after = null, window = null } = {}) => request("GET", `/api/runs/${id}/curve${qs({ after, window })}`),
+  evaluation: (id, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ eval_id: evalId })}`),
+  compare: (ids, window = null) => request("GET", `/api/compare${qs({ runs: ids.join(","), window })}`),
+
+  studies: () => request("GET", "/api/studies"),
+  study: (jobId) => request("GET", `/api/studies/${jobId}`),
+};
+
+/** Server-made CSV files (header row, one row per record, a meaningful file name). */
+export const csvUrl = {
+  curve: (id, window = null) => `/api/runs/${id}/curve.csv${qs({ window })}`,
+  evaluation: (id, evalId = null) => `/api/runs/${id}/evaluation.csv${qs({ eval_id: evalId })}`,
+  compare: (ids, window = null) => `/api/compare.csv${qs({ runs: ids.join(","), window })}`,
+  studySummary: (jobId) => `/api/studies/${jobId}/summary.csv`,
+  studyClaims: (jobId) => `/api/studies/${jobId}/claims.csv`,
+};
+
+/** Run details (config) never change for a run id: cache them for the page's life. */
+const runCache = new Map();
+export function runDetail(id) {
+  if (!runCache.has(id)) {
+    const p = api.run(id).catch((e) => {
+      runCache.delete(id);
+      throw e;
+    });
+    runCache.set(id, p);
+  }
+  return runCache.get(id);
+}
+export function forgetRun(id) {
+  runCache.delete(id);
+}
+
+/** Run `fn` over `items` with at most `limit` in flight. */
+export async function mapLimit(items, limit, fn) {
+  const out = new Array(items.length);
+  let next = 0;
+  async function worker() {
+    while (next < items.length) {
+      const i = next++;
+      out[i] = await fn(items[i], i);
+    }
+  }
+  await Promise.all(Array.from({ length: Math.min(limit, items.length) }, worker));
+  return out;
+}
+
+/** Call `fn` now and then every `ms` (or `ms()`), until it returns false or stop() is called.
+ *  Skips ticks while the tab is hidden. */
+export function poll(fn, ms) {
+  let stopped = false;
+  let timer = null;
+  async function tick() {
+    if (stopped) return;
+    let again = true;
+    if (!document.hidden) {
+      try {
+        again = (await fn()) !== false;
+      } catch (e) {
+        if (e && e.name !== "AbortError") console.warn("poll:", e.message || e);
+      }
+    }
+    if (!stopped && again) timer = setTimeout(tick, typeof ms === "function" ? ms() : ms);
+  }
+  tick();
+  return () => {
+    stopped = true;
+    clearTimeout(timer);
+  };
+}

@@ -1,0 +1,240 @@
+// Jobs: every train / evaluate / study job with a live progress bar, elapsed time, time left and a
+// cancel button; the selected job's learning curve grows live below the list.
+import { api, csvUrl, poll } from "./api.js";
+import { csvButton, csvLink } from "./csv.js";
+import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
+import { ago, duration, pct, stamp } from "./format.js";
+import { liveCurve } from "./livecurve.js";
+import { replaceParams } from "./state/url.js";
+
+const ACTIVE = new Set(["queued", "running"]);
+const FILTERS = { all: () => true, active: (j) => ACTIVE.has(j.status), finished: (j) => !ACTIVE.has(j.status) };
+
+export function subject(job) {
+  const r = job.request || {};
+  if (job.kind === "study") return r.study ? `${r.study}${r.quick ? " (quick)" : ""}` : r.name || "custom study";
+  if (job.kind === "evaluate") return `run #${r.run_id ?? job.run_id}`;
+  const team = r.label || r.preset || (r.config && r.config.team && r.config.team.name) || "custom";
+  const seed = r.seed ?? (r.config ? r.config.seed : undefined);
+  return seed !== undefined && seed !== null ? `${team} · seed ${seed}` : team;
+}
+
+function progressText(job) {
+  if (job.status === "queued") return "waiting for a worker";
+  const ep = job.episodes_total ? `${job.episodes_done}/${job.episodes_total} ep` : "";
+  const ph = job.phase && job.status === "running" ? job.phase : "";
+  return [pct(job.progress), ep, ph].filter(Boolean).join(" · ");
+}
+
+export function mount(root, { params }) {
+  let filter = FILTERS[params.filter] ? params.filter : "all";
+  let selected = params.job ? Number(params.job) : null;
+  let jobs = [];
+  let stopCurve = null;
+  let detailFor = null;
+  const rows = new Map();
+
+  const filterSeg = h("div", { class: "seg", role: "radiogroup", "aria-label": "Show jobs" },
+    ...Object.keys(FILTERS).map((f) => {
+      const r = h("input", { type: "radio", name: "job-filter", value: f, checked: f === filter });
+      r.addEventListener("change", () => {
+        filter = f;
+        replaceParams({ filter: f === "all" ? null : f, job: selected });
+        render();
+      });
+      return h("label", {}, r, f);
+    }));
+
+  root.append(h("div", { class: "page-head" },
+    h("div", {}, h("h1", {}, "Jobs"),
+      h("p", {}, "Training, evaluation and study jobs run in worker processes. Progress updates live; a running "
+        + "job can be cancelled and stops within seconds. Select a job to watch its learning curve grow.")),
+    h("div", { class: "actions" }, filterSeg)));
+
+  const tbody = h("tbody", {});
+  const table = h("table", { class: "data", id: "jobs-table" },
+    h("caption", { class: "sr-only" }, "Jobs, newest first"),
+    h("thead", {}, h("tr", {},
+      ...["Job", "Kind", "Subject", "Status", "Progress", "Elapsed", "Time left", "Created", ""].map((t, i) =>
+        h("th", { scope: "col", class: [5, 6].includes(i) ? "num" : "" }, t)))),
+    tbody);
+  const empty = emptyState("No jobs yet", "Compose a team and press Train, or launch a study.",
+    h("div", { style: { marginTop: "10px" } }, h("a", { class: "btn primary", href: "#/compose" }, "Compose a team")));
+  const tableCsv = csvButton(() => ({
+    name: "htlab-jobs.csv",
+    columns: ["id", "kind", "subject", "status", "progress", "episodes_done", "episodes_total", "elapsed_s", "eta_s",
+      "run_ids", "created_at", "started_at", "finished_at", "error"],
+    rows: jobs.map((j) => ({ ...j, subject: subject(j), elapsed_s: j.elapsed, eta_s: j.eta, run_ids: j.run_ids.join(" ") })),
+  }));
+  const listCard = card("All jobs", { id: "jobs-card", actions: tableCsv,
+    body: h("div", { class: "card-b flush" }, h("div", { class: "table-wrap", style: { maxHeight: "360px" } }, table), empty) });
+  const detail = h("div", { id: "job-detail" });
+  root.append(h("div", { class: "stack" }, listCard, detail));
+
+  function select(id) {
+    selected = id;
+    replaceParams({ filter: filter === "all" ? null : filter, job: id });
+    for (const [jid, tr] of rows) tr.classList.toggle("selected", jid === id);
+    renderDetail(true);
+  }
+
+  function actionsFor(job) {
+    const out = [];
+    if (ACTIVE.has(job.status) && !job.cancel_requested) {
+      out.push(h("button", {
+        type: "button", class: "btn sm danger", "aria-label": `Cancel job ${job.id}`, dataset: { action: "cancel" },
+        onclick: async (ev) => {
+          ev.stopPropagation();
+          try {
+            const j = await api.cancel(job.id);
+            toast(`Cancel requested for job #${j.id}`);
+            refresh();
+          } catch (e) {
+            toast(e.message, "err");
+          }
+        },
+      }, icon("stop"), "Cancel"));
+    } else if (job.cancel_requested && ACTIVE.has(job.status)) {
+      out.push(h("span", { class: "small muted" }, "cancelling…"));
+    }
+    if (job.kind === "study") {
+      out.push(h("a", { class: "btn sm ghost", href: `#/studies?job=${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
+    } else if (job.run_id) {
+      out.push(h("a", { class: "btn sm ghost", href: `#/run/${job.run_id}`, onclick: (e) => e.stopPropagation() }, `Run #${job.run_id}`));
+    }
+    return out;
+  }
+
+  function fillRow(tr, job) {
+    const key = `${job.status}|${job.cancel_requested}`;
+    const bar = h("div", { class: `progress ${job.status}`, role: "progressbar", "aria-valuemin": 0, "aria-valuemax": 100,
+      "aria-valuenow": Math.round(100 * job.progress), "aria-label": `Job ${job.id} progress` },
+    h("span", { style: { width: `${(100 * job.progress).toFixed(1)}%` } }));
+    const cells = [
+      h("td", { class: "nowrap" }, h("strong", {}, `#${job.id}`)),
+      h("td", {}, job.kind),
+      h("td", { title: job.error || "" }, subject(job), job.error ? h("div", { class: "small", style: { color: "var(--err)" } }, job.error.slice(0, 120)) : null),
+      h("td", {}, statusPill(job.status)),
+      h("td", {}, h("div", { class: "progress-cell" }, bar, h("span", { class: "small" }, progressText(job)))),
+      h("td", { class: "num" }, duration(job.elapsed)),
+      h("td", { class: "num" }, job.status === "running" ? duration(job.eta) : "—"),
+      h("td", { class: "small muted nowrap", title: stamp(job.created_at) }, ago(job.created_at)),
+    ];
+    const old = tr.cells.length ? tr.cells[8] : null;
+    if (old && tr.dataset.key === key) {
+      // keep the action buttons (and keyboard focus on them) while the job's state is unchanged
+      for (let k = 0; k < 8; k++) tr.deleteCell(0);
+      tr.prepend(...cells);
+    } else {
+      fill(tr, ...cells, h("td", {}, h("div", { class: "row-actions" }, ...actionsFor(job))));
+      tr.dataset.key = key;
+    }
+    tr.dataset.status = job.status;
+  }
+
+  function render() {
+    const shown = jobs.filter(FILTERS[filter]);
+    empty.hidden = shown.length > 0;
+    table.hidden = shown.length === 0;
+    const keep = new Set();
+    let prev = null;
+    for (const job of shown) {
+      keep.add(job.id);
+      let tr = rows.get(job.id);
+      if (!tr) {
+        tr = h("tr", { class: "clickable", tabindex: 0, dataset: { job: String(job.id) }, "aria-label": `Job ${job.id}` });
+        tr.addEventListener("click", () => select(job.id));
+        tr.addEventListener("keydown", (e) => {
+          if ((e.key === "Enter" || e.key === " ") && e.target === tr) {
+            e.preventDefault();
+            select(job.id);
+          }
+        });
+        rows.set(job.id, tr);
+      }
+      fillRow(tr, job);
+      tr.classList.toggle("selected", job.id === selected);
+      if (prev ? prev.nextSibling !== tr : tbody.firstChild !== tr) {
+        if (prev) prev.after(tr);
+        else tbody.prepend(tr);
+      }
+      prev = tr;
+    }
+    for (const [id, tr] of rows) {
+      if (!keep.has(id)) {
+        tr.remove();
+        rows.delete(id);
+      }
+    }
+    renderDetail(false);
+  }
+
+  let detailParts = null;
+  function renderDetail(force) {
+    let job = jobs.find((j) => j.id === selected);
+    if (!job && selected === null) job = jobs.find((j) => j.status === "running") || jobs[0];
+    if (!job) {
+      fill(detail);
+      detailFor = null;
+      return;
+    }
+    if (force || detailFor !== job.id) {
+      if (stopCurve) stopCurve();
+      stopCurve = null;
+      detailFor = job.id;
+      const stats = h("dl", { class: "kv" });
+      const chart = h("div", { class: "chart", id: "job-curve", "aria-label": `Learning curve of job ${job.id}`, role: "img" });
+      const extra = h("div", {});
+      const actions = h("div", { class: "row" });
+      const body = [h("div", { class: "card-b" }, stats), extra];
+      if (job.kind === "train" && job.run_id) {
+        body.splice(0, 1, h("div", { class: "card-b job-detail-grid" }, stats, chart));
+        actions.append(csvLink(csvUrl.curve(job.run_id), "Curve CSV", `Download the learning curve of run ${job.run_id} as CSV`));
+        stopCurve = liveCurve(chart, job.run_id);
+      }
+      fill(detail, card(`Job #${job.id}`, { id: "job-detail-card", sub: `${job.kind} · ${subject(job)}`, actions, body }));
+      detailParts = { stats, extra, id: job.id };
+    }
+    fillDetail(job);
+  }
+
+  function fillDetail(job) {
+    if (!detailParts || detailParts.id !== job.id) return;
+    const { stats, extra } = detailParts;
+    const runs = job.run_ids.length
+      ? job.run_ids.slice(0, 12).map((r, i) => [i ? ", " : "", h("a", { href: `#/run/${r}` }, `#${r}`)])
+      : "—";
+    fill(stats, 
+      h("dt", {}, "Status"), h("dd", {}, statusPill(job.status), job.note ? h("span", { class: "small muted" }, `  ${job.note}`) : null),
+      h("dt", {}, "Progress"), h("dd", {}, progressText(job)),
+      h("dt", {}, "Elapsed"), h("dd", {}, `${duration(job.elapsed)}${job.status === "running" ? ` · about ${duration(job.eta)} left` : ""}`),
+      h("dt", {}, job.run_ids.length > 1 ? "Runs" : "Run"),
+      h("dd", {}, runs, job.run_ids.length > 12 ? ` … (${job.run_ids.length})` : "",
+        job.run_ids.length > 1 ? h("a", { class: "small", style: { marginLeft: "10px" }, href: `#/compare?runs=${job.run_ids.slice(0, 20).join(",")}` }, "compare them") : null),
+      h("dt", {}, "Created"), h("dd", {}, stamp(job.created_at)),
+      job.pid ? [h("dt", {}, "Worker pid"), h("dd", {}, String(job.pid))] : null,
+      job.error ? [h("dt", {}, "Error"), h("dd", { style: { color: "var(--err)" } }, job.error)] : null,
+    );
+    if (job.kind === "study") {
+      fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/studies?job=${job.id}` },
+        job.status === "succeeded" ? "Open the study's figures and claims →" : "The figures appear on the Studies page when the study finishes →")));
+    } else if (job.kind === "evaluate" && job.run_id) {
+      fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/run/${job.run_id}` }, `Open run #${job.run_id} for its evaluation →`)));
+    }
+  }
+
+  async function refresh() {
+    const res = await api.jobs({ limit: 200 });
+    jobs = res.items;
+    render();
+  }
+
+  const stop = poll(async () => {
+    await refresh();
+  }, () => (jobs.some((j) => ACTIVE.has(j.status)) ? 1000 : 4000));
+
+  return () => {
+    stop();
+    if (stopCurve) stopCurve();
+  };
+}

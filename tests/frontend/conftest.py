@@ -1,0 +1,60 @@
+"""Fixtures for the dashboard tests: a real `htlab serve` on a free loopback port with a temp database,
+headless Debian Chromium driven by Playwright, and a page that fails the test on any console error or any
+request leaving the server."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from dash_helpers import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, Server, Watch, tiny_train
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "dark: open the page with a dark colour-scheme preference")
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("htlab-dashboard"))
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="session")
+def trained(server):
+    """Three evaluated runs made through the API: two seeds of fig4-nh1 and one of fig4-nh2."""
+    jobs = [server.post("/api/jobs", tiny_train("fig4-nh1", 0)), server.post("/api/jobs", tiny_train("fig4-nh1", 1)),
+            server.post("/api/jobs", tiny_train("fig4-nh2", 0))]
+    done = [server.wait_job(j["id"]) for j in jobs]
+    assert all(j["status"] == "succeeded" for j in done), done
+    return [j["run_id"] for j in done]
+
+
+@pytest.fixture(scope="session")
+def browser():
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); browser tests skipped")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    pw = sync_api.sync_playwright().start()
+    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+    yield b
+    b.close()
+    pw.stop()
+
+
+@pytest.fixture
+def page(browser, server, request):
+    dark = request.node.get_closest_marker("dark") is not None
+    ctx = browser.new_context(viewport=VIEWPORT, accept_downloads=True, color_scheme="dark" if dark else "light")
+    pg = ctx.new_page()
+    watch = Watch(server.base)
+    pg.on("console", watch.on_console)
+    pg.on("pageerror", lambda e: watch.errors.append(f"page error: {e}"))
+    pg.on("request", watch.on_request)
+    pg.watch = watch
+    pg.base = server.base
+    yield pg
+    problems = watch.problems()
+    ctx.close()
+    assert not problems, "\n".join(problems)
