@@ -17,6 +17,7 @@ const METRICS = {
   system: ["system_score"],
   belief: ["belief_reward"],
 };
+const ACTIVE = new Set(["queued", "running"]);
 const METRIC_LABEL = { system_score: "System score", belief_reward: "Belief reward" };
 
 /** Runs with the same config apart from the seed form one group. */
@@ -143,12 +144,38 @@ export function mount(root, { params }) {
       });
       if (seq !== loadSeq) return;
       data = { compare, details, evals };
-      slider.max = String(Math.max(20, Math.min(500, Math.floor(compare.episode.length / 2) || 20)));
+      slider.max = String(Math.max(20, smooth, Math.min(500, Math.floor(compare.episode.length / 2) || 20)));
+      slider.value = String(smooth);
       renderAll();
+      scheduleRefresh();
     } catch (e) {
       if (seq !== loadSeq) return;
       fill(body, h("div", { class: "notice err" }, `Could not compare: ${e.message}`));
     }
+  }
+
+  // While a compared run still trains, its curve grows here too; the user's zoom stays (uirevision).
+  let refreshTimer = null;
+  function scheduleRefresh() {
+    clearTimeout(refreshTimer);
+    if (data && data.compare.runs.some((r) => ACTIVE.has(r.status))) refreshTimer = setTimeout(refresh, 3000);
+  }
+  async function refresh() {
+    const seq = loadSeq;
+    try {
+      const compare = await api.compare(ids);
+      if (seq !== loadSeq || !data) return;
+      const evalKey = (c) => c.runs.map((r) => `${r.id}:${r.status}:${r.summary.eval_id ?? ""}`).join(",");
+      if (evalKey(compare) !== evalKey(data.compare) && !compare.runs.some((r) => ACTIVE.has(r.status))) {
+        load(); // finished and evaluated: redraw everything once
+        return;
+      }
+      data.compare = compare;
+      drawCurves();
+    } catch (e) {
+      console.warn("compare refresh:", e.message);
+    }
+    scheduleRefresh();
   }
 
   // ---- rendering ------------------------------------------------------------------------------
@@ -333,5 +360,8 @@ export function mount(root, { params }) {
   }
 
   load();
-  return () => { loadSeq += 1; };
+  return () => {
+    loadSeq += 1;
+    clearTimeout(refreshTimer);
+  };
 }

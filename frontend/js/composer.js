@@ -4,6 +4,7 @@
 import { api } from "./api.js";
 import { card, fill, h, icon, nextId, toast } from "./dom.js";
 import { plot } from "./charts.js";
+import { csvButton } from "./csv.js";
 import { num } from "./format.js";
 import { go } from "./state/url.js";
 
@@ -44,6 +45,12 @@ export function loadConfig(config, label) {
     training: { ...DEFAULT_TRAINING, episodes: config.episodes, seed: config.seed, reward: config.reward, label: label || "" },
   };
   save(state);
+}
+
+/** A capability as the profile chart shows it: invalid values (the server will say why) are left out. */
+function capValue(v) {
+  const n = typeof v === "number" ? v : Number.NaN;
+  return Number.isInteger(n) && n >= 0 && n <= 5 ? n : null;
 }
 
 function parse(raw) {
@@ -126,7 +133,11 @@ export function mount(root) {
 
   const teamCard = card("Team", {
     id: "team-card",
-    actions: h("div", { class: "row" }, presetSelect, loadBtn),
+    actions: h("div", { class: "row" }, presetSelect, loadBtn, csvButton(() => ({
+      name: `htlab-team-${state.teamName || "custom"}.csv`,
+      columns: ["agent", "name", ...CAPS, "theta", "b_th", "u", "w"],
+      rows: state.agents.map((a, i) => ({ agent: i + 1, ...a, theta: a.theta ?? "rational" })),
+    }), "CSV", "Download the team as CSV")),
     body: [
       h("div", { class: "row", style: { padding: "10px 14px", borderBottom: "1px solid var(--border)" } },
         h("label", { for: "team-name", class: "small muted" }, "Team name"), teamName, presetNote,
@@ -365,7 +376,7 @@ export function mount(root) {
       profilePending = false;
       const x = state.agents.map((a, i) => a.name || `#${i + 1}`);
       plot(profileEl, CAPS.map((k) => ({
-        type: "bar", name: CAP_LABEL[k].toLowerCase(), x, y: state.agents.map((a) => (Number.isFinite(Number(a[k])) ? Number(a[k]) : null)),
+        type: "bar", name: CAP_LABEL[k].toLowerCase(), x, y: state.agents.map((a) => capValue(a[k])),
         marker: { color: CAP_COLOR[k] }, hovertemplate: `%{x}: ${CAP_LABEL[k].toLowerCase()} %{y}<extra></extra>`,
       })), {
         barmode: "group", bargap: 0.25, bargroupgap: 0.05, margin: { l: 28, r: 6, t: 8, b: 28 },

@@ -227,6 +227,10 @@ export function mount(root, { params }) {
     const res = await api.jobs({ limit: 200 });
     jobs = res.items;
     render();
+    const count = (st) => jobs.filter((j) => j.status === st).length;
+    if (res.count <= jobs.length) {
+      document.dispatchEvent(new CustomEvent("jobcounts", { detail: { running: count("running"), queued: count("queued") } }));
+    }
   }
 
   const stop = poll(async () => {

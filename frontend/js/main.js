@@ -48,21 +48,26 @@ function route() {
   current = { view, cleanup: typeof cleanup === "function" ? cleanup : null };
 }
 
+function paintBadge(running, queued) {
+  const badge = document.getElementById("jobs-badge");
+  const active = running + queued;
+  badge.hidden = active === 0;
+  badge.textContent = String(active);
+  badge.setAttribute("aria-label", `${running} running, ${queued} queued`);
+}
+
 function header() {
   const box = document.getElementById("health");
   const text = box.querySelector(".health-text");
-  const badge = document.getElementById("jobs-badge");
+  document.addEventListener("jobcounts", (e) => paintBadge(e.detail.running, e.detail.queued));
   poll(async () => {
     try {
       const hl = await api.health();
       box.className = "health ok";
-      const active = (hl.jobs.running || 0) + (hl.jobs.queued || 0);
+      paintBadge(hl.jobs.running || 0, hl.jobs.queued || 0);
       text.textContent = `v${hl.version.split("+")[0]}`;
       box.title = `Server ${hl.version}, schema ${hl.schema_version}; jobs: ${Object.entries(hl.jobs)
         .map(([k, v]) => `${v} ${k}`).join(", ")}`;
-      badge.hidden = active === 0;
-      badge.textContent = String(active);
-      badge.setAttribute("aria-label", `${hl.jobs.running || 0} running, ${hl.jobs.queued || 0} queued`);
     } catch {
       box.className = "health down";
       text.textContent = "server unreachable";

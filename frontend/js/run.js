@@ -112,7 +112,10 @@ export function mount(root, { arg }) {
         h("dt", {}, "Learner"), h("dd", {}, `hidden ${c.learner.hidden.join("×")}, lr ${c.learner.lr}, batch ${c.learner.batch_size}, `
           + `ε ${c.learner.eps_start}→${c.learner.eps_end}`),
         h("dt", {}, "Created"), h("dd", {}, stamp(run.created_at)))));
-    fill(configActions, h("button", { type: "button", class: "btn sm ghost csv", title: "Download the config as JSON",
+    fill(configActions, csvButton(() => ({
+      name: `htlab-run${run.id}-team.csv`, columns: ["agent", "name", "fire", "rescue", "sensing", "comm", "theta", "b_th", "u", "w"],
+      rows: c.team.agents.map((a, i) => ({ agent: i + 1, ...a, theta: a.theta ?? "rational" })),
+    }), "Team CSV", "Download the team as CSV"), h("button", { type: "button", class: "btn sm ghost csv", title: "Download the config as JSON",
       onclick: () => download(`htlab-run${run.id}-config.json`, `${JSON.stringify(run.config, null, 2)}\n`, "application/json") },
     icon("download"), "JSON"));
   }

@@ -49,7 +49,7 @@ export function mount(root, { params }) {
   const listBox = h("div", { class: "study-list", id: "study-list" });
   const listCard = card("Study jobs", { id: "study-jobs", body: listBox });
   const content = h("div", { class: "stack", id: "study-content" });
-  root.append(h("div", { class: "grid side-left" }, h("div", { class: "stack sticky-side" }, form, listCard), content));
+  root.append(h("div", { class: "grid side-left" }, h("div", { class: "stack" }, form, listCard), content));
 
   function paintAbout() {
     const s = presets && presets.studies.find((x) => x.name === studySel.value);
@@ -196,13 +196,17 @@ export function mount(root, { params }) {
         for (const [m, c, label] of [["belief_reward", SERIES.belief, "belief reward"], ["system_score", SERIES.system, "system reward"]]) {
           const cv = v.curve[m];
           tr.push(...band(cv.episode, cv.mean, cv.std, c, { legendgroup: m }));
-          tr.push({ x: cv.episode, y: cv.mean, mode: "lines", name: label, legendgroup: m, line: { color: c, width: 2 }, showlegend: i === 0 });
+          tr.push({ x: cv.episode, y: cv.mean, mode: "lines", name: label, legendgroup: m, line: { color: c, width: 2 },
+            hovertemplate: `%{y:.3f}<extra>${label}</extra>` });
         }
-        plot(els[i], tr, { title: { text: `u ${v.label} (${v.x})`, font: { size: 12.5 }, x: 0.02 }, margin: { l: 44, r: 8, t: 34, b: 36 },
-          xaxis: { title: { text: "episode" } }, legend: { orientation: "h", y: -0.3 }, uirevision: `fig7-${i}` });
+        plot(els[i], tr, { title: { text: `u = ${v.label}`, font: { size: 12.5 }, x: 0.02 }, margin: { l: 44, r: 8, t: 34, b: 40 },
+          xaxis: { title: { text: "episode" } }, showlegend: false, hovermode: "x unified", uirevision: `fig7-${i}` });
       }));
+      const key = (c, t) => h("span", { class: "row", style: { gap: "6px" } },
+        h("span", { style: { width: "18px", height: "3px", background: c, borderRadius: "2px" } }), t);
       return card("Training curves", { sub: "mean ± std over seeds, per uniform prior level", id: `curves-${name}`,
-        actions: csvButton(() => curveCsv(study), "CSV"),
+        actions: h("div", { class: "row" }, h("span", { class: "row small muted", style: { gap: "14px", marginRight: "8px" } },
+          key(SERIES.belief, "belief reward"), key(SERIES.system, "reward the system would give")), csvButton(() => curveCsv(study), "CSV")),
         body: h("div", { class: "card-b grid three" }, els) });
     }
     const el = h("div", { class: "chart tall", role: "img", "aria-label": `${study.figure} learning curves` });
@@ -211,9 +215,10 @@ export function mount(root, { params }) {
     const draw = () => {
       const m = metricSel.value;
       const tr = [];
+      const opacity = vs.length > 4 ? 0.07 : 0.14;
       vs.forEach((v, i) => {
         const cv = v.curve[m];
-        tr.push(...band(cv.episode, cv.mean, cv.std, color(i), { legendgroup: v.label }));
+        tr.push(...band(cv.episode, cv.mean, cv.std, color(i), { legendgroup: v.label, opacity }));
         tr.push({ x: cv.episode, y: cv.mean, mode: "lines", name: `${study.x_label} = ${v.x}`, legendgroup: v.label,
           line: { color: color(i), width: 2 }, hovertemplate: `%{y:.3f}<extra>${v.label}</extra>` });
       });
@@ -281,8 +286,11 @@ export function mount(root, { params }) {
       const trace = kind === "line"
         ? { type: "scatter", mode: "lines+markers", x: xs, y: m, line: { color: col, width: 2 }, marker: { size: 7, color: col } }
         : { type: "bar", x: xs, y: m, marker: { color: vs.map((_, j) => color(j)) } };
+      const none = m.every((y) => y === null || y === undefined);
       plot(els[i], [{ ...trace, error_y: ciErrors(m, lo, hi), hovertemplate: `${study.x_label} %{x}<br>${title}: %{y:${fmt}}<extra></extra>` }], {
         title: { text: title, font: { size: 12.5 }, x: 0.02 }, margin: { l: 48, r: 8, t: 34, b: 40 },
+        annotations: none ? [{ text: "no trial completed every task", showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.55,
+          font: { size: 12 } }] : [],
         xaxis: { type: "category", title: { text: study.x_label } }, yaxis: { tickformat: fmt === ".1%" ? ".0%" : "", rangemode: "tozero" },
         uirevision: `sweep-${name}-${k}`,
       });
@@ -295,7 +303,7 @@ export function mount(root, { params }) {
   function claimsCard(jobId, claims) {
     return card("Claims of the paper", { id: "claims", sub: "each claim beside our measured result",
       actions: csvLink(csvUrl.studyClaims(jobId), "CSV", "Download the claims table as CSV"),
-      body: claims.length ? h("div", { class: "table-wrap" }, h("table", { class: "data", id: "claims-table" },
+      body: claims.length ? h("div", { class: "table-wrap" }, h("table", { class: "data top", id: "claims-table" },
         h("thead", {}, h("tr", {}, ...["Claim", "Statement", "Measured", "Agrees", "Note"].map((t) => h("th", {}, t)))),
         h("tbody", {}, claims.map((c) => h("tr", {},
           h("td", {}, h("strong", {}, c.id)),
