@@ -41,19 +41,28 @@ TINY = 1e-300
 class _Derived:
     """Tables rearranged for the batched update, built once per Tables object.
 
-    fire2[k]   [2L, L]    rows m: T_fire[k, nb=0, :, m], then T_fire[k, nb=1, :, m]: fire2[k] @ b gives both contexts
-    rescue2[k] [F*L, L]   rescue2[k][f*L + m, l] = T_rescue[k, f, l, m]
+    fire2[k]  [2L, L]  rows m: T_fire[k, nb=0, :, m], then T_fire[k, nb=1, :, m]: fire2[k] @ b gives both contexts.
+    rescue_c[k] [P, F]  the rescue table by its non-zero diagonals: row (o, l) holds T_rescue[k, :, l, l + o]
+                        over the fire level f, so rescue_c[k] @ b_fire is each row's expected transition
+                        along diagonal o; `rescue_diag` lists (o, first l, last l + 1, first row) per diagonal.
     """
 
     def __init__(self, t: Tables):
-        K, L = t.fire.shape[0], t.levels
+        L = t.levels
         self.L = L
         self.fire2 = np.ascontiguousarray(np.concatenate([t.fire[:, 0], t.fire[:, 1]], axis=-1).transpose(0, 2, 1))
-        self.rescue2 = np.ascontiguousarray(t.rescue.transpose(0, 1, 3, 2).reshape(K, L * L, L))
+        nz = (t.rescue != 0).any(axis=(0, 1))  # [l, m] entries some table has
+        rows, self.rescue_diag = [], []
+        for o in range(-(L - 1), L):
+            ls = [l for l in range(max(0, -o), min(L, L - o)) if nz[l, l + o]]
+            if ls:
+                lo, hi = ls[0], ls[-1] + 1
+                self.rescue_diag.append((o, lo, hi, len(rows)))
+                rows.extend((l, l + o) for l in range(lo, hi))
+        ls, ms = (np.array(x) for x in zip(*rows, strict=True))
+        self.rescue_c = np.ascontiguousarray(t.rescue[:, :, ls, ms].transpose(0, 2, 1))  # [K, P, F]
         r0 = t.rescue[0]
-        self.rescue0_const = bool((r0 == r0[:1]).all())  # no capability: the same matrix for every fire level
-        self.rescue0_identity = self.rescue0_const and bool((r0[0] == np.eye(L)).all())
-        self.rescue0_t = np.ascontiguousarray(r0[0].T)
+        self.rescue0_identity = bool((r0 == np.eye(L)).all())  # no capability: rescue never changes
 
 
 def derived(tables: Tables) -> _Derived:
@@ -96,63 +105,75 @@ def _neighbour_burning_lm(b0: np.ndarray) -> np.ndarray:
     return 1.0 - all_out
 
 
-def _grouped_matmul(mats: np.ndarray, k: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """y[:, c] = mats[k[c]] @ x[:, c] for columns c, as one matrix product per distinct k.
-    Returns the column order used (sorted by k) and y in that order."""
-    order = np.argsort(k.astype(np.uint8) if mats.shape[0] <= 256 else k, kind="stable")
+def _grouped_matmul(mats: np.ndarray, k: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """y[:, c] = mats[k[c]] @ x[:, c] for every column c, as one matrix product per distinct k:
+    the most common k over all columns, then the others over their own columns."""
     counts = np.bincount(k, minlength=mats.shape[0])
-    xs = x[:, order]
-    ys = np.empty((mats.shape[1], len(k)))
-    s = 0
-    for kv in np.flatnonzero(counts):
-        e = s + int(counts[kv])
-        np.matmul(mats[kv], xs[:, s:e], out=ys[:, s:e])
-        s = e
-    return order, ys
+    present = np.flatnonzero(counts)
+    big = present[np.argmax(counts[present])]
+    y = mats[big] @ x
+    for kv in present:
+        if kv != big:
+            sel = np.flatnonzero(k == kv)
+            y[:, sel] = mats[kv] @ x[:, sel]
+    return y
 
 
-def predict_lm(lm: np.ndarray, known_k: np.ndarray, tables: Tables, inert: np.ndarray) -> np.ndarray:
-    """Predict step on a level-major belief [D, L, p, R] with known capability [D, p, R] (ints)."""
-    dv = derived(tables)
+def _rescue_columns(dv: _Derived, x: np.ndarray, k: np.ndarray, out: np.ndarray) -> None:
+    """out[m] = sum_l b_rescue[l] sum_f b_fire[f] T_rescue[k, f, l, m] per column, diagonal by diagonal."""
+    c = _grouped_matmul(dv.rescue_c, k, x[FIRE])  # [P, m]
+    br = x[RESCUE]
+    out[:] = 0.0
+    for o, lo, hi, row in dv.rescue_diag:
+        v = c[row:row + hi - lo]
+        v *= br[lo:hi]
+        out[lo + o:hi + o] += v
+
+
+def _predict_columns(dv: _Derived, x: np.ndarray, k: np.ndarray, p_nb: np.ndarray) -> np.ndarray:
+    """The predict step for single columns (agent, house) with known capability k [D, m]:
+    x [D, L, m] their beliefs, p_nb [m] P(a neighbour burns). Returns [D, L, m]."""
+    D, L, m = x.shape
+    out = np.empty_like(x)
+    y = _grouped_matmul(dv.fire2, k[FIRE], x[FIRE])
+    np.multiply(y[:L], 1.0 - p_nb, out=out[FIRE])
+    y[L:] *= p_nb
+    out[FIRE] += y[L:]
+    if D > 1:
+        _rescue_columns(dv, x, k[RESCUE], out[RESCUE])
+    return out
+
+
+def _predict_k0(dv: _Derived, lm: np.ndarray, p_nb: np.ndarray) -> np.ndarray:
+    """The predict step of every column as if no capability were known there: [D, L, p*R]."""
     D, L, p, R = lm.shape
     M = p * R
     b = lm.reshape(D, L, M)
-    k = np.minimum(known_k, tables.kmax).reshape(D, M)
-    p_nb = _neighbour_burning_lm(lm[FIRE, 0]).reshape(M)
-    q_nb = 1.0 - p_nb
     out = np.empty((D, L, M))
-
-    # Fire: (1 - P(nb)) T[k, 0]^T b + P(nb) T[k, 1]^T b; k = 0 for every row first, then the rows with k > 0.
-    bf = b[FIRE]
-    y = dv.fire2[0] @ bf
-    np.multiply(y[:L], q_nb, out=out[FIRE])
+    y = dv.fire2[0] @ b[FIRE]
+    np.multiply(y[:L], 1.0 - p_nb, out=out[FIRE])
     y[L:] *= p_nb
     out[FIRE] += y[L:]
-    rows = np.flatnonzero(k[FIRE])
-    if rows.size:
-        order, y = _grouped_matmul(dv.fire2, k[FIRE, rows], bf[:, rows])
-        rows = rows[order]
-        fix = y[:L] * q_nb[rows]
-        y[L:] *= p_nb[rows]
-        fix += y[L:]
-        out[FIRE][:, rows] = fix
-
-    # Rescue: sum_f b_fire(f) T_rescue[k, f]^T b_rescue.
     if D > 1:
-        br = b[RESCUE]
         if dv.rescue0_identity:
-            out[RESCUE] = br
-        elif dv.rescue0_const:
-            np.matmul(dv.rescue0_t, br, out=out[RESCUE])
+            out[RESCUE] = b[RESCUE]
         else:
-            y = (dv.rescue2[0] @ br).reshape(L, L, M)
-            out[RESCUE] = np.einsum("fm,flm->lm", bf, y)
-        rows = np.flatnonzero(k[RESCUE])
-        if rows.size:
-            order, y = _grouped_matmul(dv.rescue2, k[RESCUE, rows], br[:, rows])
-            rows = rows[order]
-            out[RESCUE][:, rows] = np.einsum("fm,flm->lm", bf[:, rows], y.reshape(L, L, len(rows)))
+            _rescue_columns(dv, b, np.zeros(M, dtype=np.int64), out[RESCUE])
+    return out
 
+
+def predict_lm(lm: np.ndarray, known_k: np.ndarray, tables: Tables, inert: np.ndarray) -> np.ndarray:
+    """Predict step on a level-major belief [D, L, p, R] with known capability [D, p, R] (ints):
+    every column with k = 0 (one dense product), then the columns with k > 0 redone with theirs."""
+    dv = derived(tables)
+    D, L, p, R = lm.shape
+    M = p * R
+    p_nb = _neighbour_burning_lm(lm[FIRE, 0]).reshape(M)
+    out = _predict_k0(dv, lm, p_nb)
+    k = known_k.reshape(D, M)
+    cols = np.flatnonzero(k.any(0))
+    if len(cols):
+        out[:, :, cols] = _predict_columns(dv, lm.reshape(D, L, M)[:, :, cols], k[:, cols], p_nb[cols])
     out = out.reshape(D, L, p, R)
     if inert.any():
         out[:, :, inert] = lm[:, :, inert]
@@ -163,7 +184,7 @@ def predict(belief: np.ndarray, known_k: np.ndarray, tables: Tables, inert: np.n
     """belief [..., p, D, L], known_k [..., p, D] int; inert [p] bool houses predicted unchanged."""
     p, D, L = belief.shape[-3:]
     lm = to_lm(np.asarray(belief, dtype=np.float64))
-    kk = np.ascontiguousarray(np.asarray(known_k).reshape(-1, p, D).transpose(2, 1, 0))
+    kk = np.minimum(np.asarray(known_k).reshape(-1, p, D).transpose(2, 1, 0), tables.kmax)
     return from_lm(predict_lm(lm, kk, tables, np.asarray(inert, dtype=bool)), belief.shape[:-3])
 
 
@@ -196,74 +217,105 @@ def message_likelihood(obs_row: np.ndarray, reliability: np.ndarray, corrupt: np
 
 
 def link_columns(assign: np.ndarray, houses: int) -> np.ndarray:
-    """[B, i, j]: the column of a level-major [.., p, B*n] array for receiver i's row at sender j's house."""
+    """[B, i, j]: the column of a level-major [.., p * B*n] array for receiver i's row at sender j's house."""
     B, n = assign.shape
     R = B * n
     return assign[:, None, :] * R + (np.arange(R).reshape(B, n, 1))
 
 
-def known_capability_lm(cols: np.ndarray, known: np.ndarray, caps: np.ndarray, houses: int) -> np.ndarray:
-    """[D, p, B*n]: the capability receiver i knows is at each house (its own and its heard senders')."""
-    B, n, _ = cols.shape
-    D = caps.shape[-1]
-    c = cols.reshape(-1)
-    w = known[..., None] * caps[:, None, :, :]  # [B, i, j, D]
-    out = np.empty((D, houses, B * n), dtype=np.int64)
-    for d in range(D):
-        out[d].reshape(-1)[:] = np.bincount(c, weights=w[..., d].reshape(-1), minlength=houses * B * n)
-    return out
-
-
-Likelihood = Callable[[int], np.ndarray]
+# lik(pairs) -> [D, L, m]: what the report on link pair (r * n + j) (receiver row r = b * n + i,
+# sender j; j = i: the own observation) says about the levels at j's house.
+Likelihood = Callable[[np.ndarray], np.ndarray]
 
 
 def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarray, known: np.ndarray,
               lik: Likelihood, tables: Tables, inert: np.ndarray) -> np.ndarray:
-    """Eq. 2 on a level-major belief [D, L, p, B*n]. `lik(j)` -> [D, L, B*n] is what sender j's
-    report (j = i: the own observation) says about the levels at j's house, 1 where i did not hear j.
-    Returns the new level-major belief."""
+    """Eq. 2 on a level-major belief [D, L, p, B*n]; returns the new one.
+
+    Every (agent, house) column is predicted with k = 0 and the prior added. The columns
+    with news, one per house an agent heard about (its own included), are then done in full
+    on their own: prediction with the capability known there, the prior, the evidence of
+    every report about that house, Bayes' rule. Columns without news need no evidence and
+    no normalising: the prediction of a distribution is one (to rounding)."""
+    dv = derived(tables)
     D, L, p, R = lm.shape
     B, n = assign.shape
+    M = p * R
+    # Link (b, i, j) reports on column cols[b, i, j]: receiver i's belief about sender j's house.
     cols = link_columns(assign, p)
-    known_k = known_capability_lm(cols, known, caps, p)
-    post = predict_lm(lm, known_k, tables, inert)
-    u_r = u.reshape(R)
-    if (u_r != 0).any():
+    first = known.copy()  # the first heard sender at each house: one slot per column with news
+    for j in range(1, n):
+        for jp in range(j):
+            first[:, :, j] &= ~(known[:, :, jp] & (assign[:, jp] == assign[:, j])[:, None])
+    slot = np.flatnonzero(first)  # link pair r * n + j, r = b * n + i
+    r_s, j_s = np.divmod(slot, n)
+    c_s = cols.reshape(-1)[slot]
+    k_s = np.empty((D, len(slot)), dtype=np.int64)  # capability known at the slot's house
+    w = known.reshape(-1)
+    for d in range(D):
+        k_s[d] = np.bincount(cols.reshape(-1), weights=w * np.repeat(caps[..., d], n, axis=0).reshape(-1),
+                             minlength=M)[c_s]
+
+    # Prediction and prior: every column with k = 0, then the columns with news on their own.
+    p_nb = _neighbour_burning_lm(lm[FIRE, 0]).reshape(M)
+    post = _predict_k0(dv, lm, p_nb).reshape(D, L, p, R)
+    if inert.any():
+        post[:, :, inert] = lm[:, :, inert]
+    x = np.take(lm.reshape(D, L, M), c_s, axis=2)  # [D, L, m]
+    news = _predict_columns(dv, x, k_s, p_nb[c_s])
+    inert_s = inert[c_s // R]
+    if inert_s.any():
+        news[:, :, inert_s] = x[:, :, inert_s]
+    u_s = None
+    if (u != 0).any():
+        u_r = u.reshape(R)
         post += u_r
         post /= 1.0 + L * u_r
-    post2 = post.reshape(D * L, p * R)
+        u_s = u_r[r_s]
+        news += u_s
+        news /= 1.0 + L * u_s
+
+    # Evidence: the report of the slot's own sender, then those of other heard senders at the house.
+    news *= lik(slot)
+    same = assign.reshape(B, 1, n)[r_s // n, 0] == assign.reshape(-1)[(r_s // n) * n + j_s][:, None]  # [m, j']
+    others = known.reshape(R, n)[r_s] & same
+    others[np.arange(len(slot)), j_s] = False
     for j in range(n):
-        c = cols[:, :, j].reshape(R)
-        v = np.take(post2, c, axis=1)
-        v *= lik(j).reshape(D * L, R)
-        post2[:, c] = v
-    z = post.sum(1)  # [D, p, R]
+        sel = np.flatnonzero(others[:, j])
+        if len(sel):
+            news[:, :, sel] *= lik(r_s[sel] * n + j)
+    z = news.sum(1)  # [D, m]
     ok = z > TINY
     if ok.all():
-        post /= z[:, None]
-        return post
-    np.divide(post, z[:, None], out=post, where=ok[:, None])
-    _fallbacks(post, lm, known_k, u_r, cols, lik, tables, inert, ~ok)
+        news /= z[:, None]
+    else:
+        np.divide(news, z[:, None], out=news, where=ok[:, None])
+
+        def bbar(ss):  # the prediction with the prior, again, for a few slots
+            v = _predict_columns(dv, x[:, :, ss], k_s[:, ss], p_nb[c_s[ss]])
+            v[:, :, inert_s[ss]] = x[:, :, ss][:, :, inert_s[ss]]
+            return v if u_s is None else (v + u_s[ss]) / (1.0 + L * u_s[ss])
+
+        here = others.copy()
+        here[np.arange(len(slot)), j_s] = True
+        _fallbacks(news, bbar, ~ok, here, r_s, lik)
+    post.reshape(D, L, M)[:, :, c_s] = news
     return post
 
 
-def _fallbacks(post, lm, known_k, u_r, cols, lik, tables, inert, bad) -> None:
+def _fallbacks(news, bbar, bad, here_s, r_s, lik) -> None:
     """Rare: the evidence ruled out every level the prediction allowed (possible with u = 0).
-    Redo those rows with the prediction and the full likelihood product, and apply_evidence's rules."""
-    D, L, p, R = lm.shape
-    dd, hh, rr = np.nonzero(bad)
-    agents, inv = np.unique(rr, return_inverse=True)
-    bbar = predict_lm(lm[..., agents], known_k[..., agents], tables, inert)  # [D, L, p, A]
-    bbar = bbar[dd, :, hh, inv]  # [m, L]
-    bbar = add_uniform_prior(bbar, u_r[rr, None])
-    factor = np.ones((len(rr), L))
-    n = cols.shape[-1]
+    Those columns get apply_evidence's rules on the prediction and the full likelihood product."""
+    dd, ss = np.nonzero(bad)
+    pred = bbar(ss)  # [D, L, m]
+    factor = np.ones((len(ss), news.shape[1]))
+    n = here_s.shape[1]
     for j in range(n):
-        here = cols.reshape(R, n)[rr, j] == hh * R + rr
-        if here.any():
-            lj = lik(j)  # [D, L, R]
-            factor[here] *= lj[dd[here], :, rr[here]]
-    post[dd, :, hh, rr] = apply_evidence(bbar, factor)
+        h = here_s[ss, j]
+        if h.any():
+            lj = lik(r_s[ss[h]] * n + j)  # [D, L, m']
+            factor[h] *= lj[dd[h], :, np.arange(h.sum())]
+    news[dd, :, ss] = apply_evidence(pred[dd, :, np.arange(len(ss))], factor)
 
 
 def update(
@@ -298,7 +350,7 @@ def update(
     cor = np.where(eye[None], 0.0, sender_corrupt[:, None, :])[..., None, None]
     lik = message_likelihood(obs_rows, rel, cor, tables.n_obs)
     lik = np.where(known[..., None, None], lik, 1.0)
-    lik_lm = np.ascontiguousarray(lik.transpose(2, 3, 4, 0, 1)).reshape(n, D, L, B * n)  # [j, D, L, B*n]
+    lik_pairs = lik.reshape(B * n * n, D, L)
     post = update_lm(to_lm(belief), np.asarray(assign), caps, np.asarray(u, dtype=float), known,
-                     lambda j: lik_lm[j], tables, np.asarray(inert, dtype=bool))
+                     lambda pairs: lik_pairs[pairs].transpose(1, 2, 0), tables, np.asarray(inert, dtype=bool))
     return from_lm(post, (B, n))

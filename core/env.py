@@ -324,12 +324,12 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
     # What each link's report says about the levels, gathered from the precomputed likelihood
     # table: the own observation, a message by its sender's comm and sensing, or 1 if unheard.
     kind = np.where(known, f.lik_kind, f.lik_ones)  # [B, i, j]
-    col = (kind[..., None] * t.n_obs + heard_obs).transpose(2, 3, 0, 1).reshape(n, D, Bn * n)
+    col = (kind[..., None] * t.n_obs + heard_obs).reshape(-1, D)  # [link pair, d]
 
-    def lik(j: int) -> np.ndarray:
-        out = np.empty((D, t.levels, Bn * n))
+    def lik(pairs: np.ndarray) -> np.ndarray:
+        out = np.empty((D, t.levels, len(pairs)))
         for d in range(D):
-            np.take(f.lik_table[d], col[j, d], axis=1, out=out[d])
+            np.take(f.lik_table[d], col[pairs, d], axis=1, out=out[d])
         return out
 
     cached = state.belief_lm
