@@ -22,7 +22,7 @@ def add_parsers(sub) -> None:
     t = sub.add_parser("train", help="train a team (decentralised DQN on beliefs)")
     src = t.add_mutually_exclusive_group()
     src.add_argument("--config", type=Path, help="JSON file with a full TrainConfig")
-    src.add_argument("--preset", help="a named preset, e.g. fig4-nh1 (see `htlab model --list`)")
+    src.add_argument("--preset", help="a named preset, e.g. fig4-nh1 (see `htlab model --help`)")
     t.add_argument("--episodes", type=int)
     t.add_argument("--seed", type=int)
     t.add_argument("--horizon", type=int)
