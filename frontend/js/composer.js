@@ -144,7 +144,7 @@ export function mount(root) {
         h("span", { class: "spacer" }), addBtn),
       h("div", { class: "team-body" }, h("div", { class: "table-wrap" }, table),
         h("div", { class: "profile" }, h("h3", {}, "Capability profile ",
-          h("span", { class: "faint small", style: { fontWeight: 400 } }, "fire · rescue · sensing · comm per agent")), profileEl)),
+          h("span", { class: "faint small", style: { fontWeight: 400 } }, "per agent")), profileEl)),
       summary,
     ],
   });

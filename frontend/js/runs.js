@@ -173,6 +173,12 @@ export function mount(root, { params }) {
     const list = shown();
     count.textContent = `${list.length} of ${runs.length}`;
     empty.hidden = list.length > 0;
+    if (!runs.length) {
+      fill(empty, h("strong", {}, "No runs yet"), h("span", {}, "Compose a team and train it, or run a study."),
+        h("div", { style: { marginTop: "10px" } }, h("a", { class: "btn primary", href: "#/compose" }, "Compose a team")));
+    } else if (!list.length) {
+      fill(empty, h("strong", {}, "No runs match"), h("span", {}, "Change or clear the filters."));
+    }
     table.hidden = list.length === 0;
     const nodes = list.map((r) => {
       const sig = JSON.stringify([r, details.has(r.id), selected.has(r.id)]);

@@ -363,3 +363,14 @@ def test_dark_theme_and_labelled_keyboard_controls(page, server, trained):
     page.focus(f'#runs-table input[data-run="{trained[0]}"]')
     page.keyboard.press("Space")
     expect(page.locator("#compare-selected")).to_have_text("Compare 1 run")
+
+
+def test_page_smoothing_is_the_servers_rolling_window(page, server, trained):
+    open_view(page, "#/runs", "#runs-table tbody tr")
+    pts = server.get(f"/api/runs/{trained[0]}/curve?window=7")["points"]
+    xs = [p["system_score"] for p in pts]
+    mean, sd = page.evaluate("""async (xs) => { const s = await import('/js/stats.js');
+                                return [s.rolling(xs, 7), s.rollingStd(xs, 7)]; }""", xs)
+    for p, m, d in zip(pts, mean, sd, strict=True):
+        assert math.isclose(m, p["system_score_mean"], rel_tol=1e-9, abs_tol=1e-12)
+        assert math.isclose(d, p["system_score_std"], rel_tol=1e-6, abs_tol=1e-9)
