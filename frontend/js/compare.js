@@ -51,8 +51,8 @@ export function mount(root, { params }) {
 
   const head = h("div", { class: "page-head" },
     h("div", {}, h("h1", {}, "Compare runs"),
-      h("p", {}, "Learning curves overlaid (raw per episode faint behind the rolling mean), seeds of one "
-        + "configuration as mean ± std bands, and the evaluations side by side. This page's link reopens it.")),
+      h("p", {}, "Learning curves overlaid: the rolling mean over the raw episodes (faint); seeds of one configuration as "
+        + "mean ± std across seeds, a single run with its rolling std. Evaluations side by side. The link reopens this view.")),
     h("div", { class: "actions" }, h("button", { type: "button", class: "btn", id: "copy-link", onclick: async () => {
       try {
         await navigator.clipboard.writeText(location.href);
@@ -202,7 +202,7 @@ export function mount(root, { params }) {
     const metrics = METRICS[metric];
     curveEls = metrics.map((m) => h("div", { class: "chart tall", id: `curve-${m}`, role: "img", "aria-label": `${METRIC_LABEL[m]} learning curves` }));
     const curveCards = metrics.map((m, i) => card(`${METRIC_LABEL[m]} during training`, {
-      id: `card-${m}`, sub: `${m === "belief_reward" ? "the agents' own belief rewards" : "reward of the true state"}; band: ${grouped ? "std across seeds, or " : ""}rolling std`,
+      id: `card-${m}`, sub: `${m === "belief_reward" ? "from the agents' beliefs" : "from the true state"} · band ± std`,
       actions: csvLink(csvUrl.compare(ids, smooth), "CSV", `Download the aligned curves (rolling window ${smooth}) as CSV`),
       body: h("div", { class: "card-b" }, curveEls[i]),
     }));

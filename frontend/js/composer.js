@@ -21,7 +21,8 @@ const DEFAULT_TRAINING = { episodes: 500, seeds: 1, seed: 0, reward: "belief", e
 function loadSaved() {
   try {
     const s = JSON.parse(localStorage.getItem(KEY) || "null");
-    return s && Array.isArray(s.agents) && s.agents.length && s.scenario ? s : null;
+    if (!(s && Array.isArray(s.agents) && s.agents.length && s.scenario && typeof s.scenario === "object")) return null;
+    return { ...s, training: { ...DEFAULT_TRAINING, ...(s.training || {}) } };
   } catch {
     return null;
   }
