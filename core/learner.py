@@ -147,9 +147,20 @@ def from_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
     return x.reshape((K, n, E) + x.shape[2:]).swapaxes(1, 2).reshape((K * E, n) + x.shape[2:])
 
 
-def q_values(net: StackedMLP, belief: np.ndarray, K: int, n: int) -> np.ndarray:
+def grouped_inputs(belief: np.ndarray, K: int, n: int) -> torch.Tensor:
+    """[G = K*n, E, p*D*L] float32 network inputs: every agent's own belief, grouped by network,
+    in one copy (the layout change and the float32 conversion together)."""
+    B = belief.shape[0]
+    E = B // K
+    x = belief.reshape(K, E, n, -1).transpose(0, 2, 1, 3)
+    out = np.empty(x.shape, dtype=np.float32)
+    np.copyto(out, x, casting="same_kind")
+    return torch.from_numpy(out.reshape(K * n, E, -1))
+
+
+def q_values(net: StackedMLP, belief: np.ndarray, K: int, n: int, inputs: torch.Tensor | None = None) -> np.ndarray:
     """[B, n, p] Q-values of every agent's own network on its own belief."""
-    x = torch.from_numpy(to_groups(env.observation_vector(belief), K, n).astype(np.float32))
+    x = grouped_inputs(belief, K, n) if inputs is None else inputs
     with torch.no_grad():
         q = net(x)
     return from_groups(q.numpy(), K, n)
@@ -188,7 +199,8 @@ class Trainer:
         self.online = StackedMLP(self.G, sizes, gens)
         self.target = StackedMLP(self.G, sizes)
         self.target.load_state_dict(self.online.state_dict())
-        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr)
+        # foreach: one kernel per step and moment for all parameters (the per-tensor loop is CPU Adam's default)
+        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, foreach=True)
         M = self.lp.buffer_size
         self.buf_obs = torch.zeros(self.G, M, self.obs_dim)
         self.buf_next = torch.zeros(self.G, M, self.obs_dim)
@@ -196,6 +208,7 @@ class Trainer:
         self.buf_rew = torch.zeros(self.G, M)
         self.buf_ptr = 0
         self.buf_size = 0
+        self._group_offset = torch.arange(self.G)[:, None] * M  # row of network g's memory in the flat buffers
         self.rounds_done = 0
         self.updates = 0
         self.env_steps = 0
@@ -224,14 +237,16 @@ class Trainer:
         B = self.params.batch
         belief_r = np.zeros((B, self.n, h))
         system_r = np.zeros((B, h))
+        x = grouped_inputs(state.belief, self.K, self.n)  # the networks' inputs, made once per step
         for t in range(h):
-            obs = state.belief
             u = rng.uniform(rng.derive(state.keys, S_ACT, t), 0, (self.n, 3))
-            choice = decide(self.q_values(obs), self.theta, u[..., 0])
+            choice = decide(q_values(self.online, state.belief, self.K, self.n, x), self.theta, u[..., 0])
             actions = epsilon_greedy(choice, eps, u[..., 1], u[..., 2], self.p)
             state, info = env.step(state, actions, self.params)
             reward = np.where(self.use_system[:, None], info.system_reward[:, None], info.belief_reward)
-            self.store(obs, actions, reward, state.belief)
+            x_next = grouped_inputs(state.belief, self.K, self.n)
+            self.store_grouped(x, actions, reward, x_next)
+            x = x_next
             self.env_steps += 1
             if self.buf_size >= self.lp.learning_starts and self.env_steps % self.lp.train_every == 0:
                 self.update()
@@ -242,17 +257,24 @@ class Trainer:
         return new_rows
 
     def store(self, obs, actions, reward, next_obs) -> None:
+        self.store_grouped(grouped_inputs(obs, self.K, self.n), actions, reward,
+                           grouped_inputs(next_obs, self.K, self.n))
+
+    def store_grouped(self, x: torch.Tensor, actions, reward, x_next: torch.Tensor) -> None:
+        """Append E transitions to every network's memory (inputs already grouped, [G, E, obs])."""
         E, M = self.E, self.lp.buffer_size
-        idx = (self.buf_ptr + np.arange(E)) % M
-        idx_t = torch.from_numpy(idx)
-
-        def grouped(x, dtype=np.float32):
-            return torch.from_numpy(to_groups(x, self.K, self.n).astype(dtype))
-
-        self.buf_obs[:, idx_t] = grouped(env.observation_vector(obs))
-        self.buf_next[:, idx_t] = grouped(env.observation_vector(next_obs))
-        self.buf_act[:, idx_t] = grouped(actions, np.int64)
-        self.buf_rew[:, idx_t] = grouped(reward)
+        act = torch.from_numpy(to_groups(actions, self.K, self.n).astype(np.int64))
+        rew = torch.from_numpy(to_groups(reward, self.K, self.n).astype(np.float32))
+        start, done = self.buf_ptr, 0
+        while done < E:  # contiguous slices of the ring buffer (two when it wraps)
+            m = min(E - done, M - start)
+            sl, src = slice(start, start + m), slice(done, done + m)
+            self.buf_obs[:, sl] = x[:, src]
+            self.buf_next[:, sl] = x_next[:, src]
+            self.buf_act[:, sl] = act[:, src]
+            self.buf_rew[:, sl] = rew[:, src]
+            done += m
+            start = (start + m) % M
         self.buf_ptr = (self.buf_ptr + E) % M
         self.buf_size = min(self.buf_size + E, M)
 
@@ -261,9 +283,12 @@ class Trainer:
         bs = self.lp.batch_size
         u = rng.uniform(rng.derive(self.net_keys, self.updates), 0, (bs,))
         idx = torch.from_numpy(np.minimum((u * self.buf_size).astype(np.int64), self.buf_size - 1))
-        g = torch.arange(self.G)[:, None]
-        obs, nxt = self.buf_obs[g, idx], self.buf_next[g, idx]
-        act, rew = self.buf_act[g, idx], self.buf_rew[g, idx]
+        flat = (idx + self._group_offset).view(-1)  # network g samples only its own memory
+        shape = (self.G, bs)
+        obs = self.buf_obs.view(-1, self.obs_dim).index_select(0, flat).view(*shape, -1)
+        nxt = self.buf_next.view(-1, self.obs_dim).index_select(0, flat).view(*shape, -1)
+        act = self.buf_act.view(-1).index_select(0, flat).view(shape)
+        rew = self.buf_rew.view(-1).index_select(0, flat).view(shape)
         with torch.no_grad():
             target = rew + self.gamma * self.target(nxt).max(-1).values
         q = self.online(obs).gather(-1, act[..., None]).squeeze(-1)

@@ -24,6 +24,9 @@ class StackedMLP(torch.nn.Module):
             self.weights.append(torch.nn.Parameter(torch.empty(groups, fan_in, fan_out)))
             self.biases.append(torch.nn.Parameter(torch.empty(groups, 1, fan_out)))
         self.reset_parameters(generators)
+        # The layers as plain tuples: ParameterList indexing costs more than a small layer's matmul.
+        # (load_state_dict and checkpoints write into these same Parameter objects.)
+        self._layers = tuple(zip(self.weights, self.biases, strict=True))
 
     @torch.no_grad()
     def reset_parameters(self, generators: list[torch.Generator] | None = None, offset: int = 0) -> None:
@@ -39,9 +42,7 @@ class StackedMLP(torch.nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x [G, N, in] -> [G, N, out]."""
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(b, x, w)
-            if i < last:
-                x = torch.relu(x)
-        return x
+        *hidden, (w_out, b_out) = self._layers
+        for w, b in hidden:
+            x = torch.relu_(torch.baddbmm(b, x, w))
+        return torch.baddbmm(b_out, x, w_out)

@@ -1,0 +1,78 @@
+"""`htlab bench [--quick] [--json]`: htlab's speed, measured side by side in one run.
+
+Prints the thread counts and the machine with the figures. `--json` prints exactly one
+JSON object (see bench.suite for what each figure is)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+SIZES = ("full", "quick", "tiny")
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("bench", help="measure rollout, training, evaluation and sweep speed side by side")
+    p.add_argument("--quick", action="store_true", help="a reduced run (under 2 minutes on 2 cores)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--threads", type=int, default=1, metavar="N",
+                   help="torch threads for every learner, htlab's and the baseline's (default 1)")
+    p.add_argument("--size", choices=SIZES, help=argparse.SUPPRESS)  # "tiny": the test's smoke run
+    p.set_defaults(func=run)
+    return p
+
+
+def _fmt_rate(x: float) -> str:
+    return f"{x:,.0f}/s"
+
+
+def _fmt_ratio(x) -> str:
+    return "n/a" if x is None else f"{x:,.1f}x"
+
+
+def table(r: dict) -> str:
+    ro, tr, sw, m = r["rollout"], r["training"], r["sweep"], r["machine"]
+    race = tr["time_to_score"]
+    rows = [
+        f"htlab bench ({m['bench_size']}) on {m['processor']}, {m['cpu_count']} CPUs, {m['platform']}",
+        f"threads: torch {m['torch_threads']}, BLAS {m['blas_threads']}; python {m['python']}, "
+        f"numpy {m['numpy']}, torch {m['torch']}",
+        "",
+        f"rollout ({ro['scenario']}, {ro['agents']} agents, batch {ro['batch']}), agent-steps per second",
+        f"  batched env + beliefs   {_fmt_rate(ro['batched'])}",
+        f"  loop reference          {_fmt_rate(ro['reference'])}   ratio {_fmt_ratio(ro['ratio_reference'])}",
+        f"  PettingZoo adapter loop {_fmt_rate(ro['pettingzoo'])}   ratio {_fmt_ratio(ro['ratio_pettingzoo'])}",
+        "",
+        f"training, env transitions per second ({tr['num_envs']} parallel episodes)",
+        f"  batched learner         {_fmt_rate(tr['batched'])}",
+        f"  per-agent DQN baseline  {_fmt_rate(tr['baseline'])}   ratio {_fmt_ratio(tr['ratio'])}",
+        f"  time to the baseline's score {race['target_score']:.2f} on {race['preset']} "
+        f"(random {race['random_score']:.2f}):",
+        f"    baseline {race['baseline_s']:.1f} s ({race['baseline_steps']} steps), batched "
+        + (f"{race['batched_s']:.1f} s ({race['batched_episodes']} episodes)" if race["batched_s"] is not None
+           else f"not reached in {race['batched_episodes']} episodes (score {race['batched_final_score']:.2f})")
+        + f"   ratio {_fmt_ratio(tr['time_to_score_ratio'])}",
+        "",
+        f"evaluation: 2000 trials of a trained 3-agent team in {r['evaluation_2000_s']:.3f} s",
+        f"sweep: {sw['teams']} teams x {sw['episodes']} episodes: stacked {sw['stacked_s']:.2f} s, "
+        f"separate {sw['separate_s']:.2f} s (ratio {_fmt_ratio(sw['ratio'])}); "
+        f"stacked = {sw['stacked_vs_one']:.2f}x one team alone",
+    ]
+    return "\n".join(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from . import suite
+
+    torch.set_num_threads(max(1, args.threads))
+    size = args.size or ("quick" if args.quick else "full")
+    progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
+    result = suite.run(size, progress)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(table(result))
+    return 0

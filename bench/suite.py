@@ -1,0 +1,324 @@
+"""The measurements of `htlab bench`, each taken side by side in this one process.
+
+rollout     agent-steps per second of the batched env (reset + steps, beliefs updated), against
+            the loop reference (core.reference.ReferenceEnv) and the PettingZoo adapter stepped
+            in a plain Python loop with random actions.
+training    environment transitions per second of the batched learner against the per-agent
+            DQN baseline (bench.baseline_dqn), and the wall time each needs to reach the same
+            evaluation score on the small `disaster-relief` preset.
+evaluation  seconds for 2000 evaluation trials of a trained 3-agent team.
+sweep       wall time to train 4 teams stacked in one Trainer against 4 separate Trainers.
+
+Rates are per second of wall time; ratios are htlab / other (for the sweep separate / stacked).
+Every size lives in `Sizes`, so the test can run the whole suite tiny.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from core import env, presets, rng
+from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets
+from core.learner import LearnerParams, TrainConfig, Trainer
+from core.pettingzoo_env import HTParallelEnv
+from core.reference import ReferenceEnv
+
+from .baseline_dqn import BaselineDQN
+
+# The bench's scenario: disaster-relief with 8 regular houses (the 8 houses of `disaster-relief-aux`,
+# none auxiliary), 4 agents. The time-to-score race runs on the small preset `disaster-relief`.
+SCENARIO = dataclasses.replace(presets.DISASTER_RELIEF_AUX, auxiliary=0, name="disaster-relief-8").validate()
+TEAM = presets.uniform_team(4)
+SWEEP_TEAMS = [
+    presets.uniform_team(4),
+    presets.uniform_team(4, fire=3, rescue=1),
+    presets.uniform_team(4, fire=1, rescue=3, sensing=3),
+    presets.uniform_team(4, fire=2, rescue=2, comm=4, theta=5.0),
+]
+
+
+@dataclass(frozen=True)
+class Sizes:
+    rollout_batch: int = 2048  # episodes stepped together by the batched env
+    rollout_reps: int = 5  # timed batches of full episodes (median)
+    loop_seconds: float = 4.0  # how long each plain loop (reference, PettingZoo) runs
+    learner_envs: int = 32  # parallel episodes of the batched learner (LearnerParams.num_envs)
+    throughput_rounds: int = 6  # timed rounds of the batched learner
+    baseline_steps: int = 600  # timed baseline steps
+    race_steps: int = 15_000  # baseline environment steps in the time-to-score race
+    race_checks: int = 6  # evaluations along the way (both learners)
+    race_trials: int = 500  # evaluation trials per check
+    race_max_factor: float = 4.0  # the batched learner may use up to this many times the baseline's episodes
+    eval_trials: int = 2000  # the figure is for 2000; only the test's tiny run uses fewer
+    eval_reps: int = 5
+    sweep_episodes: int = 96
+    learning_starts: int = 1000
+
+
+FULL = Sizes()
+QUICK = Sizes(rollout_batch=1024, rollout_reps=3, loop_seconds=2.0, throughput_rounds=3, baseline_steps=300,
+              race_steps=6000, race_checks=4, race_trials=300, eval_reps=3, sweep_episodes=48, learning_starts=500)
+TINY = Sizes(rollout_batch=8, rollout_reps=1, loop_seconds=0.05, learner_envs=4, throughput_rounds=1,
+             baseline_steps=10, race_steps=120, race_checks=2, race_trials=8, race_max_factor=1.0, eval_trials=16,
+             eval_reps=1,
+             sweep_episodes=4, learning_starts=16)
+SIZES = {"full": FULL, "quick": QUICK, "tiny": TINY}
+
+
+def machine() -> dict:
+    info = {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+    }
+    try:
+        from threadpoolctl import threadpool_info
+
+        info["blas_threads"] = {p.get("internal_api", "?"): p.get("num_threads") for p in threadpool_info()}
+    except ImportError:
+        info["blas_threads"] = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+                                if os.environ.get(k)} or "default (threadpoolctl not installed)"
+    return info
+
+
+def _median_time(fn: Callable[[], object], reps: int) -> float:
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+# ---------------------------------------------------------------- rollout
+
+def rollout_batched(B: int, reps: int) -> float:
+    """Agent-steps/s: B full episodes (reset + horizon steps) with random actions, median of reps."""
+    params = env.make_params(SCENARIO, TEAM, B)
+    h, n, p = SCENARIO.horizon, TEAM.n, SCENARIO.houses
+    actions = np.random.default_rng(0).integers(0, p, (h, B, n))
+    episode = [0]
+
+    def run():
+        state = env.reset(rng.seed_keys(episode[0], B), params)
+        episode[0] += 1
+        for t in range(h):
+            state, _ = env.step(state, actions[t], params)
+
+    run()  # warm-up: table caches, allocator
+    return B * n * h / _median_time(run, reps)
+
+
+def _loop_rate(step_episode: Callable[[int], int], seconds: float) -> float:
+    """Agent-steps/s of a plain loop that plays whole episodes until `seconds` have passed."""
+    done, ep = 0, 0
+    t0 = time.perf_counter()
+    while True:
+        done += step_episode(ep)
+        ep += 1
+        if time.perf_counter() - t0 >= seconds:
+            break
+    return done / (time.perf_counter() - t0)
+
+
+def rollout_reference(seconds: float) -> float:
+    ref = ReferenceEnv(SCENARIO, TEAM)
+    r = np.random.default_rng(0)
+
+    def episode(ep: int) -> int:
+        ref.reset(seed=ep)
+        for _ in range(SCENARIO.horizon):
+            ref.step(r.integers(0, SCENARIO.houses, TEAM.n))
+        return SCENARIO.horizon * TEAM.n
+
+    return _loop_rate(episode, seconds)
+
+
+def rollout_pettingzoo(seconds: float) -> float:
+    pz = HTParallelEnv(SCENARIO, TEAM, seed=0)
+    pz.reset(seed=0)
+    for a in pz.possible_agents:
+        pz.action_space(a).seed(0)
+
+    def episode(ep: int) -> int:
+        pz.reset()
+        steps = 0
+        while pz.agents:
+            pz.step({a: pz.action_space(a).sample() for a in pz.agents})
+            steps += len(pz.possible_agents)
+        return steps
+
+    return _loop_rate(episode, seconds)
+
+
+def rollout(sz: Sizes) -> dict:
+    batched = rollout_batched(sz.rollout_batch, sz.rollout_reps)
+    reference = rollout_reference(sz.loop_seconds)
+    pettingzoo = rollout_pettingzoo(sz.loop_seconds)
+    return {"batched": batched, "reference": reference, "pettingzoo": pettingzoo,
+            "ratio_reference": batched / reference, "ratio_pettingzoo": batched / pettingzoo,
+            "batch": sz.rollout_batch, "scenario": SCENARIO.name, "agents": TEAM.n}
+
+
+# ---------------------------------------------------------------- training
+
+def learner_params(sz: Sizes, num_envs: int) -> LearnerParams:
+    """The learner's defaults, with the number of parallel episodes and (small benches) a shorter warm-up."""
+    return LearnerParams(num_envs=num_envs, learning_starts=sz.learning_starts).validate()
+
+
+def throughput_batched(sz: Sizes) -> float:
+    """Env transitions/s of the batched learner once it updates every step (memory past learning_starts)."""
+    lp = learner_params(sz, sz.learner_envs)
+    h = SCENARIO.horizon
+    rounds_warm = -(-sz.learning_starts // (lp.num_envs * h)) + 1
+    cfg = TrainConfig(SCENARIO, TEAM, episodes=lp.num_envs * (rounds_warm + sz.throughput_rounds), learner=lp)
+    tr = Trainer([cfg.validate()])
+    for _ in range(rounds_warm):
+        tr.run_round()
+    t0 = time.perf_counter()
+    for _ in range(sz.throughput_rounds):
+        tr.run_round()
+    return sz.throughput_rounds * lp.num_envs * h / (time.perf_counter() - t0)
+
+
+def throughput_baseline(sz: Sizes) -> float:
+    lp = learner_params(sz, 1)
+    base = BaselineDQN(SCENARIO, TEAM, lp, total_steps=10 * sz.learning_starts)
+    base.train(sz.learning_starts + 1)
+    return sz.baseline_steps / base.train(sz.baseline_steps)
+
+
+def _eval_score(net, scenario, team, trials: int) -> float:
+    cfg = EvalConfig(trials=trials, baselines=())
+    return float(evaluate_nets(net, [team], scenario, cfg)[0].score.mean())
+
+
+def time_to_score(sz: Sizes) -> dict:
+    """The baseline trains `race_steps` env steps; its evaluation score then is the target. Both
+    learners are evaluated at checkpoints (same trials, evaluation time not counted) and the time
+    each first reaches the target is taken; the baseline is credited with the first checkpoint at
+    which it got there, even if before its last."""
+    pre = presets.get_preset("disaster-relief")
+    sc, team, h = pre.scenario, pre.team, pre.scenario.horizon
+    episodes = max(1, sz.race_steps // h)
+    base_lp = learner_params(sz, 1)
+    base = BaselineDQN(sc, team, base_lp, total_steps=episodes * h, reward=pre.reward)
+    every = max(h, (episodes // sz.race_checks) * h)
+    checks: list[tuple[float, float]] = []  # (training seconds so far, score)
+    clock = [0.0]
+    t_start = [time.perf_counter()]
+
+    def check(b: BaselineDQN) -> None:
+        clock[0] += time.perf_counter() - t_start[0]
+        checks.append((clock[0], _eval_score(b.stacked_net(), sc, team, sz.race_trials)))
+        t_start[0] = time.perf_counter()
+
+    t_start[0] = time.perf_counter()
+    for _ in range(episodes * h):
+        base.step()
+        if base.steps % every == 0:
+            check(base)
+    if not checks or base.steps % every:
+        check(base)
+    target = checks[-1][1]
+    base_time = next(t for t, s in checks if s >= target)
+
+    lp = learner_params(sz, sz.learner_envs)
+    budget = max(lp.num_envs, int(episodes * sz.race_max_factor))
+    cfg = TrainConfig(sc, team, episodes=budget, seed=0, reward=pre.reward, learner=lp).validate()
+    tr = Trainer([cfg])
+    check_every = max(1, (episodes // lp.num_envs) // sz.race_checks)
+    spent, reached, batched_score = 0.0, None, None
+    while not tr.finished:
+        t0 = time.perf_counter()
+        tr.run_round()
+        spent += time.perf_counter() - t0
+        if tr.rounds_done % check_every == 0 or tr.finished:
+            batched_score = _eval_score(tr.online, sc, team, sz.race_trials)
+            if batched_score >= target:
+                reached = spent
+                break
+    rand = evaluate_baselines(sc, team, EvalConfig(trials=sz.race_trials, baselines=("random",)))["random"]
+    return {
+        "preset": pre.name, "target_score": target, "random_score": float(rand.score.mean()),
+        "baseline_steps": base.steps, "baseline_s": base_time,
+        "batched_episodes": tr.episodes_done, "batched_s": reached, "batched_final_score": batched_score,
+        "ratio": (base_time / reached) if reached else None,
+        "trainer": tr,
+    }
+
+
+def training(sz: Sizes) -> tuple[dict, Trainer]:
+    batched = throughput_batched(sz)
+    baseline = throughput_baseline(sz)
+    race = time_to_score(sz)
+    trainer = race.pop("trainer")
+    return {"batched": batched, "baseline": baseline, "ratio": batched / baseline,
+            "time_to_score_ratio": race["ratio"], "num_envs": sz.learner_envs, "time_to_score": race}, trainer
+
+
+# ---------------------------------------------------------------- evaluation and sweep
+
+def evaluation(sz: Sizes, trainer: Trainer) -> float:
+    """Seconds for 2000 evaluation trials (the protocol of core.evaluation) of a trained 3-agent team."""
+    cfg = trainer.configs[0]
+    ec = EvalConfig(trials=sz.eval_trials, baselines=())
+    evaluate_nets(trainer.online, [cfg.team], cfg.scenario, ec)  # warm-up
+    return _median_time(lambda: evaluate_nets(trainer.online, [cfg.team], cfg.scenario, ec), sz.eval_reps)
+
+
+def sweep(sz: Sizes) -> dict:
+    """Train 4 teams (4 agents, 8 houses) stacked in one Trainer, and the same 4 in 4 Trainers."""
+    lp = learner_params(sz, 8)
+    configs = [TrainConfig(SCENARIO, t, episodes=sz.sweep_episodes, seed=k, learner=lp).validate()
+               for k, t in enumerate(SWEEP_TEAMS)]
+
+    def train(cs):
+        tr = Trainer(cs)
+        while not tr.finished:
+            tr.run_round()
+        return tr
+
+    t0 = time.perf_counter()
+    train(configs)
+    stacked = time.perf_counter() - t0
+    alone = []
+    for c in configs:
+        t0 = time.perf_counter()
+        train([c])
+        alone.append(time.perf_counter() - t0)
+    separate = sum(alone)
+    one = separate / len(alone)
+    return {"stacked_s": stacked, "separate_s": separate, "ratio": separate / stacked,
+            "one_s": one, "stacked_vs_one": stacked / one, "teams": len(configs), "episodes": sz.sweep_episodes}
+
+
+def run(size: str = "full", progress: Callable[[str], None] | None = None) -> dict:
+    sz = SIZES[size]
+    say = progress or (lambda _msg: None)
+    out: dict = {}
+    say("rollout")
+    out["rollout"] = rollout(sz)
+    say("training")
+    out["training"], trainer = training(sz)
+    say("evaluation")
+    out["evaluation_2000_s"] = evaluation(sz, trainer)
+    say("sweep")
+    out["sweep"] = sweep(sz)
+    out["machine"] = {**machine(), "bench_size": size}
+    return out
