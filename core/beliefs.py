@@ -105,17 +105,33 @@ def _neighbour_burning_lm(b0: np.ndarray) -> np.ndarray:
     return 1.0 - all_out
 
 
+def _mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for the small products of the update, computed by torch into a numpy array.
+
+    Why torch: its thread count (torch.set_num_threads) is the one knob htlab's learner,
+    workers and bench already set. numpy's OpenBLAS keeps its own threads, and on a shared
+    machine they spin against other processes: the same [10, 5] @ [5, 32768] product then
+    takes ten times as long (docs/performance.md)."""
+    import torch
+
+    out = np.empty((a.shape[0], b.shape[1]))
+    torch.matmul(torch.from_numpy(a), torch.from_numpy(np.ascontiguousarray(b)), out=torch.from_numpy(out))
+    return out
+
+
 def _grouped_matmul(mats: np.ndarray, k: np.ndarray, x: np.ndarray) -> np.ndarray:
     """y[:, c] = mats[k[c]] @ x[:, c] for every column c, as one matrix product per distinct k:
     the most common k over all columns, then the others over their own columns."""
+    if x.shape[1] <= 256:  # few columns: each column's own matrix, gathered, beats a product per k
+        return np.einsum("mij,jm->im", mats[k], x)
     counts = np.bincount(k, minlength=mats.shape[0])
     present = np.flatnonzero(counts)
     big = present[np.argmax(counts[present])]
-    y = mats[big] @ x
+    y = _mm(mats[big], x)
     for kv in present:
         if kv != big:
             sel = np.flatnonzero(k == kv)
-            y[:, sel] = mats[kv] @ x[:, sel]
+            y[:, sel] = _mm(mats[kv], x[:, sel])
     return y
 
 
@@ -150,7 +166,7 @@ def _predict_k0(dv: _Derived, lm: np.ndarray, p_nb: np.ndarray) -> np.ndarray:
     M = p * R
     b = lm.reshape(D, L, M)
     out = np.empty((D, L, M))
-    y = dv.fire2[0] @ b[FIRE]
+    y = _mm(dv.fire2[0], b[FIRE])
     np.multiply(y[:L], 1.0 - p_nb, out=out[FIRE])
     y[L:] *= p_nb
     out[FIRE] += y[L:]
@@ -280,7 +296,7 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
     same = assign.reshape(B, 1, n)[r_s // n, 0] == assign.reshape(-1)[(r_s // n) * n + j_s][:, None]  # [m, j']
     others = known.reshape(R, n)[r_s] & same
     others[np.arange(len(slot)), j_s] = False
-    for j in range(n):
+    for j in range(n) if others.any() else ():
         sel = np.flatnonzero(others[:, j])
         if len(sel):
             news[:, :, sel] *= lik(r_s[sel] * n + j)

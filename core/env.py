@@ -234,7 +234,9 @@ def _burning_neighbour(fire: np.ndarray, f: _Fast) -> np.ndarray:
     return nb
 
 
-def transition(levels: np.ndarray, k: np.ndarray, keys: np.ndarray, params: EnvParams) -> np.ndarray:
+def transition(levels: np.ndarray, k: np.ndarray, keys: np.ndarray, params: EnvParams,
+               u: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """u: this step's fire and rescue uniforms if already drawn (step draws every stream at once)."""
     t, f = params.tables, params.fast
     Bn, p, D = levels.shape
     L = t.levels
@@ -242,34 +244,34 @@ def transition(levels: np.ndarray, k: np.ndarray, keys: np.ndarray, params: EnvP
     fire = levels[..., FIRE].reshape(-1)
     nb = _burning_neighbour(fire, f)
     new = np.empty_like(levels)
-    u = rng.uniform(keys, S_FIRE, (p,)).reshape(-1)
-    new[..., FIRE] = f.fire(u, (k[..., FIRE].reshape(-1) * 2 + nb) * L + fire).reshape(Bn, p)
+    u_fire, u_rescue = u if u is not None else (rng.uniform(keys, S_FIRE, (p,)), rng.uniform(keys, S_RESCUE, (p,)))
+    new[..., FIRE] = f.fire(u_fire.reshape(-1), (k[..., FIRE].reshape(-1) * 2 + nb) * L + fire).reshape(Bn, p)
     if D > 1:
-        u = rng.uniform(keys, S_RESCUE, (p,)).reshape(-1)
         rows = (k[..., RESCUE].reshape(-1) * L + fire) * L + levels[..., RESCUE].reshape(-1)
-        new[..., RESCUE] = f.rescue(u, rows).reshape(Bn, p)
+        new[..., RESCUE] = f.rescue(u_rescue.reshape(-1), rows).reshape(Bn, p)
     if not params.aux_active and f.any_aux:
         new[:, params.aux, :] = 0
     return new
 
 
-def observe(levels: np.ndarray, actions: np.ndarray, keys: np.ndarray, params: EnvParams) -> np.ndarray:
+def observe(levels: np.ndarray, actions: np.ndarray, keys: np.ndarray, params: EnvParams,
+            u: np.ndarray | None = None) -> np.ndarray:
     """[B, n, D]: each agent's observation of the house it is at."""
     f = params.fast
     Bn, p, D = levels.shape
     n = actions.shape[1]
     at = np.take(levels.reshape(Bn * p, D), (f.row_base + actions).reshape(-1), axis=0)  # [B*n, D]
-    u = rng.uniform(keys, S_OBS, (n, D)).reshape(-1)
-    return f.obs(u, f.obs_base + at.reshape(-1)).reshape(Bn, n, D)
+    u = rng.uniform(keys, S_OBS, (n, D)) if u is None else u
+    return f.obs(u.reshape(-1), f.obs_base + at.reshape(-1)).reshape(Bn, n, D)
 
 
-def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams):
+def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams, u: np.ndarray | None = None):
     """Per link i <- j: outcome (intact / corrupted / lost) by the sender's comm.
     Returns heard [B,i,j] and the observation each receiver got [B,i,j,D]
     (on the diagonal, never a message, the agent's own observation)."""
     t, f = params.tables, params.fast
     Bn, n, D = obs.shape
-    u = rng.uniform(keys, S_COMM, (n, n)).reshape(-1)
+    u = (rng.uniform(keys, S_COMM, (n, n)) if u is None else u).reshape(-1)
     outcome = (u >= f.comm_cdf[0]).astype(np.int64)
     for c in f.comm_cdf[1:]:
         outcome += u >= c
@@ -312,14 +314,16 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
     Bn, n, p, D = params.batch, params.n, s.houses, s.demands
     keys = step_keys(state)
     k = joint_capability(actions, params.caps, p)
-    levels = transition(state.levels, k, keys, params)
+    u_fire, u_rescue, u_obs, u_comm = rng.uniforms(keys, [(S_FIRE, (p,)), (S_RESCUE, (p,)), (S_OBS, (n, D)),
+                                                          (S_COMM, (n, n))])
+    levels = transition(state.levels, k, keys, params, (u_fire, u_rescue))
     t_next = state.t + 1
     if params.sudden_event is not None and t_next == params.sudden_event:
         levels[..., FIRE] = t.levels - 1
         if not params.aux_active:
             levels[:, params.aux, :] = 0
-    obs = observe(levels, actions, keys, params)
-    heard, heard_obs = communicate(obs, keys, params)
+    obs = observe(levels, actions, keys, params, u_obs)
+    heard, heard_obs = communicate(obs, keys, params, u_comm)
     known = heard | f.eye
     # What each link's report says about the levels, gathered from the precomputed likelihood
     # table: the own observation, a message by its sender's comm and sensing, or 1 if unheard.

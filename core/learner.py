@@ -199,8 +199,8 @@ class Trainer:
         self.online = StackedMLP(self.G, sizes, gens)
         self.target = StackedMLP(self.G, sizes)
         self.target.load_state_dict(self.online.state_dict())
-        # foreach: one kernel per step and moment for all parameters (the per-tensor loop is CPU Adam's default)
-        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, foreach=True)
+        # fused: one kernel per parameter for the whole Adam step (CPU Adam defaults to a loop of small ops)
+        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, fused=True)
         M = self.lp.buffer_size
         self.buf_obs = torch.zeros(self.G, M, self.obs_dim)
         self.buf_next = torch.zeros(self.G, M, self.obs_dim)

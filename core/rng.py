@@ -11,6 +11,7 @@ the whole batch is drawn with a handful of vectorised uint64 operations.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -89,7 +90,7 @@ def _counters(size: int) -> np.ndarray:
 def uniform(keys: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
     """Uniforms in [0, 1) of shape keys.shape + shape; row r depends only on keys[r]."""
     keys = np.asarray(keys, dtype=np.uint64)
-    size = int(np.prod(shape)) if shape else 1
+    size = math.prod(shape)
     base = derive(keys, stream)
     x = np.add(base.reshape(-1, 1), _counters(size))
     _mix_inplace(x)
@@ -97,6 +98,26 @@ def uniform(keys: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray
     u = x.astype(np.float64)
     u *= _TO_UNIT
     return u.reshape(keys.shape + tuple(shape))
+
+
+def uniforms(keys: np.ndarray, draws: list[tuple[int, tuple[int, ...]]]) -> list[np.ndarray]:
+    """`[uniform(keys, stream, shape) for stream, shape in draws]`, the very same numbers, hashed
+    in one pass over all of them (fewer, larger array operations for small batches)."""
+    keys = np.asarray(keys, dtype=np.uint64)
+    sizes = [math.prod(shape) for _, shape in draws]
+    base = keys.reshape(-1, 1) ^ np.array([_tag(s) for s, _ in draws], dtype=np.uint64)
+    _mix_inplace(base)  # derive(keys, stream) for every stream: [rows, streams]
+    x = np.repeat(base, sizes, axis=1)
+    x += np.concatenate([_counters(s) for s in sizes])
+    _mix_inplace(x)
+    x >>= _S11
+    u = x.astype(np.float64)
+    u *= _TO_UNIT
+    out, start = [], 0
+    for (_, shape), size in zip(draws, sizes, strict=True):
+        out.append(u[:, start:start + size].reshape(keys.shape + tuple(shape)))
+        start += size
+    return out
 
 
 def uniform_at(keys: np.ndarray, stream: int, rows: np.ndarray, positions: np.ndarray) -> np.ndarray:
