@@ -17,7 +17,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="a reduced run (under 2 minutes on 2 cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--threads", type=int, default=1, metavar="N",
-                   help="torch threads for every learner, htlab's and the baseline's (default 1)")
+                   help="threads: torch's for every learner (htlab's and the baseline's), and the batched "
+                        "rollout split over N Python threads (default 1: every figure on one core)")
     p.add_argument("--size", choices=SIZES, help=argparse.SUPPRESS)  # "tiny": the test's smoke run
     p.set_defaults(func=run)
     return p
@@ -39,7 +40,8 @@ def table(r: dict) -> str:
         f"threads: torch {m['torch_threads']}, BLAS {m['blas_threads']}; python {m['python']}, "
         f"numpy {m['numpy']}, torch {m['torch']}",
         "",
-        f"rollout ({ro['scenario']}, {ro['agents']} agents, batch {ro['batch']}), agent-steps per second",
+        f"rollout ({ro['scenario']}, {ro['agents']} agents, batch {ro['batch']}, {ro['threads']} thread(s)), "
+        "agent-steps per second",
         f"  batched env + beliefs   {_fmt_rate(ro['batched'])}",
         f"  loop reference          {_fmt_rate(ro['reference'])}   ratio {_fmt_ratio(ro['ratio_reference'])}",
         f"  PettingZoo adapter loop {_fmt_rate(ro['pettingzoo'])}   ratio {_fmt_ratio(ro['ratio_pettingzoo'])}",
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     size = args.size or ("quick" if args.quick else "full")
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
-    result = suite.run(size, progress)
+    result = suite.run(size, progress, threads=max(1, args.threads))
     if args.json:
         print(json.dumps(result))
     else:

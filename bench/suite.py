@@ -22,6 +22,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,23 +53,24 @@ class Sizes:
     rollout_batch: int = 2048  # episodes stepped together by the batched env
     rollout_reps: int = 5  # timed batches of full episodes (median)
     loop_seconds: float = 4.0  # how long each plain loop (reference, PettingZoo) runs
-    learner_envs: int = 32  # parallel episodes of the batched learner (LearnerParams.num_envs)
+    learner_envs: int = 32  # parallel episodes of the batched learner for throughput (LearnerParams.num_envs)
+    race_envs: int = 8  # parallel episodes of the batched learner in the time-to-score race
     throughput_rounds: int = 6  # timed rounds of the batched learner
     baseline_steps: int = 600  # timed baseline steps
     race_steps: int = 15_000  # baseline environment steps in the time-to-score race
-    race_checks: int = 6  # evaluations along the way (both learners)
-    race_trials: int = 500  # evaluation trials per check
-    race_max_factor: float = 4.0  # the batched learner may use up to this many times the baseline's episodes
+    race_checks: int = 12  # evaluations of the baseline along the way (the batched learner: as often, by episodes)
+    race_trials: int = 1000  # evaluation trials per check
+    race_max_factor: float = 3.0  # the batched learner may use up to this many times the baseline's episodes
     eval_trials: int = 2000  # the figure is for 2000; only the test's tiny run uses fewer
     eval_reps: int = 5
-    sweep_episodes: int = 96
+    sweep_episodes: int = 160
     learning_starts: int = 1000
 
 
 FULL = Sizes()
 QUICK = Sizes(rollout_batch=1024, rollout_reps=3, loop_seconds=2.0, throughput_rounds=3, baseline_steps=300,
-              race_steps=6000, race_checks=4, race_trials=300, eval_reps=3, sweep_episodes=48, learning_starts=500)
-TINY = Sizes(rollout_batch=8, rollout_reps=1, loop_seconds=0.05, learner_envs=4, throughput_rounds=1,
+              race_steps=4500, race_checks=8, race_trials=500, eval_reps=3, sweep_episodes=64, learning_starts=500)
+TINY = Sizes(rollout_batch=8, rollout_reps=1, loop_seconds=0.05, learner_envs=4, race_envs=4, throughput_rounds=1,
              baseline_steps=10, race_steps=120, race_checks=2, race_trials=8, race_max_factor=1.0, eval_trials=16,
              eval_reps=1,
              sweep_episodes=4, learning_starts=16)
@@ -106,21 +108,38 @@ def _median_time(fn: Callable[[], object], reps: int) -> float:
 
 # ---------------------------------------------------------------- rollout
 
-def rollout_batched(B: int, reps: int) -> float:
-    """Agent-steps/s: B full episodes (reset + horizon steps) with random actions, median of reps."""
-    params = env.make_params(SCENARIO, TEAM, B)
+def rollout_batched(B: int, reps: int, threads: int = 1) -> float:
+    """Agent-steps/s: B full episodes (reset + horizon steps) with random actions, median of reps.
+    With threads > 1 the batch is split into that many batches stepped in as many Python threads
+    (numpy and torch release the GIL in their array work); torch itself runs one thread each."""
     h, n, p = SCENARIO.horizon, TEAM.n, SCENARIO.houses
-    actions = np.random.default_rng(0).integers(0, p, (h, B, n))
+    parts = [B // threads + (1 if i < B % threads else 0) for i in range(threads)]
+    params = [env.make_params(SCENARIO, TEAM, b) for b in parts]
+    actions = [np.random.default_rng(i).integers(0, p, (h, b, n)) for i, b in enumerate(parts)]
     episode = [0]
 
-    def run():
-        state = env.reset(rng.seed_keys(episode[0], B), params)
-        episode[0] += 1
+    def part(i: int) -> None:
+        state = env.reset(rng.seed_keys(episode[0], np.arange(parts[i]) + sum(parts[:i])), params[i])
         for t in range(h):
-            state, _ = env.step(state, actions[t], params)
+            state, _ = env.step(state, actions[i][t], params[i])
 
-    run()  # warm-up: table caches, allocator
-    return B * n * h / _median_time(run, reps)
+    if threads == 1:
+        def run():
+            part(0)
+            episode[0] += 1
+        run()  # warm-up: table caches, allocator
+        return B * n * h / _median_time(run, reps)
+    torch_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with ThreadPoolExecutor(threads) as pool:
+            def run():
+                list(pool.map(part, range(threads)))
+                episode[0] += 1
+            run()
+            return B * n * h / _median_time(run, reps)
+    finally:
+        torch.set_num_threads(torch_threads)
 
 
 def _loop_rate(step_episode: Callable[[int], int], seconds: float) -> float:
@@ -165,20 +184,28 @@ def rollout_pettingzoo(seconds: float) -> float:
     return _loop_rate(episode, seconds)
 
 
-def rollout(sz: Sizes) -> dict:
-    batched = rollout_batched(sz.rollout_batch, sz.rollout_reps)
+def rollout(sz: Sizes, threads: int = 1) -> dict:
+    batched = rollout_batched(sz.rollout_batch, sz.rollout_reps, threads)
     reference = rollout_reference(sz.loop_seconds)
     pettingzoo = rollout_pettingzoo(sz.loop_seconds)
     return {"batched": batched, "reference": reference, "pettingzoo": pettingzoo,
             "ratio_reference": batched / reference, "ratio_pettingzoo": batched / pettingzoo,
-            "batch": sz.rollout_batch, "scenario": SCENARIO.name, "agents": TEAM.n}
+            "batch": sz.rollout_batch, "threads": threads, "scenario": SCENARIO.name, "agents": TEAM.n}
 
 
 # ---------------------------------------------------------------- training
 
-def learner_params(sz: Sizes, num_envs: int) -> LearnerParams:
-    """The learner's defaults, with the number of parallel episodes and (small benches) a shorter warm-up."""
-    return LearnerParams(num_envs=num_envs, learning_starts=sz.learning_starts).validate()
+# Hyperparameters. The baseline keeps the learner's defaults (minibatch 64, Adam 3e-4: tuned for one
+# update per environment step, and better for it on this bench than the batched learner's settings).
+# The batched learner updates once per step of all its parallel episodes, so it takes a 2x larger
+# minibatch and a 3x larger step (128, 1e-3); everything else is the same (docs/performance.md).
+BATCHED = {"batch_size": 128, "lr": 1e-3}
+
+
+def learner_params(sz: Sizes, num_envs: int, batched: bool = True) -> LearnerParams:
+    """The bench's hyperparameters with the number of parallel episodes and (small benches) a shorter warm-up."""
+    extra = BATCHED if batched else {}
+    return LearnerParams(num_envs=num_envs, learning_starts=sz.learning_starts, **extra).validate()
 
 
 def throughput_batched(sz: Sizes) -> float:
@@ -197,26 +224,30 @@ def throughput_batched(sz: Sizes) -> float:
 
 
 def throughput_baseline(sz: Sizes) -> float:
-    lp = learner_params(sz, 1)
+    lp = learner_params(sz, 1, batched=False)
     base = BaselineDQN(SCENARIO, TEAM, lp, total_steps=10 * sz.learning_starts)
     base.train(sz.learning_starts + 1)
     return sz.baseline_steps / base.train(sz.baseline_steps)
 
 
+def _eval_result(net, scenario, team, trials: int):
+    return evaluate_nets(net, [team], scenario, EvalConfig(trials=trials, baselines=()))[0]
+
+
 def _eval_score(net, scenario, team, trials: int) -> float:
-    cfg = EvalConfig(trials=trials, baselines=())
-    return float(evaluate_nets(net, [team], scenario, cfg)[0].score.mean())
+    return float(_eval_result(net, scenario, team, trials).score.mean())
 
 
 def time_to_score(sz: Sizes) -> dict:
-    """The baseline trains `race_steps` env steps; its evaluation score then is the target. Both
-    learners are evaluated at checkpoints (same trials, evaluation time not counted) and the time
-    each first reaches the target is taken; the baseline is credited with the first checkpoint at
-    which it got there, even if before its last."""
+    """The baseline trains `race_steps` env steps; the target is its evaluation score then, taken as
+    the lower end of that score's 95% confidence interval (a score the evaluation cannot tell apart
+    from it). Both learners are evaluated at checkpoints on the same trials (evaluation time not
+    counted) and the time each first reaches the target is taken: the baseline too is credited
+    with the first checkpoint at which it got there, even if before its last."""
     pre = presets.get_preset("disaster-relief")
     sc, team, h = pre.scenario, pre.team, pre.scenario.horizon
     episodes = max(1, sz.race_steps // h)
-    base_lp = learner_params(sz, 1)
+    base_lp = learner_params(sz, 1, batched=False)
     base = BaselineDQN(sc, team, base_lp, total_steps=episodes * h, reward=pre.reward)
     every = max(h, (episodes // sz.race_checks) * h)
     checks: list[tuple[float, float]] = []  # (training seconds so far, score)
@@ -235,14 +266,15 @@ def time_to_score(sz: Sizes) -> dict:
             check(base)
     if not checks or base.steps % every:
         check(base)
-    target = checks[-1][1]
-    base_time = next(t for t, s in checks if s >= target)
+    final = _eval_result(base.stacked_net(), sc, team, sz.race_trials).summary()
+    target = final["ci95"][0]
+    base_time = next((t for t, s in checks if s >= target), checks[-1][0])
 
-    lp = learner_params(sz, sz.learner_envs)
+    lp = learner_params(sz, sz.race_envs)
     budget = max(lp.num_envs, int(episodes * sz.race_max_factor))
     cfg = TrainConfig(sc, team, episodes=budget, seed=0, reward=pre.reward, learner=lp).validate()
     tr = Trainer([cfg])
-    check_every = max(1, (episodes // lp.num_envs) // sz.race_checks)
+    check_every = max(1, every // h // lp.num_envs)  # about as many episodes apart as the baseline's checks
     spent, reached, batched_score = 0.0, None, None
     while not tr.finished:
         t0 = time.perf_counter()
@@ -255,7 +287,8 @@ def time_to_score(sz: Sizes) -> dict:
                 break
     rand = evaluate_baselines(sc, team, EvalConfig(trials=sz.race_trials, baselines=("random",)))["random"]
     return {
-        "preset": pre.name, "target_score": target, "random_score": float(rand.score.mean()),
+        "preset": pre.name, "target_score": target, "baseline_score": final["mean"],
+        "random_score": float(rand.score.mean()), "batched_envs": lp.num_envs,
         "baseline_steps": base.steps, "baseline_s": base_time,
         "batched_episodes": tr.episodes_done, "batched_s": reached, "batched_final_score": batched_score,
         "ratio": (base_time / reached) if reached else None,
@@ -284,7 +317,7 @@ def evaluation(sz: Sizes, trainer: Trainer) -> float:
 
 def sweep(sz: Sizes) -> dict:
     """Train 4 teams (4 agents, 8 houses) stacked in one Trainer, and the same 4 in 4 Trainers."""
-    lp = learner_params(sz, 8)
+    lp = learner_params(sz, 8, batched=False)  # the learner's defaults: a sweep as a user would run it
     configs = [TrainConfig(SCENARIO, t, episodes=sz.sweep_episodes, seed=k, learner=lp).validate()
                for k, t in enumerate(SWEEP_TEAMS)]
 
@@ -294,6 +327,9 @@ def sweep(sz: Sizes) -> dict:
             tr.run_round()
         return tr
 
+    warm = [dataclasses.replace(c, episodes=lp.num_envs).validate() for c in configs]
+    train(warm)  # warm-up: first calls of torch kernels and the env's table caches
+    train(warm[:1])
     t0 = time.perf_counter()
     train(configs)
     stacked = time.perf_counter() - t0
@@ -308,12 +344,12 @@ def sweep(sz: Sizes) -> dict:
             "one_s": one, "stacked_vs_one": stacked / one, "teams": len(configs), "episodes": sz.sweep_episodes}
 
 
-def run(size: str = "full", progress: Callable[[str], None] | None = None) -> dict:
+def run(size: str = "full", progress: Callable[[str], None] | None = None, threads: int = 1) -> dict:
     sz = SIZES[size]
     say = progress or (lambda _msg: None)
     out: dict = {}
     say("rollout")
-    out["rollout"] = rollout(sz)
+    out["rollout"] = rollout(sz, threads)
     say("training")
     out["training"], trainer = training(sz)
     say("evaluation")
