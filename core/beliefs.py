@@ -259,10 +259,13 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
     M = p * R
     # Link (b, i, j) reports on column cols[b, i, j]: receiver i's belief about sender j's house.
     cols = link_columns(assign, p)
-    first = known.copy()  # the first heard sender at each house: one slot per column with news
+    # j0[b, i, j]: the first sender receiver i heard at sender j's house; its link is that house's slot.
+    j0 = np.broadcast_to(np.arange(n), (B, n, n)).copy()
     for j in range(1, n):
-        for jp in range(j):
-            first[:, :, j] &= ~(known[:, :, jp] & (assign[:, jp] == assign[:, j])[:, None])
+        for jp in range(j - 1, -1, -1):  # downwards: the lowest heard sender at the house wins
+            at = known[:, :, jp] & (assign[:, jp] == assign[:, j])[:, None]
+            j0[:, :, j] = np.where(at, jp, j0[:, :, j])
+    first = known & (j0 == np.arange(n))
     slot = np.flatnonzero(first)  # link pair r * n + j, r = b * n + i
     r_s, j_s = np.divmod(slot, n)
     c_s = cols.reshape(-1)[slot]
@@ -291,15 +294,20 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
         news += u_s
         news /= 1.0 + L * u_s
 
-    # Evidence: the report of the slot's own sender, then those of other heard senders at the house.
+    # Evidence: the report of the slot's own sender, then those of other heard senders at the house
+    # (in rounds: a house may have several).
     news *= lik(slot)
-    same = assign.reshape(B, 1, n)[r_s // n, 0] == assign.reshape(-1)[(r_s // n) * n + j_s][:, None]  # [m, j']
-    others = known.reshape(R, n)[r_s] & same
-    others[np.arange(len(slot)), j_s] = False
-    for j in range(n) if others.any() else ():
-        sel = np.flatnonzero(others[:, j])
-        if len(sel):
-            news[:, :, sel] *= lik(r_s[sel] * n + j)
+    dup = np.flatnonzero(known & ~first)
+    if dup.size:
+        pos = np.empty(R * n, dtype=np.int64)
+        pos[slot] = np.arange(len(slot))
+        tgt = pos[dup - dup % n + j0.reshape(-1)[dup]]
+        while dup.size:
+            _, once = np.unique(tgt, return_index=True)
+            news[:, :, tgt[once]] *= lik(dup[once])
+            rest = np.ones(len(dup), dtype=bool)
+            rest[once] = False
+            dup, tgt = dup[rest], tgt[rest]
     z = news.sum(1)  # [D, m]
     ok = z > TINY
     if ok.all():
@@ -312,8 +320,10 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
             v[:, :, inert_s[ss]] = x[:, :, ss][:, :, inert_s[ss]]
             return v if u_s is None else (v + u_s[ss]) / (1.0 + L * u_s[ss])
 
-        here = others.copy()
-        here[np.arange(len(slot)), j_s] = True
+        def here(ss):  # [len(ss), n]: the senders whose reports are about slot ss's house
+            b_s, jj = r_s[ss] // n, j_s[ss]
+            return known.reshape(R, n)[r_s[ss]] & (assign[b_s] == assign[b_s, jj][:, None])
+
         _fallbacks(news, bbar, ~ok, here, r_s, lik)
     post.reshape(D, L, M)[:, :, c_s] = news
     return post
@@ -325,9 +335,10 @@ def _fallbacks(news, bbar, bad, here_s, r_s, lik) -> None:
     dd, ss = np.nonzero(bad)
     pred = bbar(ss)  # [D, L, m]
     factor = np.ones((len(ss), news.shape[1]))
-    n = here_s.shape[1]
+    here_ss = here_s(ss)
+    n = here_ss.shape[1]
     for j in range(n):
-        h = here_s[ss, j]
+        h = here_ss[:, j]
         if h.any():
             lj = lik(r_s[ss[h]] * n + j)  # [D, L, m']
             factor[h] *= lj[dd[h], :, np.arange(h.sum())]
