@@ -197,9 +197,11 @@ def rollout(sz: Sizes, threads: int = 1) -> dict:
 
 # Hyperparameters. The baseline keeps the learner's defaults (minibatch 64, Adam 3e-4: tuned for one
 # update per environment step, and better for it on this bench than the batched learner's settings).
-# The batched learner updates once per step of all its parallel episodes, so it takes a 2x larger
-# minibatch and a 3x larger step (128, 1e-3); everything else is the same (docs/performance.md).
-BATCHED = {"batch_size": 128, "lr": 1e-3}
+# The batched learner updates once per step of all its parallel episodes (8 transitions per agent per
+# update in the race), so it takes a 2x larger minibatch, a 3x larger step and copies its target
+# network every 25 updates instead of 100 (128, 1e-3, 25); everything else is the same
+# (docs/performance.md: the baseline learned no faster with these).
+BATCHED = {"batch_size": 128, "lr": 1e-3, "target_every": 25}
 
 
 def learner_params(sz: Sizes, num_envs: int, batched: bool = True) -> LearnerParams:
