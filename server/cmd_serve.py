@@ -1,6 +1,7 @@
 """`htlab serve`: the API, the dashboard and the workers, in one command.
 
     htlab serve [--host 127.0.0.1] [--port 8000] [--db ./htlab.sqlite] [--workers N] [--executor local]
+    htlab serve --executor ray [--ray-address ADDRESS]     # jobs as Ray tasks (docs/scaling.md)
 
 Ctrl-C or SIGTERM stops the web server, then the workers: a training job is
 checkpointed and requeued, and resumes when the server starts again.
@@ -32,7 +33,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="SQLite database (default ./htlab.sqlite); checkpoints go to <db>.d/")
     p.add_argument("--workers", type=int, default=default_workers(),
                    help=f"worker processes (default {default_workers()} on this machine)")
-    p.add_argument("--executor", choices=["local"], default="local", help="where jobs run (default local)")
+    p.add_argument("--executor", choices=["local", "ray"], default="local",
+                   help="where jobs run: local worker processes (default), or ray tasks (pip install 'htlab[ray]'; "
+                        "--workers is then the number of jobs driven at once)")
+    p.add_argument("--ray-address", metavar="ADDRESS",
+                   help="with --executor ray: the Ray cluster to use (auto, HOST:6379, ray://HOST:10001); "
+                        "default: start a local Ray instance (2 CPUs); see docs/scaling.md")
     p.add_argument("--checkpoint-every", type=int, default=100, metavar="EPISODES",
                    help="episodes between training checkpoints (default 100)")
     p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
@@ -68,7 +74,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"htlab serve: --db {args.db}: {e}", file=sys.stderr)
         return 2
     try:
-        executor = create_executor(args.executor, storage, settings)
+        if args.ray_address and args.executor != "ray":
+            raise ValueError("--ray-address needs --executor ray")
+        options = {"address": args.ray_address} if args.executor == "ray" else {}
+        executor = create_executor(args.executor, storage, settings, **options)
     except (RuntimeError, ValueError) as e:
         print(f"htlab serve: --executor: {e}", file=sys.stderr)
         return 2

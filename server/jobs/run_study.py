@@ -26,9 +26,11 @@ def load_results(ctx: JobContext, eval_ids: dict[int, int]) -> tuple[dict[str, d
     return results, runs
 
 
-def run(ctx: JobContext) -> dict:
+def run(ctx: JobContext, units=run_units) -> dict:
+    """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units: in this process by default,
+    farmed out as Ray tasks by the ray executor (server/executors/ray.py); the summary is the same code."""
     plan = ctx.job["plan"]
-    eval_ids = run_units(ctx)
+    eval_ids = units(ctx)
     ctx.progress(0.999, phase="summarizing")
     results, runs = load_results(ctx, eval_ids)
     if plan.get("study"):

@@ -6,6 +6,6 @@ from .context import JobContext
 from .units import run_units
 
 
-def run(ctx: JobContext) -> dict:
-    eval_ids = run_units(ctx)
+def run(ctx: JobContext, units=run_units) -> dict:
+    eval_ids = units(ctx)  # the ray executor passes its own: the units run as Ray tasks
     return {"eval_ids": {str(k): v for k, v in eval_ids.items()}} if eval_ids else {}

@@ -1,0 +1,308 @@
+"""The `ray` executor against a real local Ray instance (started once for the module): a study job gives the
+results the local executor gives for the same seeds; cancel reaches the tasks (flag, then ray.cancel); a lost
+worker's task is retried from its shipped checkpoint, visibly; shutdown checkpoints and requeues; `htlab serve
+--executor ray --ray-address` end to end; `run_plan_on_ray` equals `core.studies.run`; and without the extra,
+`--executor ray` says how to install it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from server_helpers import FAST, TestClient, drain, free_port, train_body, wait_for
+
+from server.app import create_app
+from server.settings import Settings
+from storage import FINAL, Storage
+
+pytestmark = [pytest.mark.ray, pytest.mark.timeout(180)]
+HINT = "pip install 'htlab[ray]'"
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():
+        ray.shutdown()
+    ray.init(num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+class RayApp:
+    """The app with a ray executor on its own database, like `htlab serve --executor ray`."""
+
+    def __init__(self, tmp_path, name="ray", **opts):
+        from server.executors.ray import RayExecutor
+
+        (tmp_path / name).mkdir(exist_ok=True)
+        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=1.0,
+                                 kill_grace=1.0, heartbeat_every=0.5)
+        self.storage = Storage(self.settings.db_path)
+        self.ex = RayExecutor(self.storage, self.settings, workers=1, **opts)
+        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
+
+    def __enter__(self):
+        self.client.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.client.__exit__(*exc)  # lifespan: executor.stop()
+        self.storage.close()
+
+    def submit(self, body) -> dict:
+        r = self.client.post("/api/jobs", json=body)
+        assert r.status_code == 201, r.text
+        return r.json()
+
+    def job(self, job_id) -> dict:
+        return self.client.get(f"/api/jobs/{job_id}").json()
+
+    def wait(self, job_id, timeout=60) -> dict:
+        return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
+
+
+def outcome(client, job: dict) -> dict:
+    """Everything a job produced, by run label: curve, evaluation (trials and summary), and the study."""
+    out = {}
+    for rid in job["run_ids"]:
+        run = client.get(f"/api/runs/{rid}").json()
+        ev = client.get(f"/api/runs/{rid}/evaluation")
+        out[run["label"]] = {"curve": client.get(f"/api/runs/{rid}/curve").json()["points"],
+                             "evaluation": ev.json()["trials"] if ev.status_code == 200 else None,
+                             "summary": {k: v for k, v in run["summary"].items() if k != "eval_id"},
+                             "status": run["status"], "episodes_done": run["episodes_done"]}
+    if job["kind"] == "study":
+        study = client.get(f"/api/studies/{job['id']}").json()["results"]
+        study["runs"] = [{k: v for k, v in r.items() if k != "run_id"} for r in study["runs"]]
+        out["study"] = study
+    return out
+
+
+def local_outcome(client, settings, body) -> dict:
+    """The same job through the local executor's worker code (what `local` worker processes run)."""
+    job = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    return outcome(client, client.get(f"/api/jobs/{job['id']}").json())
+
+
+def study_body(episodes=24, seeds=(0, 1), presets=("fig4-nh1", "fig4-nh2"), checkpoint_every=8, trials=20):
+    return {"kind": "study", "name": "pair", "evaluation": {"trials": trials}, "checkpoint_every": checkpoint_every,
+            "configs": [{"preset": p, "episodes": episodes, "num_envs": 8, "config": FAST, "seed": s, "label": p}
+                        for p in presets for s in seeds]}
+
+
+def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client, settings):
+    study, train = study_body(), train_body(24, seed=3, evaluation={"trials": 25})
+    with RayApp(tmp_path, runs_per_task=2) as app:  # the 4 runs as 2 tasks of 2 stacked runs
+        s_job, t_job = app.submit(study), app.submit(train)
+        s_done, t_done = app.wait(s_job["id"]), app.wait(t_job["id"])
+        assert s_done["status"] == t_done["status"] == "succeeded", (s_done["error"], t_done["error"])
+        assert s_done["result"]["ray"]["task_runs"] == [2, 2] and s_done["result"]["ray"]["retries"] == []
+        assert "2 ray tasks" in s_done["note"]
+        assert [t["status"] for t in app.ex.tasks(s_job["id"])] == ["done"] * 2
+        got_study, got_train = outcome(app.client, s_done), outcome(app.client, t_done)
+        for rid in s_done["run_ids"]:  # the server holds every run's checkpoint, shipped back by its task
+            run = app.client.get(f"/api/runs/{rid}").json()
+            assert run["checkpoint_episode"] == 24 and (app.settings.run_dir(rid) / "state.pt").is_file()
+        evaluate = app.submit({"kind": "evaluate", "run_id": t_done["run_id"], "trials": 30})
+        e_done = app.wait(evaluate["id"])
+        assert e_done["status"] == "succeeded" and e_done["result"]["eval_id"]
+        e_trials = app.client.get(f"/api/runs/{t_done['run_id']}/evaluation").json()["trials"]
+        assert app.client.get("/api/health").json()["executor"]["executor"] == "ray"
+    assert got_study == local_outcome(client, settings, study)
+    assert got_train == local_outcome(client, settings, train)
+    ref_run = client.get("/api/jobs", params={"kind": "train"}).json()["items"][0]["run_id"]
+    client.post("/api/jobs", json={"kind": "evaluate", "run_id": ref_run, "trials": 30})
+    assert drain(settings) == ["succeeded"]
+    assert e_trials == client.get(f"/api/runs/{ref_run}/evaluation").json()["trials"]
+
+
+def test_run_plan_on_ray_equals_studies_run(ray_instance):
+    from core import studies
+    from core.learner import LearnerParams
+    from server.executors.ray_study import run_plan_on_ray
+
+    lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
+    plan = studies.plan("fig4a", True, episodes=24, seeds=2, trials=20, learner=lp)
+    ref = studies.run(plan)
+    for per_task in (1, 3):  # one task per team x seed; and uneven stacks of 3 runs
+        seen = []
+        got = run_plan_on_ray(plan, lambda done, total, seen=seen: seen.append((done, total)), runs_per_task=per_task)
+        assert list(got) == list(ref) and seen[-1] == (plan.total_episodes, plan.total_episodes)
+        for label, r in ref.items():
+            g = got[label]
+            assert g["curve"] == r["curve"], label
+            for f in ("score", "completion_step", "failed"):
+                assert np.array_equal(getattr(g["trials"], f), getattr(r["trials"], f)), (label, f)
+            assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
+            for name, b in r.get("baselines", {}).items():
+                assert np.array_equal(g["baselines"][name].score, b.score)
+        assert studies.summarize("fig4a", plan, got) == studies.summarize("fig4a", plan, ref)
+
+
+def test_cancel_reaches_the_ray_tasks(ray_instance, tmp_path):
+    body = study_body(episodes=4000, seeds=(0, 1), checkpoint_every=400)  # 4 tasks on 2 CPUs: 2 run, 2 wait
+    with RayApp(tmp_path, runs_per_task=1) as app:
+        job = app.submit(body)
+        wait_for(lambda: app.job(job["id"])["episodes_done"] > 0, 60, 0.1, "training to start")
+        asked = time.monotonic()
+        assert app.client.post(f"/api/jobs/{job['id']}/cancel").json()["cancel_requested"]
+        done = app.wait(job["id"], 30)
+        took = time.monotonic() - asked
+        assert done["status"] == "cancelled" and took < 10, took
+        tasks = app.ex.tasks(job["id"])
+        assert all(t["status"] == "cancelled" for t in tasks)
+        ended = sorted(t["ended"] for t in tasks)
+        # the running tasks stopped at their next round (the flag), the queued ones were ray.cancel-ed
+        assert "flag" in ended and "ray.cancel" in ended, ended
+        runs = [app.client.get(f"/api/runs/{r}").json() for r in done["run_ids"]]
+        assert {r["status"] for r in runs} == {"cancelled"} and any(r["episodes_done"] < 4000 for r in runs)
+
+
+def test_a_lost_worker_is_retried_from_its_checkpoint(ray_instance, tmp_path, client, settings):
+    body = study_body(episodes=200, seeds=(0, 1), presets=("fig4-nh1",), checkpoint_every=16)
+    with RayApp(tmp_path, runs_per_task=1) as app:
+        job = app.submit(body)
+        first = job["run_ids"][0]
+
+        def running_task():
+            t = app.ex.tasks(job["id"])
+            run = app.storage.get_run(first)
+            return t and t[0]["pid"] and (run["checkpoint_episode"] or 0) >= 16 and t[0]
+
+        victim = wait_for(running_task, 60, 0.02, "task 1 to checkpoint")
+        os.kill(victim["pid"], signal.SIGKILL)  # what a lost node does to its tasks
+        done = app.wait(job["id"], 90)
+        assert done["status"] == "succeeded", done["error"]
+        retries = done["result"]["ray"]["retries"]
+        assert len(retries) == 1 and retries[0]["task"] == 0 and retries[0]["resumes_at"] >= 16
+        assert "lost" in retries[0]["error"].lower() or "died" in retries[0]["error"].lower()
+        tasks = app.ex.tasks(job["id"])
+        assert [t["tries"] for t in tasks] == [2, 1]  # the other task was not touched
+        got = outcome(app.client, done)
+    note = done["note"]
+    assert "ray task 1/2 (run 1) lost" in note and "retry 1 of 2 from its checkpoint at episode" in note
+    assert got == local_outcome(client, settings, body)
+
+
+def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, client, settings):
+    body = train_body(320, checkpoint_every=400, evaluation={"trials": 20})
+    with RayApp(tmp_path) as app:
+        job = app.submit(body)
+        wait_for(lambda: app.job(job["id"])["episodes_done"] >= 40, 60, 0.05, "some training")
+        db = app.settings.db_path
+    # stopped mid-training: the task checkpointed on its way out and shipped the files; no attempt used
+    st = Storage(db)
+    j, run = st.get_job(job["id"]), st.get_run(job["run_id"])
+    st.close()
+    assert j["status"] == "queued" and j["attempts"] == 0 and "server stopped" in j["note"]
+    assert run["status"] == "queued" and 40 <= (run["checkpoint_episode"] or 0) < 320
+    with RayApp(tmp_path) as app:  # same database: the server started again
+        done = app.wait(job["id"], 60)
+        assert done["status"] == "succeeded"
+        got = outcome(app.client, done)
+    assert got == local_outcome(client, settings, body)
+
+
+def test_htlab_serve_executor_ray_with_an_address(ray_instance, tmp_path):
+    import httpx
+
+    address = ray_instance.get_runtime_context().gcs_address
+    port = free_port()
+    log = open(tmp_path / "serve.log", "wb")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen([sys.executable, "-m", "server.cli", "serve", "--executor", "ray", "--ray-address",
+                             address, "--port", str(port), "--db", str(tmp_path / "s.sqlite"), "--log-level",
+                             "warning"], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as c:
+
+            def health():
+                assert proc.poll() is None, (tmp_path / "serve.log").read_text()[-3000:]
+                try:
+                    return c.get("/api/health").json()
+                except httpx.TransportError:
+                    return None
+
+            h = wait_for(health, 60, 0.2, "htlab serve --executor ray")
+            assert h["executor"]["executor"] == "ray" and h["executor"]["address"] == address
+            job = c.post("/api/jobs", json=train_body(16)).json()
+            done = wait_for(lambda: (j := c.get(f"/api/jobs/{job['id']}").json())["status"] in FINAL and j, 90,
+                            0.2, "the job")
+            assert done["status"] == "succeeded" and done["episodes_done"] == 16
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(60) == 0
+        assert ray_instance.is_initialized()  # a cluster it only connected to stays up
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(30)
+        log.close()
+
+
+def test_a_run_is_the_same_bit_for_bit_stacked_or_alone():
+    """What lets the ray executor cut a stacked unit into tasks: every run of a stack of 4 ends with exactly the
+    weights (not just the curve) it gets trained alone. (Per-network parameter blocks sit at other offsets
+    in a bigger stack, so an optimizer kernel whose rounding depends on the offset breaks it.)"""
+    import torch
+
+    from core import studies
+    from core.learner import LearnerParams, Trainer
+
+    lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
+    configs = studies.plan("fig6", True, episodes=48, seeds=2, learner=lp).groups[0].configs[:4]
+
+    def trained(cfgs):
+        t = Trainer(cfgs)
+        while not t.finished:
+            t.run_round()
+        return t
+
+    stack = trained(configs)
+    for k, cfg in enumerate(configs):
+        alone = trained([cfg])
+        n = alone.n
+        assert stack.curves[k] == alone.curves[0], k
+        for p_stack, p_alone in zip(stack.online.parameters(), alone.online.parameters(), strict=True):
+            assert torch.equal(p_stack[k * n:(k + 1) * n], p_alone), f"run {k}: weights differ stacked vs alone"
+
+
+def test_auto_split(monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.delenv("HTLAB_RAY_RUNS_PER_TASK", raising=False)
+    from server.executors.ray import auto_runs_per_task, runs_per_task_option
+
+    assert [auto_runs_per_task(r, 2) for r in (1, 4, 8, 14, 100)] == [1, 1, 2, 4, 8]
+    assert auto_runs_per_task(14, 64) == 1 and auto_runs_per_task(500, 64) == 4
+    assert runs_per_task_option(None) is None and runs_per_task_option("3") == 3
+    with pytest.raises(ValueError, match="integer >= 1 or auto"):
+        runs_per_task_option("0")
+
+
+def test_without_the_extra_executor_ray_says_how_to_install_it(tmp_path, monkeypatch, capsys):
+    from server.cli import main
+    from server.executors import create_executor
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` meets without the extra
+    for mod in ("server.executors.ray", "server.executors.ray_study"):
+        monkeypatch.delitem(sys.modules, mod, raising=False)
+    s = Settings(db_path=tmp_path / "h.sqlite")
+    st = Storage(s.db_path)
+    try:
+        with pytest.raises(RuntimeError, match=r"needs Ray: pip install 'htlab\[ray\]'"):
+            create_executor("ray", st, s)
+    finally:
+        st.close()
+    assert main(["serve", "--executor", "ray", "--db", str(tmp_path / "x.sqlite"), "--port", str(free_port())]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == f"htlab serve: --executor: executor 'ray' needs Ray: {HINT}"
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--quick", "--only", "fig4a", "--episodes", "8", "--executor", "ray",
+              "--out", str(tmp_path / "r")])
+    assert str(e.value) == f"htlab reproduce: --executor ray needs Ray: {HINT}"
+    assert "\n" not in str(e.value)
