@@ -10,9 +10,11 @@ checkpointed and requeued, and resumes when the server starts again.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import signal
+import sqlite3
 import sys
 from pathlib import Path
 
@@ -42,6 +44,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=100, metavar="EPISODES",
                    help="episodes between training checkpoints (default 100)")
     p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    from .security import add_serve_arguments
+
+    add_serve_arguments(p)  # --token, --public-reads, --cors-origin, --max-queued
     p.set_defaults(func=run)
     return p
 
@@ -51,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     from storage import Storage, StorageError
 
-    from .app import create_app
+    from .app import check_writable, create_app
     from .executors import create_executor
 
     if not 1 <= args.workers <= 64:
@@ -63,14 +68,22 @@ def run(args: argparse.Namespace) -> int:
     if args.checkpoint_every < 1:
         print("htlab serve: --checkpoint-every: must be an integer >= 1", file=sys.stderr)
         return 2
+    from .security import serve_options
+
+    guard, problem = serve_options(args)  # a token is needed off loopback
+    if problem:
+        print(f"htlab serve: {problem}", file=sys.stderr)
+        return 2
     logging.basicConfig(level=getattr(logging, args.log_level.upper()),
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = Settings(db_path=args.db, executor=args.executor, workers=args.workers,
                         checkpoint_every=args.checkpoint_every)
+    settings = dataclasses.replace(settings, **guard)
     try:
         storage = Storage.open(settings.db_path)
+        check_writable(storage)  # a read-only file or mount: say so now, not as a 503 on every write
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-    except (StorageError, OSError) as e:
+    except (StorageError, OSError, sqlite3.Error) as e:
         print(f"htlab serve: --db {args.db}: {e}", file=sys.stderr)
         return 2
     try:

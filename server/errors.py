@@ -23,6 +23,7 @@ from storage import StorageError
 log = logging.getLogger("htlab.api")
 KINDS = ("train", "evaluate", "study")
 SOURCES = ("body", "query", "path", "header", "cookie")
+STORAGE_RETRY_AFTER = 10  # seconds, on a 503 from a database that is full, read-only or locked
 
 
 class ApiError(Exception):
@@ -108,8 +109,16 @@ def validation_error(errors: list[dict]) -> tuple[str, str | None]:
     return detail, field
 
 
+CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def one_line(text: str | None) -> str | None:
+    """Control characters (a newline in an unknown key, ...) escaped: every detail stays one line."""
+    return None if text is None else CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+
+
 def _json(status: int, detail: str, field: str | None, headers: dict | None = None) -> JSONResponse:
-    return JSONResponse({"detail": detail, "field": field}, status_code=status, headers=headers)
+    return JSONResponse({"detail": one_line(detail), "field": one_line(field)}, status_code=status, headers=headers)
 
 
 def install(app: FastAPI) -> None:
@@ -139,12 +148,13 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(StorageError)
     async def _storage(request: Request, exc: StorageError):
         log.error("storage: %s", exc)
-        return _json(503, f"storage unavailable: {exc}", None)
+        return _json(503, f"storage unavailable: {exc}", None, {"Retry-After": str(STORAGE_RETRY_AFTER)})
 
     @app.exception_handler(sqlite3.Error)
     async def _sqlite(request: Request, exc: sqlite3.Error):  # read-only file, disk full, ...
         log.error("sqlite: %s", exc)
-        return _json(503, f"storage unavailable: {' '.join(str(exc).split())}", None)
+        return _json(503, f"storage unavailable: {' '.join(str(exc).split())}", None,
+                     {"Retry-After": str(STORAGE_RETRY_AFTER)})
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):

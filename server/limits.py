@@ -39,3 +39,76 @@ def check_eval(ec: EvalConfig, scenario: ScenarioSpec, n_agents: int, teams: int
         most = MAX_EVAL_CELLS // max(1, teams * n_agents * scenario.houses * scenario.demands * scenario.levels)
         raise SpecError(field, f"must be at most {most} for {teams} team(s) of {n_agents} agents on "
                                f"{scenario.houses} houses, got {ec.trials}")
+
+
+# ---------------------------------------------------------------------------- the job queue
+def check_queue(storage, settings) -> None:
+    """A bounded queue: 429 with Retry-After while `settings.max_queued` jobs wait."""
+    from .errors import ApiError
+
+    queued = storage.job_counts().get("queued", 0)
+    if queued >= settings.max_queued:
+        raise ApiError(429, f"the job queue is full ({queued} jobs queued, at most {settings.max_queued}); "
+                            f"retry in {settings.queue_retry_after} s or cancel queued jobs", None,
+                       headers={"Retry-After": str(settings.queue_retry_after)})
+
+
+# ---------------------------------------------------------------------------- request bodies
+class BodyLimitMiddleware:
+    """Refuse request bodies over `max_bytes` with 413 JSON, counting the bytes as they stream in.
+
+    A declared Content-Length over the limit is refused before reading anything; otherwise the
+    body is read here (at most `max_bytes` of it is ever held) and replayed to the app, so a
+    chunked body or one whose Content-Length lies is cut off at the limit too.
+    """
+
+    def __init__(self, app, max_bytes: int):
+        self.app, self.max_bytes = app, int(max_bytes)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = _content_length(scope)
+        if declared is not None and declared > self.max_bytes:
+            return await self._too_large(scope, receive, send, declared)
+        chunks, size = [], 0
+        while True:
+            msg = await receive()
+            if msg["type"] != "http.request":  # the client went away: let the app see it
+                chunks = None
+                first = msg
+                break
+            body = msg.get("body", b"")
+            size += len(body)
+            if size > self.max_bytes:
+                return await self._too_large(scope, receive, send, None)
+            chunks.append(body)
+            if not msg.get("more_body", False):
+                break
+        if chunks is None:
+            replay = [first]
+        else:
+            replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+
+        async def replayed():
+            return replay.pop(0) if replay else await receive()
+
+        return await self.app(scope, replayed, send)
+
+    async def _too_large(self, scope, receive, send, declared: int | None):
+        from starlette.responses import JSONResponse
+
+        got = f"Content-Length {declared}" if declared is not None else f"more than {self.max_bytes} bytes"
+        resp = JSONResponse({"detail": f"request body too large: at most {self.max_bytes} bytes, got {got}",
+                             "field": None}, status_code=413, headers={"Connection": "close"})
+        await resp(scope, receive, send)
+
+
+def _content_length(scope) -> int | None:
+    for k, v in scope.get("headers", ()):
+        if k == b"content-length":
+            try:
+                return int(v)
+            except ValueError:
+                return None
+    return None

@@ -1,11 +1,18 @@
-"""Server settings shared by the web process, the executor and its workers."""
+"""Server settings shared by the web process, the executor and its workers.
+
+The API token is never serialised (`to_json` is what a worker gets on its command line,
+visible to `ps`): workers do not need it.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+MiB = 1 << 20
+NOT_SHIPPED = ("token",)  # fields to_json leaves out
 
 
 @dataclass(frozen=True)
@@ -21,17 +28,29 @@ class Settings:
     cancel_grace: float = 5.0  # seconds a worker has to honour a cancel before SIGTERM
     kill_grace: float = 5.0  # seconds after SIGTERM before SIGKILL
     poll_interval: float = 0.5  # idle workers look for queued jobs this often
+    # -- limits and security of the web process (server/limits.py, server/security.py)
+    max_queued: int = 100  # POST /api/jobs answers 429 while this many jobs are queued
+    queue_retry_after: int = 30  # seconds, the Retry-After of that 429
+    max_body_bytes: int = MiB  # larger request bodies get 413
+    token: str | None = field(default=None, repr=False)  # API token (Authorization: Bearer)
+    public_reads: bool = False  # with a token: GET/HEAD under /api open to anyone
+    cors_origins: tuple[str, ...] = ()  # origins allowed by CORS; none = CORS off
+    allowed_hosts: tuple[str, ...] = ()  # Host names answered; none = any (htlab serve: loopback names, no token)
 
     def __post_init__(self):
         object.__setattr__(self, "db_path", Path(self.db_path).resolve())
         dd = self.data_dir if self.data_dir is not None else Path(str(self.db_path) + ".d")
         object.__setattr__(self, "data_dir", Path(dd).resolve())
+        object.__setattr__(self, "cors_origins", tuple(self.cors_origins or ()))
+        object.__setattr__(self, "allowed_hosts", tuple(self.allowed_hosts or ()))
+        if self.token == "":
+            object.__setattr__(self, "token", None)
 
     def run_dir(self, run_id: int) -> Path:
         return self.data_dir / "runs" / str(int(run_id))
 
     def to_json(self) -> str:
-        d = dataclasses.asdict(self)
+        d = {k: v for k, v in dataclasses.asdict(self).items() if k not in NOT_SHIPPED}
         return json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in d.items()})
 
     @classmethod

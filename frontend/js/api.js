@@ -10,8 +10,48 @@ export class ApiError extends Error {
   }
 }
 
-async function request(method, path, body, { signal } = {}) {
+// The API token of a server started with --token (docs/reliability.md): taken once from ?token= in the
+// page's URL (then removed from it), kept in localStorage, sent as "Authorization: Bearer" with every request,
+// and set as a SameSite=Strict cookie so plain CSV links download too (the server takes the cookie for reads
+// only). If the server still answers 401, the page asks for the token once.
+const TOKEN_KEY = "htlab.token";
+let token = null;
+let asked = null;
+
+function setToken(t) {
+  token = t || null;
+  try {
+    if (token) localStorage.setItem(TOKEN_KEY, token);
+    else localStorage.removeItem(TOKEN_KEY);
+  } catch { /* storage may be disabled: the token lasts for this page */ }
+  document.cookie = token ? `htlab_token=${encodeURIComponent(token)}; path=/; SameSite=Strict`
+    : "htlab_token=; path=/; SameSite=Strict; max-age=0";
+}
+
+(function initToken() {
+  const url = new URL(location.href);
+  let t = url.searchParams.get("token");
+  if (t !== null) {
+    url.searchParams.delete("token");
+    history.replaceState(history.state, "", url.pathname + url.search + url.hash);
+  } else {
+    try { t = localStorage.getItem(TOKEN_KEY); } catch { t = null; }
+  }
+  if (t) setToken(t.trim());
+})();
+
+function askToken() {
+  asked = asked || Promise.resolve().then(() => {
+    const t = window.prompt("This htlab server needs its API token (htlab serve --token / HTLAB_TOKEN):");
+    if (t && t.trim()) setToken(t.trim());
+    return Boolean(t && t.trim());
+  });
+  return asked;
+}
+
+async function request(method, path, body, { signal } = {}, retried = false) {
   const opts = { method, headers: { Accept: "application/json" }, signal };
+  if (token) opts.headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(body);
@@ -22,6 +62,10 @@ async function request(method, path, body, { signal } = {}) {
   } catch (e) {
     if (e.name === "AbortError") throw e;
     throw new ApiError(0, `server unreachable (${e.message})`);
+  }
+  if (res.status === 401 && !retried && (await askToken())) {
+    asked = null;
+    return request(method, path, body, { signal }, true);
   }
   const text = await res.text();
   let data = null;

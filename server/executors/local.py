@@ -104,6 +104,7 @@ class LocalExecutor(Executor):
         finally:
             self._ready.set()
         last_scan = 0.0
+        said: dict[str, float] = {}  # message -> when it was logged: a full disk must not fill it with logs
         while not self._stop.wait(self.tick):
             try:
                 self._check_workers()
@@ -111,7 +112,10 @@ class LocalExecutor(Executor):
                     self._scan_jobs()
                     last_scan = time.monotonic()
             except Exception as e:  # keep supervising through transient database errors
-                log.error("supervisor: %s: %s", type(e).__name__, e)
+                msg = f"supervisor: {type(e).__name__}: {e}"
+                if time.monotonic() - said.get(msg, -1e9) >= 60:
+                    log.error("%s (repeats are logged once a minute)", msg)
+                    said[msg] = time.monotonic()
         self._shutdown_workers()
 
     def _check_workers(self) -> None:

@@ -8,6 +8,8 @@ work and memory bounds of server.limits applied.
 
 from __future__ import annotations
 
+import threading
+
 from core import checkpoint
 from core.configs import build_config
 from core.evaluation import EvalConfig
@@ -160,5 +162,10 @@ def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -
 SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study}
 
 
+_queue_lock = threading.Lock()  # the web process is the only submitter: the queue bound is exact
+
+
 def submit(storage: Storage, settings: Settings, body) -> dict:
-    return SUBMITTERS[body.kind](storage, settings, body)
+    with _queue_lock:
+        limits.check_queue(storage, settings)  # 429 with Retry-After while the queue is full
+        return SUBMITTERS[body.kind](storage, settings, body)

@@ -4,7 +4,9 @@ request leaving the server."""
 
 from __future__ import annotations
 
+import functools
 import os
+import time
 
 import pytest
 from dash_helpers import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, Server, Watch, tiny_train
@@ -43,6 +45,19 @@ def browser():
     pw.stop()
 
 
+def poll_js(page, expression, *, arg=None, timeout=None, polling=None):
+    """page.wait_for_function, polled with page.evaluate: wait_for_function evals its predicate inside the page,
+    which the server's Content-Security-Policy (no 'unsafe-eval') refuses; evaluate goes through the debugger."""
+    deadline = time.monotonic() + (30_000 if timeout is None else timeout) / 1000
+    while True:
+        value = page.evaluate(expression) if arg is None else page.evaluate(expression, arg)
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {expression}")
+        page.wait_for_timeout(50)
+
+
 @pytest.fixture
 def page(browser, server, request):
     dark = request.node.get_closest_marker("dark") is not None
@@ -54,6 +69,7 @@ def page(browser, server, request):
     pg.on("request", watch.on_request)
     pg.watch = watch
     pg.base = server.base
+    pg.wait_for_function = functools.partial(poll_js, pg)  # the server's CSP refuses Playwright's in-page eval
     yield pg
     problems = watch.problems()
     ctx.close()
