@@ -199,8 +199,10 @@ class Trainer:
         self.online = StackedMLP(self.G, sizes, gens)
         self.target = StackedMLP(self.G, sizes)
         self.target.load_state_dict(self.online.state_dict())
-        # fused: one kernel per parameter for the whole Adam step (CPU Adam defaults to a loop of small ops)
-        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, fused=True)
+        # foreach: a few multi-tensor kernels per step instead of a loop of small ops. Not fused=True: the
+        # fused CPU kernel vectorises across the stacked networks, so a run's update would depend on its
+        # neighbours in the stack (bitwise), breaking "stacked == alone" (tests/core/test_learner.py).
+        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, foreach=True)
         M = self.lp.buffer_size
         self.buf_obs = torch.zeros(self.G, M, self.obs_dim)
         self.buf_next = torch.zeros(self.G, M, self.obs_dim)
