@@ -8,6 +8,7 @@ work and memory bounds of server.limits applied.
 
 from __future__ import annotations
 
+import shutil
 import threading
 
 from core import checkpoint
@@ -168,4 +169,10 @@ _queue_lock = threading.Lock()  # the web process is the only submitter: the que
 def submit(storage: Storage, settings: Settings, body) -> dict:
     with _queue_lock:
         limits.check_queue(storage, settings)  # 429 with Retry-After while the queue is full
-        return SUBMITTERS[body.kind](storage, settings, body)
+        job = SUBMITTERS[body.kind](storage, settings, body)
+    if body.kind in ("train", "study"):
+        # A new run never has a checkpoint: a directory under this id is left over from a database that
+        # was deleted without its data dir, and resuming from it would skip the curve points that DB held.
+        for rid in job.get("run_ids") or ([job["run_id"]] if job.get("run_id") else []):
+            shutil.rmtree(settings.run_dir(rid), ignore_errors=True)
+    return job
