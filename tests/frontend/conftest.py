@@ -5,11 +5,10 @@ request leaving the server."""
 from __future__ import annotations
 
 import functools
-import os
 import time
 
 import pytest
-from dash_helpers import CHROMIUM, CHROMIUM_ARGS, VIEWPORT, Server, Watch, tiny_train
+from dash_helpers import VIEWPORT, Server, Watch, tiny_train
 
 
 def pytest_configure(config):
@@ -31,18 +30,6 @@ def trained(server):
     done = [server.wait_job(j["id"]) for j in jobs]
     assert all(j["status"] == "succeeded" for j in done), done
     return [j["run_id"] for j in done]
-
-
-@pytest.fixture(scope="session")
-def browser():
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); browser tests skipped")
-    sync_api = pytest.importorskip("playwright.sync_api")
-    pw = sync_api.sync_playwright().start()
-    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
-    yield b
-    b.close()
-    pw.stop()
 
 
 def poll_js(page, expression, *, arg=None, timeout=None, polling=None):

@@ -17,25 +17,13 @@ from server_helpers import drain, train_body
 from server.app import create_app
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "frontend"))
-from dash_helpers import CHROMIUM, CHROMIUM_ARGS, Watch  # noqa: E402
+from dash_helpers import Watch  # noqa: E402
 
 pytestmark = pytest.mark.browser
 TOKEN = "browser-token-0123456789abcdef"
 CSP_WATCH = """window.__csp = [];
 document.addEventListener('securitypolicyviolation',
   e => window.__csp.push(e.violatedDirective + ' ' + e.blockedURI + ' ' + (e.sourceFile || '')));"""
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); browser tests skipped")
-    sync_api = pytest.importorskip("playwright.sync_api")
-    pw = sync_api.sync_playwright().start()
-    b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
-    yield b
-    b.close()
-    pw.stop()
 
 
 @pytest.fixture
