@@ -51,7 +51,7 @@ def table(r: dict) -> str:
         f"  per-agent DQN baseline  {_fmt_rate(tr['baseline'])}   ratio {_fmt_ratio(tr['ratio'])}",
         f"  time to the baseline's score {race['target_score']:.2f} on {race['preset']} "
         f"(random {race['random_score']:.2f}):",
-        f"    baseline {race['baseline_s']:.1f} s ({race['baseline_steps']} steps), batched "
+        f"    baseline {race['baseline_s']:.1f} s ({race['baseline_reached_episodes']} episodes), batched "
         + (f"{race['batched_s']:.1f} s ({race['batched_episodes']} episodes)" if race["batched_s"] is not None
            else f"not reached in {race['batched_episodes']} episodes (score {race['batched_final_score']:.2f})")
         + f"   ratio {_fmt_ratio(tr['time_to_score_ratio'])}",

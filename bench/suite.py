@@ -252,13 +252,13 @@ def time_to_score(sz: Sizes) -> dict:
     base_lp = learner_params(sz, 1, batched=False)
     base = BaselineDQN(sc, team, base_lp, total_steps=episodes * h, reward=pre.reward)
     every = max(h, (episodes // sz.race_checks) * h)
-    checks: list[tuple[float, float]] = []  # (training seconds so far, score)
+    checks: list[tuple[float, float, int]] = []  # (training seconds so far, score, steps)
     clock = [0.0]
     t_start = [time.perf_counter()]
 
     def check(b: BaselineDQN) -> None:
         clock[0] += time.perf_counter() - t_start[0]
-        checks.append((clock[0], _eval_score(b.stacked_net(), sc, team, sz.race_trials)))
+        checks.append((clock[0], _eval_score(b.stacked_net(), sc, team, sz.race_trials), b.steps))
         t_start[0] = time.perf_counter()
 
     t_start[0] = time.perf_counter()
@@ -270,7 +270,7 @@ def time_to_score(sz: Sizes) -> dict:
         check(base)
     final = _eval_result(base.stacked_net(), sc, team, sz.race_trials).summary()
     target = final["ci95"][0]
-    base_time = next((t for t, s in checks if s >= target), checks[-1][0])
+    base_time, base_steps = next(((t, n) for t, s, n in checks if s >= target), checks[-1][::2])
 
     lp = learner_params(sz, sz.race_envs)
     budget = max(lp.num_envs, int(episodes * sz.race_max_factor))
@@ -291,7 +291,7 @@ def time_to_score(sz: Sizes) -> dict:
     return {
         "preset": pre.name, "target_score": target, "baseline_score": final["mean"],
         "random_score": float(rand.score.mean()), "batched_envs": lp.num_envs,
-        "baseline_steps": base.steps, "baseline_s": base_time,
+        "baseline_steps": base.steps, "baseline_s": base_time, "baseline_reached_episodes": base_steps // h,
         "batched_episodes": tr.episodes_done, "batched_s": reached, "batched_final_score": batched_score,
         "ratio": (base_time / reached) if reached else None,
         "trainer": tr,
