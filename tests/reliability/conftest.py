@@ -10,37 +10,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
+import server_fixtures  # noqa: E402
 from server_helpers import TestClient  # noqa: E402
 
 from server.app import create_app  # noqa: E402
-from server.settings import Settings  # noqa: E402
-from storage import Storage  # noqa: E402
-
-
-def pytest_configure(config):
-    config.addinivalue_line("filterwarnings", "ignore:Using `httpx` with `starlette.testclient`")
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-@pytest.fixture
-def settings(tmp_path) -> Settings:
-    return Settings(db_path=tmp_path / "h.sqlite", checkpoint_every=16)
-
-
-@pytest.fixture
-def storage(settings):
-    s = Storage(settings.db_path)
-    yield s
-    s.close()
 
 
 @pytest.fixture
@@ -64,3 +37,10 @@ def make_client(storage, settings):
 @pytest.fixture
 def client(make_client):
     return make_client()
+
+
+# The shared fixtures and hook (tests/server/server_fixtures.py): pytest finds them by name here.
+pytest_configure = server_fixtures.pytest_configure
+one_torch_thread = server_fixtures.one_torch_thread
+settings = server_fixtures.settings
+storage = server_fixtures.storage

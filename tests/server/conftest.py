@@ -4,42 +4,20 @@ Helpers (drain, wait_for, ...) live in server_helpers.py."""
 from __future__ import annotations
 
 import pytest
+import server_fixtures  # noqa: E402
 from server_helpers import TestClient
 
 from server.app import create_app
-from server.settings import Settings
-from storage import Storage
-
-
-def pytest_configure(config):
-    # fastapi.testclient still works on httpx; starlette only nags about a future httpx2
-    config.addinivalue_line("filterwarnings", "ignore:Using `httpx` with `starlette.testclient`")
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Like the workers: one intra-op thread (tiny networks; extra threads only contend for the cores)."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-@pytest.fixture
-def settings(tmp_path) -> Settings:
-    return Settings(db_path=tmp_path / "h.sqlite", checkpoint_every=16)
-
-
-@pytest.fixture
-def storage(settings):
-    s = Storage(settings.db_path)
-    yield s
-    s.close()
 
 
 @pytest.fixture
 def client(storage, settings):
     with TestClient(create_app(storage=storage, settings=settings)) as c:
         yield c
+
+
+# The shared fixtures and hook (tests/server/server_fixtures.py): pytest finds them by name here.
+pytest_configure = server_fixtures.pytest_configure
+one_torch_thread = server_fixtures.one_torch_thread
+settings = server_fixtures.settings
+storage = server_fixtures.storage

@@ -1,0 +1,37 @@
+"""Fixtures shared by the server and reliability tests (imported into both conftests):
+a fresh database per test, and one torch thread like the workers use."""
+
+from __future__ import annotations
+
+import pytest
+
+from server.settings import Settings
+from storage import Storage
+
+
+def pytest_configure(config):
+    # fastapi.testclient still works on httpx; starlette only nags about a future httpx2
+    config.addinivalue_line("filterwarnings", "ignore:Using `httpx` with `starlette.testclient`")
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Like the workers: one intra-op thread (tiny networks; extra threads only contend for the cores)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture
+def settings(tmp_path) -> Settings:
+    return Settings(db_path=tmp_path / "h.sqlite", checkpoint_every=16)
+
+
+@pytest.fixture
+def storage(settings):
+    s = Storage(settings.db_path)
+    yield s
+    s.close()
