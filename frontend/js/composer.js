@@ -479,30 +479,23 @@ export function mount(root) {
     markModified();
     save(state);
   });
-  suddenOn.addEventListener("change", () => {
-    sudden.disabled = !suddenOn.checked;
-    state.scenario.sudden_event = suddenOn.checked ? parse(sudden.value) : null;
-    clearError(sudden);
-    markModified();
-    save(state);
-  });
-  sudden.addEventListener("input", () => {
-    state.scenario.sudden_event = parse(sudden.value);
-    clearError(sudden);
-    save(state);
-  });
-  deadlineOn.addEventListener("change", () => {
-    deadline.disabled = !deadlineOn.checked;
-    state.scenario.deadline = deadlineOn.checked ? parse(deadline.value) : null;
-    clearError(deadline);
-    markModified();
-    save(state);
-  });
-  deadline.addEventListener("input", () => {
-    state.scenario.deadline = parse(deadline.value);
-    clearError(deadline);
-    save(state);
-  });
+  // An optional step (sudden event, deadline): a checkbox switches its number input on and off.
+  const bindOptionalStep = (toggle, input, key) => {
+    toggle.addEventListener("change", () => {
+      input.disabled = !toggle.checked;
+      state.scenario[key] = toggle.checked ? parse(input.value) : null;
+      clearError(input);
+      markModified();
+      save(state);
+    });
+    input.addEventListener("input", () => {
+      state.scenario[key] = parse(input.value);
+      clearError(input);
+      save(state);
+    });
+  };
+  bindOptionalStep(suddenOn, sudden, "sudden_event");
+  bindOptionalStep(deadlineOn, deadline, "deadline");
   channel.addEventListener("change", () => {
     state.scenario.comm = { ...(state.scenario.comm || {}), channel: channel.value };
     markModified();
