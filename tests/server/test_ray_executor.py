@@ -193,7 +193,7 @@ def test_a_lost_worker_is_retried_from_its_checkpoint(ray_instance, tmp_path, cl
 
 def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, client, settings):
     # long enough that a loaded machine cannot finish it between "some training" and the stop
-    body = train_body(960, checkpoint_every=400, evaluation={"trials": 20})
+    body = train_body(3200, checkpoint_every=400, evaluation={"trials": 20})
     with RayApp(tmp_path) as app:
         job = app.submit(body)
         wait_for(lambda: app.job(job["id"])["episodes_done"] >= 40, 60, 0.05, "some training")
@@ -203,7 +203,7 @@ def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, clie
     j, run = st.get_job(job["id"]), st.get_run(job["run_id"])
     st.close()
     assert j["status"] == "queued" and j["attempts"] == 0 and "server stopped" in j["note"]
-    assert run["status"] == "queued" and 40 <= (run["checkpoint_episode"] or 0) < 960
+    assert run["status"] == "queued" and 40 <= (run["checkpoint_episode"] or 0) < 3200
     with RayApp(tmp_path) as app:  # same database: the server started again
         done = app.wait(job["id"], 60)
         assert done["status"] == "succeeded"
