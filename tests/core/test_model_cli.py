@@ -14,7 +14,7 @@ import pytest
 from core.model_tables import model_json, model_text
 from core.presets import DISASTER_RELIEF, FIREFIGHTING_CLASSIC, PRESETS
 from core.tables import build_tables
-from server import cmd_model
+from server.cli import model as cmd_model
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -107,7 +107,7 @@ def test_unknown_preset_is_a_clear_error(capsys):
 
 
 def test_python_dash_m():
-    out = subprocess.run([sys.executable, "-m", "server.cmd_model", "--preset", "firefighting-classic", "--json"],
+    out = subprocess.run([sys.executable, "-m", "server.cli.model", "--preset", "firefighting-classic", "--json"],
                          capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert fire_entry(json.loads(out), 0, True)[0] == [0.2, 0.8, 0.0]
 
@@ -118,7 +118,7 @@ def test_htlab_model_through_the_cli(capsys):
     try:
         cli.build_parser().parse_args(["model", "--preset", "firefighting-classic", "--json"])
     except SystemExit:
-        pytest.skip("htlab model is not wired into server/cli.py yet")
+        pytest.skip("htlab model is not wired into server/cli yet")
     capsys.readouterr()
     assert cli.main(["model", "--preset", "firefighting-classic", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)

@@ -23,7 +23,7 @@ target, site, db = sys.argv[1:4]
 sys.path[:0] = [target, site]  # run with -S: no .pth files, so the repo's editable install is out of the way
 import frontend, server
 from fastapi.testclient import TestClient
-from server.app import create_app, frontend_dir
+from server.api.app import create_app, frontend_dir
 out = {"server": server.__file__, "frontend_dir": str(frontend_dir()),
        "resource": importlib.resources.files("frontend").joinpath("index.html").is_file(), "get": {}}
 with TestClient(create_app(db)) as c:

@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 import server_fixtures  # noqa: E402
 from server_helpers import TestClient  # noqa: E402
 
-from server.app import create_app  # noqa: E402
+from server.api.app import create_app  # noqa: E402
 
 
 @pytest.fixture

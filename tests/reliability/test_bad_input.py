@@ -23,8 +23,8 @@ from core.evaluation import EvalConfig
 from core.learner import config_from_dict
 from core.presets import PRESETS, SCENARIOS
 from core.specs import SpecError, agent_from_dict, scenario_from_dict, team_from_dict
-from server.app import create_app
-from server.schemas.common import MAX_ID
+from server.api.app import create_app
+from server.api.schemas.common import MAX_ID
 
 FIXTURES = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
 SLOW_REQUEST = 10.0  # seconds: "never a hang" (each request is bounded work; this is generous)

@@ -14,7 +14,7 @@ import pytest
 from rel_helpers import ThreadServer
 from server_helpers import drain, train_body
 
-from server.app import create_app
+from server.api.app import create_app
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "frontend"))
 from dash_helpers import Watch  # noqa: E402

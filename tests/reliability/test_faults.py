@@ -15,7 +15,7 @@ import pytest
 from rel_helpers import NO_UPDATES, disk_full, read_only
 from server_helpers import Serve, TestClient, pid_alive, train_body, wait_for
 
-from server.app import create_app
+from server.api.app import create_app
 from server.executors.local import LocalExecutor
 from server.executors.worker import Worker
 from storage import Storage

@@ -16,9 +16,9 @@ from urllib.parse import quote
 import pytest
 from server_helpers import drain, free_port, parse_csv, train_body
 
-from server import security
-from server.app import frontend_dir
-from server.cli import build_parser
+from server.api import security
+from server.api.app import frontend_dir
+from server.cli import build_parser, serve_flags
 from server.csvout import cell, csv_text
 
 TOKEN = "s3cret-token-for-tests-0123456789"
@@ -41,13 +41,13 @@ def test_binding_off_loopback_needs_a_token(host, token, ok):
 
 def test_the_token_comes_from_the_flag_or_htlab_token():
     args = Namespace(host="0.0.0.0", token=None, public_reads=False, cors_origin=[], max_queued=100)
-    opts, problem = security.serve_options(args, environ={"HTLAB_TOKEN": TOKEN})
+    opts, problem = serve_flags.serve_options(args, environ={"HTLAB_TOKEN": TOKEN})
     assert problem is None and opts["token"] == TOKEN
-    opts, problem = security.serve_options(Namespace(**{**vars(args), "token": TOKEN + "x"}), environ={})
+    opts, problem = serve_flags.serve_options(Namespace(**{**vars(args), "token": TOKEN + "x"}), environ={})
     assert problem is None and opts["token"] == TOKEN + "x"
-    assert security.serve_options(args, environ={})[1].startswith("--host 0.0.0.0: ")
+    assert serve_flags.serve_options(args, environ={})[1].startswith("--host 0.0.0.0: ")
     bad = Namespace(**{**vars(args), "token": TOKEN, "cors_origin": ["https://x.org/path"]})
-    assert security.serve_options(bad, environ={})[1].startswith("--cors-origin: ")
+    assert serve_flags.serve_options(bad, environ={})[1].startswith("--cors-origin: ")
 
 
 def test_serve_off_loopback_without_a_token_exits_with_one_line(tmp_path, capsys, monkeypatch):
@@ -303,7 +303,7 @@ def test_docs_are_served_without_a_cdn(client):
 def test_docs_fall_back_to_a_plain_page_without_fastapi_offline(storage, settings, monkeypatch):
     from server_helpers import TestClient
 
-    from server import app as app_module
+    from server.api import app as app_module
 
     monkeypatch.setattr(app_module, "swagger_assets", lambda: None)
     with TestClient(app_module.create_app(storage=storage, settings=settings)) as c:
@@ -338,7 +338,7 @@ def test_writes_from_another_site_are_refused(make_client):
 
 
 def test_an_open_loopback_server_answers_only_loopback_host_names(make_client):
-    opts, _ = security.serve_options(Namespace(host="127.0.0.1", token=None, public_reads=False, cors_origin=[],
+    opts, _ = serve_flags.serve_options(Namespace(host="127.0.0.1", token=None, public_reads=False, cors_origin=[],
                                                max_queued=100), environ={})
     assert set(opts["allowed_hosts"]) == {"localhost", "127.0.0.1", "::1"}
     c = make_client(allowed_hosts=opts["allowed_hosts"])
@@ -347,7 +347,7 @@ def test_an_open_loopback_server_answers_only_loopback_host_names(make_client):
     for host in ("evil.example", "evil.example:8000", "127.0.0.1.evil.example"):  # a DNS-rebinding page
         r = c.get("/api/health", headers={"Host": host})
         assert r.status_code == 400 and r.json()["field"] == "host", host
-    with_token, _ = security.serve_options(Namespace(host="0.0.0.0", token=TOKEN, public_reads=False, cors_origin=[],
+    with_token, _ = serve_flags.serve_options(Namespace(host="0.0.0.0", token=TOKEN, public_reads=False, cors_origin=[],
                                                      max_queued=100), environ={})
     assert with_token["allowed_hosts"] == ()  # off loopback, the token guards it; any Host name
 

@@ -7,7 +7,7 @@ import pytest
 import server_fixtures  # noqa: E402
 from server_helpers import TestClient
 
-from server.app import create_app
+from server.api.app import create_app
 
 
 @pytest.fixture

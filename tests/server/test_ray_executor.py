@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from server_helpers import FAST, TestClient, drain, free_port, train_body, wait_for
 
-from server.app import create_app
+from server.api.app import create_app
 from server.settings import Settings
 from storage import FINAL, Storage
 

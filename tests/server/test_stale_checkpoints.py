@@ -3,8 +3,8 @@
 from core import checkpoint
 from core.configs import build_config
 from core.learner import Trainer
-from server.jobs.submit import submit
-from server.schemas.jobs import TrainJobCreate
+from server.api.schemas.jobs import TrainJobCreate
+from server.api.submit import submit
 from server.settings import Settings
 from storage import Storage
 

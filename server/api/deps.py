@@ -8,7 +8,7 @@ from fastapi import Depends, Request
 
 from storage import Storage
 
-from .settings import Settings
+from ..settings import Settings
 
 
 def get_storage(request: Request) -> Storage:

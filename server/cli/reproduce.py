@@ -11,9 +11,9 @@ from pathlib import Path
 
 from core import studies
 
-from .progress import Progress
-from .report import write_report
-from .versioning import code_version
+from ..progress import Progress
+from ..report import write_report
+from ..versioning import code_version
 
 
 def add_parser(sub):
@@ -92,7 +92,7 @@ def plan_key(p: studies.StudyPlan) -> tuple:
 
 def executor(args):
     if args.executor == "ray":
-        from .executors.ray_study import run_plan_on_ray  # optional extra
+        from ..executors.ray_study import run_plan_on_ray  # optional extra
 
         return lambda plan, progress: run_plan_on_ray(plan, progress, address=args.ray_address)
     return lambda plan, progress: studies.run(plan, progress)

@@ -3,7 +3,7 @@
 Everything that can be checked before training is checked here, so a bad
 request is a 4xx at submit time, not a failed job later: configs are built and
 validated by the core, evaluation protocols against their scenario, and the
-work and memory bounds of server.limits applied.
+work and memory bounds of server.api.limits applied.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ from core.learner import TrainConfig, config_from_dict, stack_key
 from core.specs import SpecError
 from storage import Storage
 
-from .. import limits
-from ..errors import ApiError
-from ..schemas.jobs import EvaluateJobCreate, StudyJobCreate, TrainJobCreate, TrainSpec
-from ..schemas.specs import EvaluationIn
+from ..jobs.units import eval_to_dict
 from ..settings import Settings
 from ..versioning import code_version
-from .units import eval_to_dict
+from . import limits
+from .errors import ApiError
+from .schemas.jobs import EvaluateJobCreate, StudyJobCreate, TrainJobCreate, TrainSpec
+from .schemas.specs import EvaluationIn
 
 CUSTOM_STUDY_TRIALS = 500
 

@@ -14,8 +14,8 @@ from core.configs import build_config
 from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets, report
 from core.learner import Trainer, curve_table
 
-from .progress import Progress
-from .versioning import code_version
+from ..progress import Progress
+from ..versioning import code_version
 
 
 def add_parsers(sub) -> None:

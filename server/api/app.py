@@ -22,11 +22,11 @@ from fastapi.staticfiles import StaticFiles
 
 from storage import Storage, StorageError
 
+from ..settings import Settings
+from ..versioning import code_version
 from . import errors, security
 from .limits import BodyLimitMiddleware
 from .routes import api_router
-from .settings import Settings
-from .versioning import code_version
 
 
 def frontend_dir() -> Path:

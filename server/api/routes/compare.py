@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 
-from ..csvout import csv_response
+from ...csvout import csv_response
 from ..deps import StorageDep
 from ..errors import ApiError
 from ..present import align, curve_points, run_public

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Path, Query, Response
 from core.learner import curve_table
 from storage import RunBusy
 
-from ..csvout import csv_response
+from ...csvout import csv_response
 from ..deps import SettingsDep, StorageDep
 from ..errors import ApiError
 from ..present import curve_points, iso, run_detail, run_public

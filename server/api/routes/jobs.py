@@ -8,10 +8,10 @@ from fastapi import APIRouter, Body, Path, Query
 
 from ..deps import SettingsDep, StorageDep
 from ..errors import ApiError
-from ..jobs.submit import submit
 from ..present import job_public
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic
+from ..submit import submit
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="job id")]

@@ -18,7 +18,7 @@ import sqlite3
 import sys
 from pathlib import Path
 
-from .settings import Settings
+from ..settings import Settings
 
 
 def default_workers() -> int:
@@ -44,7 +44,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=100, metavar="EPISODES",
                    help="episodes between training checkpoints (default 100)")
     p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
-    from .security import add_serve_arguments
+    from .serve_flags import add_serve_arguments
 
     add_serve_arguments(p)  # --token, --public-reads, --cors-origin, --max-queued
     p.set_defaults(func=run)
@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
 
     from storage import Storage, StorageError
 
-    from .app import check_writable, create_app
-    from .executors import create_executor
+    from ..api.app import check_writable, create_app
+    from ..executors import create_executor
 
     if not 1 <= args.workers <= 64:
         print("htlab serve: --workers: must be an integer in 1..64", file=sys.stderr)
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.checkpoint_every < 1:
         print("htlab serve: --checkpoint-every: must be an integer >= 1", file=sys.stderr)
         return 2
-    from .security import serve_options
+    from .serve_flags import serve_options
 
     guard, problem = serve_options(args)  # a token is needed off loopback
     if problem:

@@ -1,6 +1,6 @@
 """The `htlab` console script: serve, train, evaluate, reproduce, bench, model.
 
-Each subcommand lives in its own module (server/cmd_*.py, bench/) and is
+Each subcommand lives in its own module (server/cli/<command>.py, bench/cli.py) and is
 imported lazily, so `htlab model` does not pay for torch or FastAPI imports.
 """
 
@@ -13,7 +13,7 @@ import sys
 from core.specs import SpecError
 
 # subcommand -> module with add_parsers(sub) (several commands) or add_parser(sub) + run(args)
-MODULES = ["server.cmd_train", "server.cmd_model", "server.cmd_serve", "server.cmd_reproduce", "bench.cli"]
+MODULES = ["server.cli.train", "server.cli.model", "server.cli.serve", "server.cli.reproduce", "bench.cli"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,10 +46,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"htlab {args.command}: interrupted", file=sys.stderr)
         rc = 130
     return int(rc or 0)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
 
 
 def run() -> None:

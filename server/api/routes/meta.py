@@ -10,13 +10,13 @@ from core.learner import LearnerParams
 from core.presets import PRESETS, SCENARIOS
 from core.specs import CAPABILITY_MAX, to_dict
 
+from ...versioning import code_version
 from ..deps import StorageDep
 from ..errors import ApiError
 from ..schemas.common import PresetName
 from ..schemas.jobs import MAX_STUDY_CONFIGS
 from ..schemas.meta import HealthPublic, PresetsPublic
 from ..schemas.specs import MAX_EPISODES, MAX_TRIALS
-from ..versioning import code_version
 
 router = APIRouter(tags=["meta"])
 

@@ -69,7 +69,7 @@ def dumps(data) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m server.cmd_model ...`, the same command without the htlab wrapper."""
+    """`python -m server.cli.model ...`, the same command without the htlab wrapper."""
     p = argparse.ArgumentParser(prog="htlab model")
     _add_arguments(p)
     return run(p.parse_args(argv))
