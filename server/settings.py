@@ -11,6 +11,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from storage.files import RunFiles
+
 MiB = 1 << 20
 NOT_SHIPPED = ("token",)  # fields to_json leaves out
 
@@ -46,8 +48,13 @@ class Settings:
         if self.token == "":
             object.__setattr__(self, "token", None)
 
+    @property
+    def files(self) -> RunFiles:
+        """The owner of every run's directory (storage/files.py)."""
+        return RunFiles(self.data_dir)
+
     def run_dir(self, run_id: int) -> Path:
-        return self.data_dir / "runs" / str(int(run_id))
+        return self.files.dir(run_id)
 
     def to_json(self) -> str:
         d = {k: v for k, v in dataclasses.asdict(self).items() if k not in NOT_SHIPPED}

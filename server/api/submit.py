@@ -8,7 +8,6 @@ work and memory bounds of server.api.limits applied.
 
 from __future__ import annotations
 
-import shutil
 import threading
 
 from core import checkpoint
@@ -173,6 +172,5 @@ def submit(storage: Storage, settings: Settings, body) -> dict:
     if body.kind in ("train", "study"):
         # A new run never has a checkpoint: a directory under this id is left over from a database that
         # was deleted without its data dir, and resuming from it would skip the curve points that DB held.
-        for rid in job.get("run_ids") or ([job["run_id"]] if job.get("run_id") else []):
-            shutil.rmtree(settings.run_dir(rid), ignore_errors=True)
+        settings.files.delete_all(job.get("run_ids") or ([job["run_id"]] if job.get("run_id") else []))
     return job

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response
@@ -66,7 +65,7 @@ def delete_run(storage: StorageDep, settings: SettingsDep, run_id: Id):
         storage.delete_run(run_id)
     except RunBusy as e:
         raise ApiError(409, f"run_id: {e}", "run_id") from None
-    shutil.rmtree(settings.run_dir(run_id), ignore_errors=True)
+    settings.files.delete(run_id)
     return Response(status_code=204)
 
 
