@@ -1,6 +1,7 @@
 """A PettingZoo `ParallelEnv` over one episode of the batched environment (B = 1).
 
 Observation: the agent's own belief, flattened ([p * D * L] float32 in [0, 1]).
+Rendering: `render_mode="ansi"` gives the replay view's picture as text (core.replay.ansi_frame).
 Action: the house it goes to, Discrete(p). Reward: the agent's belief reward
 (Eq. 6), or the system reward for every agent with reward="system". Episodes
 are never terminated early; every agent is truncated at the horizon.
@@ -19,16 +20,17 @@ from pettingzoo import ParallelEnv
 
 from . import env as E
 from . import rng
+from .replay import ansi_frame
 from .specs import ScenarioSpec, TeamSpec
 
 REWARD_MODES = ("belief", "system")
 
 
 class HTParallelEnv(ParallelEnv):
-    metadata = {"name": "htlab_ht_decpomdp_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "htlab_ht_decpomdp_v0", "render_modes": ["ansi"], "is_parallelizable": True}
 
     def __init__(self, scenario: ScenarioSpec, team: TeamSpec, reward: str = "belief", seed: int | None = None,
-                 evaluation: bool = False):
+                 evaluation: bool = False, render_mode: str | None = None):
         if reward not in REWARD_MODES:
             raise ValueError(f"reward: must be one of {', '.join(REWARD_MODES)}, got {reward!r}")
         self.scenario = scenario.validate()
@@ -42,7 +44,10 @@ class HTParallelEnv(ParallelEnv):
         else:
             self.possible_agents = [f"agent_{i}" for i in range(self.team.n)]
         self.agents: list[str] = []
-        self.render_mode = None
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode: must be None or 'ansi', got {render_mode!r}")
+        self.render_mode = render_mode
+        self._last: dict | None = None  # the last step, as core.replay records it, for render()
         s = self.scenario
         dim = s.houses * s.demands * s.levels
         self._obs_space = spaces.Box(0.0, 1.0, shape=(dim,), dtype=np.float32)
@@ -74,6 +79,8 @@ class HTParallelEnv(ParallelEnv):
         keys = rng.seed_keys(self._seed, np.array([self._episode]))
         self._state = E.reset(keys, self.params)
         self.agents = list(self.possible_agents)
+        self._last = {"t": 0, "levels": self._state.levels[0].tolist(), "positions": None, "rewards": None,
+                      "beliefs": self._state.belief[0], "complete": False}
         info = self._info(None)
         return self._observations(), {a: dict(info) for a in self.agents}
 
@@ -86,6 +93,9 @@ class HTParallelEnv(ParallelEnv):
         act = np.array([[int(actions[a]) for a in self.possible_agents]], dtype=np.int64)
         self._state, info = E.step(self._state, act, self.params)
         system = float(info.system_reward[0])
+        self._last = {"t": self._state.t, "levels": self._state.levels[0].tolist(), "positions": act[0].tolist(),
+                      "rewards": {"system": system}, "beliefs": self._state.belief[0],
+                      "complete": bool(self._state.completion[0] >= 0)}
         if self.reward_mode == "system":
             rewards = {a: system for a in self.agents}
         else:
@@ -107,8 +117,15 @@ class HTParallelEnv(ParallelEnv):
             raise RuntimeError("state: call reset() first")
         return self._state.levels[0].reshape(-1).copy()
 
-    def render(self):
-        return None
+    def render(self) -> str | None:
+        """render_mode="ansi": the houses' true levels, who is where, and each agent's belief, as text
+        (the replay view's picture, core.replay.ansi_frame)."""
+        if self.render_mode is None:
+            return None
+        if self._last is None:
+            raise RuntimeError("render: call reset() first")
+        s = self.scenario
+        return ansi_frame(self._last, s.houses, s.demands, self.team.n)
 
     def close(self):
         pass

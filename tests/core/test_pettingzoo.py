@@ -105,3 +105,22 @@ def test_bad_arguments():
         env.step({"a0": 0})
     unnamed = HTParallelEnv(p.scenario, TeamSpec((AgentSpec(), AgentSpec())), seed=0)
     assert unnamed.possible_agents == ["agent_0", "agent_1"]
+
+
+def test_render_ansi_shows_truth_positions_and_beliefs():
+    p = get_preset("fig4-nh1")
+    e = HTParallelEnv(p.scenario, p.team, seed=3, render_mode="ansi")
+    e.reset(seed=3)
+    first = e.render()
+    assert first.startswith("t=0") and "agents: -" in first
+    e.step({a: i for i, a in enumerate(e.agents)})
+    text = e.render()
+    lines = text.splitlines()
+    assert lines[0].startswith("t=1  system reward=")
+    levels = e.state().reshape(p.scenario.houses, p.scenario.demands)
+    for h in range(p.scenario.houses):
+        assert f"house {h}: fire={levels[h, 0]} rescue={levels[h, 1]}  agents: {h}" in text
+    assert sum("believes" in x for x in lines) == p.scenario.houses * p.team.n
+    assert HTParallelEnv(p.scenario, p.team).render() is None  # no render mode: nothing
+    with pytest.raises(ValueError, match="render_mode"):
+        HTParallelEnv(p.scenario, p.team, render_mode="human")
