@@ -27,7 +27,6 @@ from .tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE, Tables, build_tables,
 # Streams of core.rng, one per kind of draw.
 S_INIT, S_FIRE, S_RESCUE, S_OBS, S_COMM, S_CORRUPT = 1, 2, 3, 4, 5, 6
 S_STEP = 0x57E9  # step keys: derive(episode key, S_STEP, t), apart from the initial-state stream
-S_STEP = 0x57E9  # step keys: derive(episode key, S_STEP, t), apart from the initial-state stream
 
 
 @dataclass(frozen=True)
@@ -265,17 +264,24 @@ def observe(levels: np.ndarray, actions: np.ndarray, keys: np.ndarray, params: E
     return f.obs(u.reshape(-1), f.obs_base + at.reshape(-1)).reshape(Bn, n, D)
 
 
-def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams, u: np.ndarray | None = None):
-    """Per link i <- j: outcome (intact / corrupted / lost) by the sender's comm.
-    Returns heard [B,i,j] and the observation each receiver got [B,i,j,D]
-    (on the diagonal, never a message, the agent's own observation)."""
-    t, f = params.tables, params.fast
-    Bn, n, D = obs.shape
-    u = (rng.uniform(keys, S_COMM, (n, n)) if u is None else u).reshape(-1)
+def link_outcomes(u: np.ndarray, params: EnvParams) -> np.ndarray:
+    """[B * n * n] outcome (INTACT / CORRUPTED / LOST) of each link i <- j from its uniforms [B, n, n]."""
+    f = params.fast
+    u = np.asarray(u).reshape(-1)
     outcome = (u >= f.comm_cdf[0]).astype(np.int64)
     for c in f.comm_cdf[1:]:
         outcome += u >= c
     np.minimum(outcome, f.comm_last, out=outcome)
+    return outcome
+
+
+def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams, u: np.ndarray | None = None):
+    """Per link i <- j: outcome (intact / corrupted / lost) by the sender's comm.
+    Returns heard [B,i,j] and the observation each receiver got [B,i,j,D]
+    (on the diagonal, never a message, the agent's own observation)."""
+    t = params.tables
+    Bn, n, D = obs.shape
+    outcome = link_outcomes(rng.uniform(keys, S_COMM, (n, n)) if u is None else u, params)
     heard_obs = np.broadcast_to(obs[:, None, :, :], (Bn, n, n, D)).copy()
     corrupted = np.flatnonzero(outcome == CORRUPTED)  # a corrupted report is a uniformly random observation
     if corrupted.size:
