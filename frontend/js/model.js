@@ -5,17 +5,7 @@ import { color, heatTrace, plot } from "./charts.js";
 import { csvButton } from "./csv.js";
 import { card, fill, h, nextId } from "./dom.js";
 import { replaceParams } from "./state/url.js";
-
-const KEY = "htlab.composer.v1";
-
-function composerPreset() {
-  try {
-    const s = JSON.parse(localStorage.getItem(KEY) || "null");
-    return s && s.preset ? s.preset : null;
-  } catch {
-    return null;
-  }
-}
+import { savedPreset } from "./composer/state.js";
 
 function slider(labelText, min, max, value, onInput) {
   const id = nextId("sl");
@@ -40,7 +30,7 @@ const LEVEL_LAYOUT = (xTitle, yTitle) => ({
 });
 
 export function mount(root, { params }) {
-  let preset = params.preset || composerPreset() || "disaster-relief";
+  let preset = params.preset || savedPreset() || "disaster-relief";
   let m = null;
 
   const presetSel = h("select", { id: "model-preset" });

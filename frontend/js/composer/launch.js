@@ -1,0 +1,124 @@
+// The launch card: the plan of what Train will submit, and the submission itself: one train job per seed,
+// the server's 422 shown at the field it names.
+import { api } from "../api.js";
+import { card, fill, h, icon, toast } from "../dom.js";
+import { go } from "../state/url.js";
+import { CAPS, teamStats } from "./state.js";
+
+/** The "Seeds" line of the plan: how many seeds, and which. */
+export function seedsText(seeds, first) {
+  const n = Number.isInteger(seeds) ? seeds : 1;
+  const s0 = Number.isInteger(first) ? first : 0;
+  return n > 1 ? `${n}: seeds ${s0}–${s0 + n - 1} (${n} jobs)` : `1: seed ${s0}`;
+}
+
+function agentBody(a) {
+  const out = { name: a.name ?? "" };
+  for (const k of [...CAPS, "b_th", "u", "w"]) out[k] = a[k];
+  out.theta = a.theta === null || a.theta === undefined ? null : a.theta;
+  return out;
+}
+
+/** The POST /api/jobs body of one seed. */
+export function jobBody(state, seedValue) {
+  const tr = state.training;
+  const sc = { ...state.scenario };
+  if (state.modified && sc.name && !String(sc.name).endsWith("*")) sc.name = `${String(sc.name).slice(0, 62)}*`;
+  const b = {
+    kind: "train",
+    config: {
+      scenario: sc,
+      team: { agents: state.agents.map(agentBody), name: state.teamName || "" },
+      episodes: tr.episodes, seed: seedValue, reward: tr.reward,
+    },
+  };
+  if (state.preset && !state.modified) b.preset = state.preset;
+  const lab = String(tr.label || "").trim();
+  if (lab) b.label = lab;
+  else if (!state.preset || state.modified) b.label = state.teamName ? String(state.teamName).slice(0, 64) : "custom";
+  if (tr.evaluate) b.evaluation = { trials: tr.trials };
+  return b;
+}
+
+export function launchCard(ctx) {
+  const topTrain = h("button", { type: "button", class: "btn primary", id: "launch-train-top" }, icon("play"), "Train");
+  const launchBtn = h("button", { type: "button", class: "btn primary", id: "launch-train" }, icon("play"), "Train");
+  const launchMsg = h("div", { id: "launch-error", role: "alert" });
+  const modelLink = h("a", { href: "#/model", class: "small" }, "Model tables of this scenario");
+  const plan = h("dl", { class: "kv plan", id: "launch-plan" });
+  ctx.launchMsg = launchMsg;
+  const el = card("Launch", {
+    id: "launch-card",
+    body: h("div", { class: "card-b launch-box" }, plan, launchBtn, launchMsg,
+      h("div", { class: "row between small" }, h("a", { href: "#/jobs", class: "small" }, "Jobs"), modelLink)),
+  });
+
+  function paintPlan() {
+    const state = ctx.state;
+    if (!state) return;
+    const tr = state.training;
+    const sc = state.scenario;
+    const st = teamStats(state.agents);
+    fill(plan,
+      h("dt", {}, "Team"), h("dd", {}, `${st.n} agents, ${st.homogeneous ? "homogeneous" : "heterogeneous"}`
+        + `${state.preset ? ` (${state.preset}${state.modified ? ", modified" : ""})` : ""}`),
+      h("dt", {}, "Scenario"), h("dd", {}, `${sc.houses} houses${sc.auxiliary ? ` + ${sc.auxiliary} aux` : ""}, horizon ${sc.horizon}`
+        + `${sc.initial === "heavy" ? ", heavy" : ""}${sc.sudden_event ? `, event @${sc.sudden_event}` : ""}`),
+      h("dt", {}, "Training"), h("dd", {}, `${tr.episodes} episodes, ${tr.reward} reward`),
+      h("dt", {}, "Seeds"), h("dd", {}, seedsText(tr.seeds, tr.seed)),
+      h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate ? `${tr.trials} trials after training` : "none"));
+  }
+
+  function paintButtons() {
+    const n = ctx.state.training.seeds;
+    for (const b of [launchBtn, topTrain]) b.lastChild.textContent = Number.isInteger(n) && n > 1 ? `Train ${n} seeds` : "Train";
+  }
+
+  function paintModelLink() {
+    const p = ctx.presets;
+    const s = ctx.state;
+    const mp = p && (p.teams.find((t) => t.name === s.preset) || p.teams.find((t) => t.scenario === s.scenarioBase));
+    modelLink.href = mp ? `#/model?preset=${encodeURIComponent(mp.name)}` : "#/model";
+  }
+
+  function busy(on) {
+    launchBtn.disabled = on;
+    topTrain.disabled = on;
+  }
+
+  async function launch() {
+    ctx.errors.clearAll();
+    const tr = ctx.state.training;
+    const n = tr.seeds;
+    const [lo, hi] = ctx.bounds.seeds;
+    if (!Number.isInteger(n) || n < lo || n > hi) {
+      ctx.errors.show("seeds", `seeds: must be an integer in ${lo}..${hi}, got ${JSON.stringify(n)}`);
+      ctx.fields.seeds.focus();
+      return;
+    }
+    const first = Number.isInteger(tr.seed) ? tr.seed : 0;
+    busy(true);
+    const jobs = [];
+    try {
+      for (let k = 0; k < n; k++) {
+        jobs.push(await api.submit(jobBody(ctx.state, Number.isInteger(tr.seed) ? first + k : tr.seed)));
+      }
+    } catch (e) {
+      const placed = ctx.errors.show(e.field, e.detail || e.message);
+      fill(launchMsg, h("div", { class: "notice err" },
+        jobs.length ? `${jobs.length} job(s) queued, then: ` : "Not launched: ", e.detail || e.message));
+      const target = ctx.errors.fieldElement(e.field);
+      if (placed && target && target.focus) target.focus();
+      else launchMsg.scrollIntoView({ block: "nearest" });
+      busy(false);
+      if (!jobs.length) return;
+    }
+    busy(false);
+    toast(jobs.length === 1 ? `Queued job #${jobs[0].id} (run #${jobs[0].run_id})` : `Queued ${jobs.length} jobs`, "ok");
+    go("jobs", null, { job: jobs[0].id });
+  }
+  launchBtn.addEventListener("click", launch);
+  topTrain.addEventListener("click", launch);
+
+  return { el, topTrain, paintPlan, paintButtons, paintModelLink };
+}
