@@ -1,9 +1,11 @@
 """htlab's SQLite storage: the only code that writes SQL (see storage/store.py)."""
 
-from .db import Database, StorageError
-from .jobs import FINAL, KINDS, STATUSES, JobLost
+from .db import Database
+from .errors import StorageError
+from .files import RunFiles
+from .jobs import ACTIVE, FINAL, KINDS, STATUSES, JobKind, JobLost, JobStatus
 from .migrations import SCHEMA_VERSION
 from .store import RunBusy, Storage
 
-__all__ = ["Database", "FINAL", "JobLost", "KINDS", "RunBusy", "SCHEMA_VERSION", "STATUSES", "Storage",
-           "StorageError"]
+__all__ = ["ACTIVE", "Database", "FINAL", "JobKind", "JobLost", "JobStatus", "KINDS", "RunBusy", "RunFiles",
+           "SCHEMA_VERSION", "STATUSES", "Storage", "StorageError"]

@@ -16,13 +16,10 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from .errors import StorageError
 from .migrations import migrate
 
 BUSY_TIMEOUT_MS = 15_000
-
-
-class StorageError(RuntimeError):
-    """The database cannot be opened or written (missing directory, read-only file, newer schema, ...)."""
 
 
 class Database:

@@ -3,13 +3,34 @@
 from __future__ import annotations
 
 import sqlite3
+from enum import StrEnum
 from typing import Any
 
 from .rows import dumps, to_dict
 
-STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-FINAL = ("succeeded", "failed", "cancelled")
-KINDS = ("train", "evaluate", "study")
+
+class JobStatus(StrEnum):
+    """The one list of job (and run) statuses: the schema's CHECK, the API's enums and filters use it."""
+
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+class JobKind(StrEnum):
+    """The one list of job kinds."""
+
+    train = "train"
+    evaluate = "evaluate"
+    study = "study"
+
+
+STATUSES = tuple(s.value for s in JobStatus)
+FINAL = (JobStatus.succeeded.value, JobStatus.failed.value, JobStatus.cancelled.value)
+ACTIVE = (JobStatus.queued.value, JobStatus.running.value)
+KINDS = tuple(k.value for k in JobKind)
 JSON_FIELDS = ("request", "plan", "result", "run_ids")
 
 
@@ -69,6 +90,10 @@ def counts(c: sqlite3.Connection) -> dict[str, int]:
     for status, n in c.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status"):
         out[status] = int(n)
     return out
+
+
+def has_queued(c: sqlite3.Connection) -> bool:
+    return c.execute("SELECT 1 FROM jobs WHERE status = 'queued' LIMIT 1").fetchone() is not None
 
 
 def claim(c: sqlite3.Connection, worker: str, pid: int, now: float) -> dict | None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import sqlite3
 
+from .errors import StorageError
+
 V1 = """
 CREATE TABLE jobs (
     id               INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -109,8 +111,6 @@ SCHEMA_VERSION = len(MIGRATIONS)
 
 def migrate(c: sqlite3.Connection) -> int:
     """Run the missing migrations; `c` must be inside a write transaction. Returns the new version."""
-    from .db import StorageError
-
     version = int(c.execute("PRAGMA user_version").fetchone()[0])
     if version > SCHEMA_VERSION:
         raise StorageError(f"database schema version {version} is newer than this htlab ({SCHEMA_VERSION}); "

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from . import curves, evaluations, jobs, runs, studies
 from .db import Database
-from .jobs import FINAL, JobLost
+from .errors import StorageError
+from .jobs import ACTIVE, FINAL, JobLost
 
 
 class RunBusy(RuntimeError):
@@ -77,7 +78,7 @@ class Storage:
                 return job
             if job["status"] == "queued":
                 jobs.update(c, job_id, now, status="cancelled", cancel_requested=now, finished_at=now, pid=None)
-                runs.set_status(c, job["run_ids"], "cancelled", now, only_from=("queued", "running"))
+                runs.set_status(c, job["run_ids"], "cancelled", now, only_from=ACTIVE)
             elif job["cancel_requested"] is None:
                 jobs.update(c, job_id, now, cancel_requested=now)
             return jobs.get(c, job_id)
@@ -85,7 +86,7 @@ class Storage:
     # ------------------------------------------------------------------ jobs: worker side
     def has_queued(self) -> bool:
         with self.db.read() as c:
-            return c.execute("SELECT 1 FROM jobs WHERE status = 'queued' LIMIT 1").fetchone() is not None
+            return jobs.has_queued(c)
 
     def claim_job(self, worker: str, pid: int) -> dict | None:
         if not self.has_queued():
@@ -185,7 +186,7 @@ class Storage:
                 fields["result"] = {**job["result"], **result}
             jobs.update(c, job_id, now, **fields)
             run_status = "succeeded" if status == "succeeded" else status
-            runs.set_status(c, job["run_ids"], run_status, now, only_from=("queued", "running"),
+            runs.set_status(c, job["run_ids"], run_status, now, only_from=ACTIVE,
                             error=error if status == "failed" else None)
 
     def set_job_result(self, job_id: int, attempt: int, result: dict) -> None:
@@ -193,6 +194,13 @@ class Storage:
         with self.db.write() as c:
             job = jobs.fence(c, job_id, attempt)
             jobs.update(c, job_id, now, result={**job["result"], **result})
+
+    def set_note(self, job_id: int, attempt: int, note: str) -> None:
+        """The job's note (the API's `note`) outside a requeue, fenced by attempt like every worker write."""
+        now = time.time()
+        with self.db.write() as c:
+            jobs.fence(c, job_id, attempt)
+            jobs.update(c, job_id, now, note=note)
 
     def requeue_job(self, job_id: int, attempt: int, note: str, *, count_attempt: bool = False) -> None:
         """Give a held job back to the queue (its worker is shutting down); it resumes from its checkpoint."""
@@ -217,12 +225,12 @@ class Storage:
                 return None
             if job["cancel_requested"] is not None:
                 jobs.update(c, job_id, now, status="cancelled", finished_at=now, note=reason)
-                runs.set_status(c, job["run_ids"], "cancelled", now, only_from=("queued", "running"))
+                runs.set_status(c, job["run_ids"], "cancelled", now, only_from=ACTIVE)
                 return "cancelled"
             if count_attempt and job["attempts"] >= job["max_attempts"]:
                 err = f"{reason}; gave up after {job['attempts']} attempts"
                 jobs.update(c, job_id, now, status="failed", finished_at=now, error=err)
-                runs.set_status(c, job["run_ids"], "failed", now, only_from=("queued", "running"), error=err)
+                runs.set_status(c, job["run_ids"], "failed", now, only_from=ACTIVE, error=err)
                 return "failed"
             note = (f"{reason}; requeued after attempt {job['attempts']} of {job['max_attempts']}, "
                     "resumes from its last checkpoint")
@@ -244,7 +252,7 @@ class Storage:
 
     def delete_run(self, run_id: int) -> bool:
         with self.db.write() as c:
-            busy = jobs.referencing_run(c, run_id, ("queued", "running"))
+            busy = jobs.referencing_run(c, run_id, ACTIVE)
             if busy:
                 raise RunBusy(run_id, busy)
             return runs.delete(c, run_id)
@@ -300,6 +308,18 @@ class Storage:
 
     def schema_version(self) -> int:
         return self.db.schema_version()
+
+    def check_writable(self) -> None:
+        """Raise StorageError unless the database accepts a write (read-only file, read-only mount, ...).
+        Rewrites the schema version with its own value: a real write of the file header, nothing changes."""
+        import sqlite3
+
+        try:
+            with self.db.write() as c:
+                v = int(c.execute("PRAGMA user_version").fetchone()[0])
+                c.execute(f"PRAGMA user_version={v}")
+        except sqlite3.Error as e:
+            raise StorageError(f"cannot write database {self.path}: {' '.join(str(e).split())}") from None
 
 
 def _requeue(c, job: dict, note: str, now: float, count_attempt: bool) -> None:

@@ -20,7 +20,7 @@ from fastapi import FastAPI
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from storage import Storage, StorageError
+from storage import Storage
 
 from ..settings import Settings
 from ..versioning import code_version
@@ -89,16 +89,8 @@ def _plain_docs(app: FastAPI) -> str:
 
 
 def check_writable(storage: Storage) -> None:
-    """Raise StorageError unless the database accepts a write (read-only file, read-only mount, ...).
-    Rewrites the schema version with its own value: a real write of the file header, nothing changes."""
-    import sqlite3
-
-    try:
-        with storage.db.write() as c:
-            v = int(c.execute("PRAGMA user_version").fetchone()[0])
-            c.execute(f"PRAGMA user_version={v}")
-    except sqlite3.Error as e:
-        raise StorageError(f"cannot write database {storage.path}: {' '.join(str(e).split())}") from None
+    """Raise StorageError unless the database accepts a write (read-only file, read-only mount, ...)."""
+    storage.check_writable()
 
 
 def create_app(db_path: str | Path | None = None, *, storage: Storage | None = None,

@@ -18,10 +18,11 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.specs import SpecError
-from storage import StorageError
+from storage import KINDS, StorageError
+
+from .schemas.common import PATTERN_TEXT
 
 log = logging.getLogger("htlab.api")
-KINDS = ("train", "evaluate", "study")
 SOURCES = ("body", "query", "path", "header", "cookie")
 STORAGE_RETRY_AFTER = 10  # seconds, on a 503 from a database that is full, read-only or locked
 
@@ -81,7 +82,8 @@ def _message(err: dict[str, Any]) -> tuple[str | None, str]:
     if t == "string_too_short":
         return field, f"must be at least {ctx.get('min_length')} characters"
     if t == "string_pattern_mismatch":
-        return field, f"must match {ctx.get('pattern')}, got {got!r}"
+        text = PATTERN_TEXT.get(ctx.get("pattern"))
+        return field, f"must be {text}, got {got!r}" if text else f"must match {ctx.get('pattern')}, got {got!r}"
     if t == "string_type":
         return field, f"must be a string, got {got!r}"
     if t in ("model_type", "model_attributes_type", "dict_type"):

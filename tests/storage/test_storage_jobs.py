@@ -165,3 +165,35 @@ def test_list_jobs_filters(st):
     assert [j["id"] for j in items] == [3, 1]
     items, _ = st.list_jobs(after_id=1, ascending=True)
     assert [j["id"] for j in items] == [2, 3]
+
+
+def test_set_note_is_fenced_by_attempt(st):
+    job = st.create_job("train", {})
+    held = st.claim_job("w", 1)
+    st.set_note(job["id"], held["attempts"], "running as 2 ray tasks")
+    assert st.get_job(job["id"])["note"] == "running as 2 ray tasks"
+    with pytest.raises(JobLost):
+        st.set_note(job["id"], held["attempts"] + 1, "from a stale attempt")
+    assert st.get_job(job["id"])["note"] == "running as 2 ray tasks"
+
+
+def test_check_writable(st, tmp_path):
+    st.check_writable()  # a writable file: no error, nothing changes
+    from storage import SCHEMA_VERSION
+
+    assert st.schema_version() == SCHEMA_VERSION
+
+
+def test_the_status_and_kind_enums_are_the_schema_checks():
+    """The schema's CHECK constraints list exactly the enums' values (a new status needs a migration)."""
+    import re
+
+    from storage import KINDS, STATUSES, JobKind, JobStatus
+    from storage.migrations import V1
+
+    checks = re.findall(r"CHECK \((\w+) IN \(([^)]*)\)\)", V1)
+    assert checks, "no CHECK constraint found"
+    for col, values in checks:
+        listed = tuple(v.strip().strip("'") for v in values.split(","))
+        assert listed == (STATUSES if col == "status" else KINDS), col
+    assert tuple(JobStatus) == STATUSES and tuple(JobKind) == KINDS

@@ -6,16 +6,20 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Body, Path, Query
 
+from storage import STATUSES, JobKind
+
 from ..deps import SettingsDep, StorageDep
 from ..errors import ApiError
 from ..present import job_public
-from ..schemas.common import MAX_ID, ErrorPublic, IntIn
-from ..schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic
+from ..schemas.common import MAX_ID, ErrorPublic, IntIn, list_pattern
+from ..schemas.jobs import JobCreate, JobPublic, JobsPublic
 from ..submit import submit
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="job id")]
-STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+STATUS_TEXT = f"one or more of {', '.join(STATUSES)}, comma-separated"
+StatusParam = Annotated[str | None, Query(max_length=64, pattern=list_pattern("|".join(STATUSES), text=STATUS_TEXT),
+                                          description=STATUS_TEXT)]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
 
 EXAMPLES = {
@@ -49,7 +53,7 @@ def create_job(storage: StorageDep, settings: SettingsDep,
 
 @router.get("", response_model=JobsPublic, responses=ERRORS)
 def list_jobs(storage: StorageDep,
-              status: Annotated[str | None, Query(max_length=64, description="one or more, comma-separated")] = None,
+              status: StatusParam = None,
               kind: JobKind | None = None,
               after_id: Annotated[IntIn(0, MAX_ID) | None, Query(description="only jobs with a larger id")] = None,
               limit: Annotated[IntIn(1, 1000), Query()] = 100,

@@ -15,7 +15,7 @@ from ..errors import ApiError
 from ..present import curve_points, iso, run_detail, run_public
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn, PresetName, Tag
 from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunsPublic
-from .jobs import parse_statuses
+from .jobs import StatusParam, parse_statuses
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
@@ -35,7 +35,7 @@ def get_or_404(storage, run_id: int) -> dict:
 
 @router.get("", response_model=RunsPublic, responses=ERRORS)
 def list_runs(storage: StorageDep,
-              status: Annotated[str | None, Query(max_length=64, description="one or more, comma-separated")] = None,
+              status: StatusParam = None,
               preset: Annotated[PresetName | None, Query()] = None,
               tag: Annotated[Tag | None, Query()] = None,
               job_id: Annotated[IntIn(1, MAX_ID) | None, Query()] = None,

@@ -90,6 +90,21 @@ Tag = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.:
 PresetName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
 
 
+PATTERN_TEXT: dict[str, str] = {}  # pattern -> what it means, for the 422 message (errors.py)
+
+
+def list_pattern(item: str, most: int | None = None, required: bool = False, text: str | None = None) -> str:
+    """The regex of a comma-separated list of `item`s as the server reads it: spaces around items and
+    empty parts ("1,,2") are skipped; `most` bounds the items, `required` asks for at least one.
+    `text` is what a 422 says instead of the regex."""
+    more = "*" if most is None else f"{{0,{most - 1}}}"
+    body = f"(?:{item})(?: *,[ ,]*(?:{item})){more}[ ,]*"
+    pattern = f"^[ ,]*{body}$" if required else f"^[ ,]*(?:{body})?$"
+    if text:
+        PATTERN_TEXT[pattern] = text
+    return pattern
+
+
 class ErrorPublic(BaseModel):
     detail: str = Field(description="one line: the field, what is allowed, what was given")
     field: str | None = Field(None, description="dotted path of the offending field, if any")

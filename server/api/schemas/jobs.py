@@ -6,11 +6,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
+from storage import JobKind, JobStatus
+
 from .common import MAX_ID, Bool, IntIn, Label, PresetName, Seed, Strict, Tag
 from .specs import MAX_EPISODES, ConfigIn, EvaluationIn
 
-JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-JobKind = Literal["train", "evaluate", "study"]
 MAX_STUDY_CONFIGS = 64
 
 
@@ -38,14 +38,14 @@ class JobBase(Strict):
 
 
 class TrainJobCreate(TrainSpec):
-    kind: Literal["train"]
+    kind: Literal[JobKind.train]
     tags: list[Tag] = Field(default_factory=list, max_length=16)
     checkpoint_every: IntIn(1, MAX_EPISODES) | None = Field(None, description="episodes between checkpoints")
     evaluation: EvaluationIn | None = Field(None, description="evaluate the team once trained")
 
 
 class EvaluateJobCreate(EvaluationIn):
-    kind: Literal["evaluate"]
+    kind: Literal[JobKind.evaluate]
     run_id: IntIn(1, MAX_ID) = Field(description="a trained run")
 
 
@@ -54,7 +54,7 @@ class StudyConfig(TrainSpec):
 
 
 class StudyJobCreate(Strict):
-    kind: Literal["study"]
+    kind: Literal[JobKind.study]
     study: PresetName | None = Field(None, description="a study name from GET /api/presets (studies)")
     quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
     episodes: IntIn(1, MAX_EPISODES) | None = Field(None, description="override the study's episodes per run")

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, Field
 
-RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+from storage import JobStatus as RunStatus  # runs share the jobs' statuses
+
 RUN_SORTS = ("id", "created_at", "updated_at", "preset", "label", "status", "seed", "score", "failure_rate",
              "final_score")
 
