@@ -9,13 +9,12 @@ their actions agree, same draws.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import env, rng
+from . import env, rng, stats
 from .policies import BASELINES, decide, random_policy, stay_policy, worst_believed_policy
 from .specs import ScenarioSpec, SpecError, TeamSpec, _int
 
@@ -70,25 +69,18 @@ class TrialResults:
 
 
 def mean_ci(x: np.ndarray) -> tuple[float, float, float, float]:
-    """Mean, std and the normal 95% confidence interval of the mean."""
-    x = np.asarray(x, dtype=float)
-    if len(x) == 0:
-        return (math.nan,) * 4
-    m = float(x.mean())
-    s = float(x.std(ddof=1)) if len(x) > 1 else 0.0
-    half = 1.96 * s / math.sqrt(len(x))
-    return m, s, m - half, m + half
+    """Mean, std and the 95% t-interval of the mean (core.stats; NaN where it does not exist)."""
+    return tuple(stats.t_interval(x)[:4])
 
 
 def summarize(score, completion, failed) -> dict:
     m, s, lo, hi = mean_ci(score)
     done = completion >= 0
     cm, cs, clo, chi = mean_ci(completion[done]) if done.any() else (None,) * 4
-    fr = float(np.mean(failed))
-    half = 1.96 * math.sqrt(max(fr * (1 - fr), 0.0) / len(failed))
+    fr, flo, fhi, _ = stats.proportion(failed)  # Wilson, as everywhere
     return {
         "trials": int(len(score)), "mean": m, "std": s, "ci95": [lo, hi],
-        "failure_rate": fr, "failure_ci95": [max(0.0, fr - half), min(1.0, fr + half)],
+        "failure_rate": fr, "failure_ci95": [flo, fhi],
         "completed": float(done.mean()), "completion_step_mean": cm, "completion_step_std": cs,
         "completion_step_ci95": [clo, chi] if cm is not None else None,
     }

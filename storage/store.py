@@ -277,6 +277,17 @@ class Storage:
                 ev["trials"] = evaluations.trials(c, ev["id"])
             return ev
 
+    def latest_trials(self, run_ids: list[int], policy: str = "team") -> dict[int, dict]:
+        """Per run with an evaluation: its latest one (summary, protocol) with `policy`'s trials, one snapshot."""
+        out = {}
+        with self.db.read() as c:
+            for rid in run_ids:
+                ev = evaluations.latest(c, rid)
+                if ev is not None:
+                    ev["trials"] = evaluations.trials(c, ev["id"], policy).get(policy, [])
+                    out[rid] = ev
+        return out
+
     def evaluation_trials(self, eval_id: int) -> dict[str, list[dict]]:
         with self.db.read() as c:
             return evaluations.trials(c, eval_id)

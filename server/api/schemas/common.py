@@ -83,6 +83,9 @@ Bool = Annotated[bool, BeforeValidator(_bool_check)]
 
 SEED_MAX = 2**63 - 1
 MAX_ID = 10**12  # row ids
+# 1..MAX_ID in decimal (leading zeros allowed, as int() reads them): what an id in a list may be
+ID_PATTERN = f"0*[1-9][0-9]{{0,{len(str(MAX_ID)) - 2}}}|0*{MAX_ID}"
+assert str(MAX_ID) == "1" + "0" * (len(str(MAX_ID)) - 1), "ID_PATTERN assumes MAX_ID is a power of ten"
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:+/ -]*$"
 Seed = IntIn(0, SEED_MAX, "random seed")
 Label = Annotated[str, Field(max_length=64, description="free text, at most 64 characters")]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
@@ -106,9 +106,54 @@ class CompareSeries(BaseModel):
     belief_reward_std: list[float | None]
 
 
+class GroupCurve(BaseModel):
+    raw_mean: list[float | None] = Field(description="the raw values, averaged over the group's runs")
+    mean: list[float | None] = Field(description="one run: its rolling mean; several: the across-seed mean of "
+                                                 "their rolling means")
+    std: list[float | None] = Field(description="the band: one run, its rolling std; several, the across-seed "
+                                                "sample std of their rolling means (0 where one run has a point)")
+    n: list[int] = Field(description="runs with a point at that episode")
+
+
+class MeanStat(BaseModel):
+    mean: float | None
+    std: float | None = Field(description="sample std")
+    ci95: list[float] | None = Field(description="Student t 95% interval of the mean; null below 2 values")
+    n: int
+
+
+class RateStat(BaseModel):
+    rate: float | None
+    ci95: list[float] | None = Field(description="Wilson 95% interval")
+    n: int
+
+
+class GroupSummary(BaseModel):
+    evaluated_runs: list[int] = Field(description="runs of the group with an evaluation (their latest is used)")
+    trials: int = Field(description="trials pooled over those evaluations")
+    score: MeanStat = Field(description="mean discounted system score of the pooled trials")
+    failure: RateStat
+    completion_step: MeanStat = Field(description="first completion step of the trials that completed")
+    completed: float | None = Field(description="share of the pooled trials that completed")
+    seed_score: MeanStat = Field(description="across the evaluated runs: the mean of their mean scores")
+    training_score_last20: float | None = Field(description="the runs' score_last20, averaged")
+
+
+class CompareGroup(BaseModel):
+    key: str = Field(description="the same for configs that differ only in the seed")
+    label: str
+    run_ids: list[int]
+    seeds: list[int]
+    band: Literal["rolling_std", "across_seeds"]
+    curves: dict[Literal["system_score", "belief_reward"], GroupCurve]
+    summary: GroupSummary
+
+
 class ComparePublic(BaseModel):
     window: int
+    grouped: bool
     episode: list[int]
     series: list[CompareSeries]
+    groups: list[CompareGroup] = Field(description="runs grouped as seeds of one design, with their statistics")
     runs: list[RunPublic]
     evaluations: dict[str, dict[str, Any] | None] = Field(description="run id -> latest evaluation summary")
