@@ -1,0 +1,381 @@
+"""The team's potential: the exact centralised, fully observable optimum of (scenario, team).
+
+A planner that sees the true levels of every house and assigns every agent each
+step solves a finite-horizon MDP over the joint state (every active house's
+level per demand). Backward induction over it, on the very tables and step
+order of core.env (`step`, `transition`, `system_reward`) and the score of
+core.evaluation.rollout, Σ_{t<h} γ^t R(levels after step t+1):
+
+    W_{t+1}(s') = R(E(s')) + γ V_{t+1}(E(s'))   E = the sudden event if step t+1 is its step
+    Q_t(s, a)   = Σ_{s'} Π_h P_h(s'_h | s_h, nb_h(s), k_h(a)) W_{t+1}(s'),   V_t = max_a Q_t
+
+Batched, with no loop over states: houses transition independently given the
+current state, so Q is contracted one house axis at a time (`_contract`), fire
+then rescue, each by gathering the at most two next levels a row of the table
+allows. The neighbour bit nb_h (a line neighbour's current fire > 0) couples
+houses: house h's bit about house h+1 stays a pending axis of size 2 until
+house h+1's current level is indexed, then it is resolved by a gather. Joint
+actions enter only through the joint capabilities (k_fire, k_rescue) per house,
+so actions with equal capabilities everywhere are one leaf, and leaves sharing
+a prefix of houses share those contractions (a trie walked depth first).
+
+Budget (`MAX_STATES`, `MAX_WORK`): states S = (L^D)^q for the q houses in the
+state (regular ones, and auxiliary ones when active); work = S x contractions
+per step x horizon. It covers 3 houses with up to 4 agents and 4 houses with 3
+agents (L = 5, fire and rescue); docs/model.md and docs/performance.md give the
+measured times. Memory: the policy table (h x S int16) plus about q + 4 float64
+arrays of 2 S. Beyond the budget, core.potential_heuristic plans on the true
+state by look-ahead: labelled "heuristic", never a bound.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import torch
+
+from . import env
+from .specs import ScenarioSpec, TeamSpec
+from .tables import FIRE, RESCUE, initial_table
+
+MAX_STATES = 400_000  # 25^4 = 390 625: 4 houses with fire and rescue 0..4
+MAX_WORK = 4e9  # S x contractions x horizon; 4 houses x 3 distinct agents x h 30 is 1.9e9
+MAX_JOINT = 4096  # joint actions enumerated for the exact solver
+TIE = 1e-12  # Q-values this close count as equal: the more preferred action is taken
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The fully observable MDP that core.env simulates for row 0 of `params`."""
+
+    params: env.EnvParams
+
+    @property
+    def scenario(self) -> ScenarioSpec:
+        return self.params.scenario
+
+    @cached_property
+    def dims(self) -> tuple[int, int, int, int, int]:
+        """(q houses in the state, D, L, M = L^D per house, S states)."""
+        s = self.scenario
+        q = s.houses if self.params.aux_active else s.regular
+        L, D = self.params.tables.levels, s.demands
+        return q, D, L, L**D, (L**D) ** q
+
+    @property
+    def states(self) -> int:
+        return self.dims[4]
+
+    @cached_property
+    def joint(self) -> np.ndarray:
+        """[A, n] every joint action (agent i's house), lexicographic."""
+        p, n = self.scenario.houses, self.params.n
+        if p**n > MAX_JOINT:
+            raise ValueError(f"{p}^{n} joint actions: more than {MAX_JOINT}")
+        return np.array(list(itertools.product(range(p), repeat=n)), dtype=np.int64).reshape(-1, n)
+
+    @cached_property
+    def preference(self) -> np.ndarray:
+        """[A] rank of each joint action among equally good ones: fewest agents sharing a house,
+        then fewest away from `stay` (agent i at house i mod p), then lowest index. So the policy
+        shares a house only when every optimal action does."""
+        a, p = self.joint, self.scenario.houses
+        distinct = np.array([len(set(r)) for r in a.tolist()])
+        moved = (a != np.arange(a.shape[1]) % p).sum(1)
+        return np.lexsort((np.arange(len(a)), moved, a.shape[1] - distinct)).argsort()
+
+    @cached_property
+    def leaves(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k [leaves, q, D] joint capabilities per state house, rep [leaves] the most preferred
+        joint action with them, leaf_of [A]), leaves in lexicographic order of k."""
+        q = self.dims[0]
+        k = env.joint_capability(self.joint, np.broadcast_to(self.params.caps[0], self.joint.shape + (
+            self.scenario.demands,)), self.scenario.houses)[:, :q]
+        k = np.minimum(k, self.params.tables.kmax)
+        uniq, leaf_of = np.unique(k.reshape(len(k), -1), axis=0, return_inverse=True)
+        leaf_of = leaf_of.reshape(-1)
+        rep = np.full(len(uniq), -1)
+        for a in np.argsort(self.preference)[::-1]:  # ascending preference written last: most preferred wins
+            rep[leaf_of[a]] = a
+        return uniq.reshape(len(uniq), q, -1), rep, leaf_of
+
+    @cached_property
+    def contractions(self) -> int:
+        """House contractions per backward step: the nodes of the trie of leaf prefixes."""
+        k = self.leaves[0].reshape(len(self.leaves[0]), -1)
+        D = self.dims[1]
+        return sum(len(np.unique(k[:, : (h + 1) * D], axis=0)) for h in range(self.dims[0]))
+
+    def fits(self) -> bool:
+        s = self.scenario
+        if s.houses ** self.params.n > MAX_JOINT or self.states > MAX_STATES:
+            return False
+        return self.states * self.contractions * s.horizon <= MAX_WORK
+
+    @cached_property
+    def level_table(self) -> np.ndarray:
+        """[S, q, D] int8: the levels of every state index (C order over houses, then demands)."""
+        q, D, L, _, S = self.dims
+        return np.stack(np.unravel_index(np.arange(S), (L,) * (q * D)), -1).reshape(S, q, D).astype(np.int8)
+
+    def index(self, levels: np.ndarray) -> np.ndarray:
+        """State index of true levels [B, p, D] (houses outside the state are 0 by construction)."""
+        q, D, L, _, _ = self.dims
+        flat = np.asarray(levels)[:, :q, :].reshape(len(levels), -1)
+        return np.ravel_multi_index(tuple(flat.T), (L,) * (q * D)) if q * D else np.zeros(len(levels), int)
+
+    @cached_property
+    def reward(self) -> np.ndarray:
+        """[S] the system reward of every state, as core.env.system_reward computes it."""
+        q, D, L, _, S = self.dims
+        p = self.scenario.houses
+        levels = np.zeros((S, p, D), dtype=np.int64)
+        levels[:, :q] = self.level_table
+        return env.system_reward(levels, self.scenario)
+
+    @cached_property
+    def event(self) -> np.ndarray:
+        """[S] the state index after the sudden event (every fire in the state at the top)."""
+        lv = self.level_table.astype(np.int64)
+        lv[:, :, FIRE] = self.dims[2] - 1
+        return self.index(lv)
+
+    def initial(self, heavy: bool | None = None) -> np.ndarray:
+        """[S] b⁰ over states: the initial table per regular demand, active auxiliary houses at the top."""
+        q, D, L, _, _ = self.dims
+        init = initial_table(self.scenario, heavy)
+        b = np.ones(1)
+        for h in range(q):
+            for d in range(D):
+                row = init[d] if h < self.scenario.regular else np.eye(L)[L - 1]
+                b = np.multiply.outer(b, row).reshape(-1)
+        return b
+
+    def _matrix(self, kf: int, kr: int, nb: int, X: int) -> np.ndarray:
+        """[M, X M] one house's transition from (current fire, rescue) to (pending bit, next fire,
+        next rescue): only the column block x = "this house burns now" is nonzero when X = 2."""
+        key = (kf, kr, nb, X)
+        if key not in self._mats:
+            t = self.params.tables
+            _, D, L, M, _ = self.dims
+            T = t.fire[kf, nb] if D == 1 else np.einsum("fa,frb->frab", t.fire[kf, nb], t.rescue[kr]).reshape(M, M)
+            full = np.zeros((M, X, M))
+            x = (np.arange(M) // (M // L) > 0).astype(int) if X == 2 else np.zeros(M, int)
+            full[np.arange(M), x] = T
+            self._mats[key] = torch.from_numpy(full.reshape(M, X * M))
+        return self._mats[key]
+
+    @cached_property
+    def _mats(self) -> dict:
+        return {}
+
+    def _through(self, G: np.ndarray, kf: int, kr: int, nbs: tuple[int, ...]) -> np.ndarray:
+        """The house's transition for each neighbour bit in nbs: G [a, X M, Bn] -> [a, len(nbs) M, Bn]."""
+        a, K, Bn = G.shape
+        T = self._matrix(kf, kr, nbs[0], K // self.dims[3])
+        if len(nbs) > 1:
+            T = torch.cat([T] + [self._matrix(kf, kr, nb, K // self.dims[3]) for nb in nbs[1:]])
+        g = torch.from_numpy(G)
+        if Bn == 1:
+            return torch.matmul(g.reshape(a, K), T.T).numpy().reshape(a, -1, 1)
+        if a == 1:
+            return torch.matmul(T, g[0]).numpy().reshape(1, -1, Bn)
+        return torch.matmul(T, g).numpy()
+
+    def _contract(self, G: np.ndarray, h: int, kf: int, kr: int) -> np.ndarray:
+        """House h's next level summed out. G [A = M^h, X M, M^(q-h-1)]: houses < h current, houses >= h
+        next, X = 2 the pending bit "house h burns now" of house h-1. Returns [A M, X' M, M^(q-h-2)]
+        with X' = 2 the pending bit "house h+1 burns now" of house h (nb_h = left burns | that bit)."""
+        q, D, L, M, _ = self.dims
+        A, K, Bn = G.shape
+        left, right = h > 0, h < q - 1
+        if not left:
+            Y = self._through(G, kf, kr, (0, 1) if right else (0,))  # [1, X' M, Bn]: nb_0 is the bit alone
+            out = Y.reshape(len(Y[0]) // M, M, Bn).transpose(1, 0, 2)
+        else:
+            out = np.empty((A, M, 2 if right else 1, Bn))
+            out[:] = self._through(G, kf, kr, (1,))[:, :, None]
+            # Only states where house h-1's fire is 0 see nb = the pending bit alone.
+            cold = np.ascontiguousarray(G.reshape(A // M, L, M // L, K, Bn)[:, 0]).reshape(A // L, K, Bn)
+            view = out.reshape(A // M, L, M // L, M, out.shape[2], Bn)[:, 0, :, :, 0]
+            view[...] = self._through(cold, kf, kr, (0,)).reshape(view.shape)
+        X2 = out.shape[-2] if not left else out.shape[2]
+        return np.ascontiguousarray(out).reshape(A * M, X2 * M, Bn // M) if right else out.reshape(A * M, 1, 1)
+
+    @cached_property
+    def trie(self) -> list:
+        """[(kf, kr, children)] down the houses; at depth q a child list is the leaf id."""
+        k = self.leaves[0]
+        q, D = self.dims[:2]
+
+        def build(h, ids):
+            if h == q:
+                return int(ids[0])
+            keys = k[ids, h]
+            return [(int(kv[FIRE]), int(kv[RESCUE]) if D > 1 else 0, build(h + 1, ids[(keys == kv).all(1)]))
+                    for kv in np.unique(keys, axis=0)]
+
+        return build(0, np.arange(len(k)))
+
+    def backup(self, W: np.ndarray):
+        """Yield (leaf, Q [S]) for every leaf: Q(s, leaf) = E[W(s') | s, leaf], depth first over the trie."""
+        M = self.dims[3]
+
+        def walk(G, h, nodes):
+            for kf, kr, child in nodes:
+                Gc = self._contract(G, h, kf, kr)
+                if isinstance(child, int):
+                    yield child, Gc.reshape(-1)
+                else:
+                    yield from walk(Gc, h + 1, child)
+
+        yield from walk(W.reshape(1, M, -1), 0, self.trie)
+
+    def target(self, V: np.ndarray, t: int) -> np.ndarray:
+        """W_{t+1}: reward plus discounted value of the state after step t+1 (and its sudden event)."""
+        W = self.reward + self.scenario.discount * V
+        ev = self.params.sudden_event
+        return W[self.event] if ev is not None and t + 1 == ev else W
+
+
+@dataclass
+class Solution:
+    problem: Problem
+    V0: np.ndarray  # [S] value of every state at t = 0
+    policy: np.ndarray | None  # [h, S] int16 joint action index (None for a policy evaluation)
+    seconds: float
+
+    def value(self, heavy: bool | None = None) -> float:
+        """Expected value from b⁰ (the scenario's start, or random / heavy)."""
+        return float(self.problem.initial(heavy) @ self.V0)
+
+
+@contextmanager
+def one_thread():
+    """torch on one thread for the solver's products: they are small (at most [M, 2M] @ [2M, S/M]),
+    and on a shared 2-core machine a second thread only spins (docs/performance.md)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def solve(problem: Problem) -> Solution:
+    """Backward induction: V_t = max over joint actions, the policy an optimal joint action per (t, s)."""
+    with one_thread():
+        return _solve(problem)
+
+
+def _solve(problem: Problem) -> Solution:
+    t0 = time.perf_counter()
+    S, H = problem.states, problem.scenario.horizon
+    _, rep, _ = problem.leaves
+    # Argmax of Q - TIE * rank: exact ties go to the most preferred action, near-ties within TIE too.
+    penalty = TIE * problem.preference[rep] / max(1, len(problem.joint))
+    policy = np.empty((H, S), dtype=np.int16)
+    V = np.zeros(S)
+    for t in reversed(range(H)):
+        W = problem.target(V, t)
+        best = np.full(S, -np.inf)
+        best_p = np.full(S, -np.inf)
+        chosen = np.zeros(S, dtype=np.int16)
+        for leaf, Q in problem.backup(W):
+            np.maximum(best, Q, out=best)
+            Qp = Q - penalty[leaf]
+            chosen[Qp > best_p] = leaf
+            np.maximum(best_p, Qp, out=best_p)
+        V = best
+        policy[t] = rep[chosen]
+    return Solution(problem, V, policy, time.perf_counter() - t0)
+
+
+def evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
+    """Exact value of a fixed policy by the same backups: a joint action [n] held every step,
+    a table [h, S] of joint action indices, or "random" (uniform joint action each step)."""
+    with one_thread():
+        return _evaluate(problem, policy)
+
+
+def _evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
+    t0 = time.perf_counter()
+    S, H = problem.states, problem.scenario.horizon
+    _, rep, leaf_of = problem.leaves
+    if isinstance(policy, str):
+        if policy != "random":
+            raise ValueError(f"policy: unknown {policy!r}")
+        weight = np.bincount(leaf_of, minlength=len(rep)) / len(leaf_of)
+        table = None
+    else:
+        policy = np.asarray(policy)
+        if policy.ndim == 1:  # one joint action held throughout
+            a = int(np.ravel_multi_index(tuple(policy), (problem.scenario.houses,) * len(policy)))
+            table = np.full((H, S), a)
+        else:
+            table = policy
+    V = np.zeros(S)
+    for t in reversed(range(H)):
+        W = problem.target(V, t)
+        new = np.zeros(S)
+        leaf_t = None if table is None else leaf_of[table[t]]
+        for leaf, Q in problem.backup(W):
+            new += weight[leaf] * Q if table is None else np.where(leaf_t == leaf, Q, 0.0)
+        V = new
+    return Solution(problem, V, None, time.perf_counter() - t0)
+
+
+class OptimalPolicy:
+    """A core.evaluation Policy reading the TRUE state (state.levels): the solution's joint action.
+    With record=True it keeps (levels, actions) of every decision for `sharing`."""
+
+    def __init__(self, solution: Solution, record: bool = False):
+        self.solution, self.record = solution, record
+        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def __call__(self, state: env.EnvState, t: int) -> np.ndarray:
+        pb = self.solution.problem
+        actions = pb.joint[self.solution.policy[t, pb.index(state.levels)].astype(np.int64)]
+        if self.record:
+            self.seen.append((state.levels.copy(), actions))
+        return actions
+
+
+def sharing(levels: np.ndarray, actions: np.ndarray, houses: int, L: int, weights: np.ndarray | None = None) -> dict:
+    """How often two or more agents share a house: over decisions (levels [N, p, D], actions [N, n]),
+    and by the house's worst demand level ℓ, P(>= 2 agents at a house | its worst level is ℓ)."""
+    N = len(actions)
+    w = np.ones(N) / N if weights is None else np.asarray(weights, float) / np.sum(weights)
+    count = np.zeros((N, houses), dtype=np.int64)
+    np.add.at(count, (np.arange(N)[:, None], actions), 1)
+    crowded = count >= 2
+    worst = np.asarray(levels).max(-1)
+    by = []
+    for lv in range(L):
+        m = worst == lv
+        mass = float((w[:, None] * m).sum())
+        by.append(float((w[:, None] * (m & crowded)).sum()) / mass if mass > 0 else None)
+    return {"shared": float(w @ crowded.any(1)), "by_level": by}
+
+
+def first_decision(solution: Solution, heavy: bool | None = None) -> dict:
+    """`sharing` of the first decision, exact: every state weighted by b⁰."""
+    pb = solution.problem
+    b0 = pb.initial(heavy)
+    s = np.flatnonzero(b0)
+    q = pb.dims[0]
+    levels = np.zeros((len(s), pb.scenario.houses, pb.dims[1]), dtype=np.int64)
+    levels[:, :q] = pb.level_table[s]
+    return sharing(levels, pb.joint[solution.policy[0, s].astype(np.int64)], pb.scenario.houses, pb.dims[2], b0[s])
+
+
+def problem_for(scenario: ScenarioSpec, team: TeamSpec, *, evaluation: bool = True, heavy: bool | None = None,
+                auxiliary: bool | None = None, sudden_event: int | None = None) -> Problem:
+    """The Problem of the env core.env.make_params builds for these arguments."""
+    return Problem(env.make_params(scenario, team, 1, evaluation=evaluation, heavy=heavy,
+                                   auxiliary=auxiliary, sudden_event=sudden_event))
