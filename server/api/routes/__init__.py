@@ -2,10 +2,10 @@
 
 from fastapi import APIRouter
 
-from . import compare, jobs, meta, runs, studies
+from . import compare, episodes, jobs, meta, runs, studies
 
 api_router = APIRouter(prefix="/api")
-for _m in (meta, jobs, runs, compare, studies):
+for _m in (meta, jobs, runs, episodes, compare, studies):
     api_router.include_router(_m.router)
 
 

@@ -1,0 +1,62 @@
+"""GET /api/runs/{run_id}/episode: one evaluation trial of a run, step by step (the replay view).
+
+The trial is trial N of the run's evaluation protocol (its latest evaluation, or `eval_id`), so the
+same initial state and draws as that trial's row in the evaluation; every policy replays the same
+trial. `team` needs the run's checkpoint (its trained networks); the baselines and `optimum` do not.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Query
+
+from core.evaluation import EvalConfig
+from core.learner import config_from_dict
+from core.specs import SpecError
+
+from ..deps import SettingsDep, StorageDep
+from ..errors import ApiError
+from ..schemas.common import MAX_ID, ErrorPublic, IntIn
+from ..schemas.episodes import EpisodePublic
+
+router = APIRouter(prefix="/runs", tags=["runs"])
+Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
+ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+PolicyName = Literal["team", "random", "stay", "worst", "optimum"]
+
+
+def _protocol(storage, run_id: int, eval_id: int | None) -> EvalConfig:
+    ev = storage.evaluation(run_id, eval_id, with_trials=False)
+    if ev is None:
+        if eval_id is not None:
+            raise ApiError(404, f"eval_id: evaluation {eval_id} of run {run_id} not found", "eval_id")
+        raise ApiError(409, f"run {run_id} has no evaluation yet: evaluate it first", "run_id")
+    proto = dict(ev["protocol"])
+    proto["baselines"] = tuple(proto.get("baselines", ()))
+    return EvalConfig(**proto)
+
+
+@router.get("/{run_id}/episode", response_model=EpisodePublic, responses=ERRORS)
+def episode(storage: StorageDep, settings: SettingsDep, run_id: Id,
+            trial: Annotated[IntIn(0, 99_999), Query(description="trial index of the evaluation, 0..trials-1")] = 0,
+            policy: Annotated[PolicyName, Query(description="who acts: the trained team or a baseline")] = "team",
+            eval_id: Annotated[IntIn(1, MAX_ID) | None, Query(description="default: the latest")] = None):
+    from core import checkpoint
+    from core.replay import replay, setup
+
+    run = storage.get_run(run_id)
+    if run is None:
+        raise ApiError(404, f"run {run_id} not found", "run_id")
+    cfg = config_from_dict(run["config"])
+    ec = _protocol(storage, run_id, eval_id)
+    net = None
+    if policy == "team":
+        d = settings.files.dir(run_id)
+        if not checkpoint.has_checkpoint(d):
+            raise ApiError(409, f"run {run_id} has no trained networks on disk (policy=team needs them)", "policy")
+        _, net = checkpoint.load_team(d)
+    try:
+        return replay(setup(cfg.scenario, cfg.team, ec, trial, policy, net))
+    except SpecError as e:
+        raise ApiError(422, str(e), e.field) from None

@@ -1,0 +1,60 @@
+"""GET /api/runs/{id}/episode: the replay of one evaluation trial, equal to that trial's row."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from server_helpers import drain, train_body
+
+
+@pytest.fixture
+def evaluated(client, settings):
+    r = client.post("/api/jobs", json=train_body(episodes=16, evaluation={"trials": 10}))
+    assert r.status_code == 201, r.text
+    assert drain(settings) == ["succeeded"]
+    return client.get("/api/runs").json()["items"][0]["id"]
+
+
+@pytest.mark.parametrize("policy", ["team", "stay", "random", "worst"])
+def test_episode_is_the_evaluation_trial(client, evaluated, policy):
+    rid = evaluated
+    ev = client.get(f"/api/runs/{rid}/evaluation").json()
+    rows = ev["trials"] if policy == "team" else ev["baseline_trials"][policy]
+    for trial in (0, 9):
+        ep = client.get(f"/api/runs/{rid}/episode", params={"trial": trial, "policy": policy})
+        assert ep.status_code == 200, ep.text
+        body = ep.json()
+        assert body["policy"] == policy and body["trial"] == trial
+        assert len(body["steps"]) == body["horizon"] + 1
+        assert body["score"] == pytest.approx(rows[trial]["score"], abs=1e-9)
+        assert body["completion_step"] == rows[trial]["completion_step"]
+        b = np.array(body["steps"][-1]["beliefs"])
+        assert np.allclose(b.sum(-1), 1.0, atol=1e-3)
+        msgs = body["steps"][1]["messages"]
+        assert all(m["outcome"] in ("intact", "corrupted", "lost") and "from" in m for row in msgs for m in row)
+
+
+def test_same_trial_same_start_for_every_policy(client, evaluated):
+    starts = [client.get(f"/api/runs/{evaluated}/episode", params={"trial": 4, "policy": p}).json()["steps"][0]
+              ["levels"] for p in ("team", "stay", "random")]
+    assert starts[0] == starts[1] == starts[2]
+
+
+def test_bad_requests_name_the_field(client, evaluated):
+    rid = evaluated
+    r = client.get(f"/api/runs/{rid}/episode", params={"trial": 10})
+    assert r.status_code == 422 and r.json()["field"] == "trial" and "0..9" in r.json()["detail"]
+    r = client.get(f"/api/runs/{rid}/episode", params={"policy": "best"})
+    assert r.status_code == 422 and r.json()["field"] == "policy"
+    r = client.get("/api/runs/999/episode")
+    assert r.status_code == 404 and r.json()["field"] == "run_id"
+    r = client.get(f"/api/runs/{rid}/episode", params={"eval_id": 999})
+    assert r.status_code == 404 and r.json()["field"] == "eval_id"
+
+
+def test_a_run_without_evaluation_is_409(client, settings):
+    assert client.post("/api/jobs", json=train_body(episodes=16)).status_code == 201
+    drain(settings)
+    rid = client.get("/api/runs").json()["items"][0]["id"]
+    r = client.get(f"/api/runs/{rid}/episode")
+    assert r.status_code == 409 and r.json()["field"] == "run_id"
