@@ -4,22 +4,29 @@ Per trial: the discounted system score, the first step at which all demands
 are 0 (from the sudden event on, if any), and whether the team failed (not
 done by the deadline). The baselines (random, stay, worst-believed house)
 run on the very same trials: same keys, so same initial states and, where
-their actions agree, same draws.
+their actions agree, same draws. So does `optimum`, the team's potential
+(core.potential): the exact centralised full-information policy when the
+state fits the solver's budget, else the look-ahead heuristic, labelled so.
+Every summary then gets `potential_fraction`, the share of the way from
+random to the optimum on the same trials.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import env, rng, stats
+from . import env, potential, rng, stats
 from .policies import BASELINES, decide, random_policy, stay_policy, worst_believed_policy
 from .specs import ScenarioSpec, SpecError, TeamSpec, _int
 
 S_EVAL = 9001
 EVAL_SEED = 20_000  # evaluation keys live apart from every training episode's keys
+OPTIMUM = "optimum"
+ALL_BASELINES = (*BASELINES, OPTIMUM)
 
 
 @dataclass(frozen=True)
@@ -31,16 +38,16 @@ class EvalConfig:
     sudden_event: int | None = None  # None: the scenario's own (if any)
     deadline: int | None = None  # None: the scenario's deadline, else the horizon
     horizon: int | None = None  # None: the scenario's horizon
-    baselines: tuple[str, ...] = BASELINES
+    baselines: tuple[str, ...] = ALL_BASELINES
 
     def validate(self, scenario: ScenarioSpec, prefix: str = "evaluation") -> EvalConfig:
         h = _int(f"{prefix}.horizon", self.horizon, 1, 500) if self.horizon is not None else scenario.horizon
         ev = self.sudden_event
         ev = None if ev is None else _int(f"{prefix}.sudden_event", ev, 1, h)
         dl = None if self.deadline is None else _int(f"{prefix}.deadline", self.deadline, 1, h)
-        bad = [b for b in self.baselines if b not in BASELINES]
+        bad = [b for b in self.baselines if b not in ALL_BASELINES]
         if bad:
-            raise SpecError(f"{prefix}.baselines", f"must be among {', '.join(BASELINES)}, got {bad[0]!r}")
+            raise SpecError(f"{prefix}.baselines", f"must be among {', '.join(ALL_BASELINES)}, got {bad[0]!r}")
         return replace(self, trials=_int(f"{prefix}.trials", self.trials, 1, 100_000),
                        seed=_int(f"{prefix}.seed", self.seed, 0, 2**63 - 1), sudden_event=ev, deadline=dl,
                        horizon=h, baselines=tuple(self.baselines))
@@ -66,6 +73,13 @@ class TrialResults:
             {"trial": i, "score": float(s), "completion_step": (int(c) if c >= 0 else None), "failed": bool(f)}
             for i, (s, c, f) in enumerate(zip(self.score, self.completion_step, self.failed, strict=True))
         ]
+
+
+@dataclass(frozen=True)
+class OptimumResults(TrialResults):
+    """The optimum's trials, and what it is: `potential` (value, method, states, seconds, sharing)."""
+
+    potential: dict = field(default_factory=dict)
 
 
 def mean_ci(x: np.ndarray) -> tuple[float, float, float, float]:
@@ -141,7 +155,72 @@ def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) 
     params = eval_params(scenario, [team], cfg)
     deadline = params.scenario.deadline or params.scenario.horizon
     keys = trial_keys(cfg, 1)
-    return {b: rollout(params, keys, baseline_policy(b, params), deadline) for b in cfg.baselines}
+    out: dict[str, TrialResults] = {}
+    for b in cfg.baselines:
+        if b == OPTIMUM:
+            out[b] = evaluate_optimum(team, cfg, params, keys, deadline)
+        else:
+            out[b] = rollout(params, keys, baseline_policy(b, params), deadline)
+    return out
+
+
+_SOLVED: dict[tuple, potential.Solution] = {}  # in-process cache of exact solutions (a few MB each)
+_SOLVED_MAX = 8
+
+
+def solved_potential(team: TeamSpec, cfg: EvalConfig, sc: ScenarioSpec) -> tuple[potential.Solution | None, bool]:
+    """(the exact solution of the evaluated env sc = cfg.scenario_for(...), or None beyond the
+    budget; whether it came from the cache). The solution does not depend on the start."""
+    caps = tuple((a.fire, a.rescue) for a in team.agents)
+    key = (sc, caps, cfg.auxiliary, sc.sudden_event)
+    if key in _SOLVED:
+        return _SOLVED[key], True
+    pb = potential.problem_for(sc, team, evaluation=True, heavy=cfg.heavy or None, auxiliary=cfg.auxiliary,
+                               sudden_event=sc.sudden_event)
+    if not pb.fits():
+        return None, False
+    if len(_SOLVED) >= _SOLVED_MAX:
+        _SOLVED.pop(next(iter(_SOLVED)))
+    _SOLVED[key] = potential.solve(pb)
+    return _SOLVED[key], False
+
+
+def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray,
+                     deadline: int) -> OptimumResults:
+    """The potential on the evaluation's trials: exact policy if it fits, else the heuristic."""
+    from .potential_heuristic import WINDOW, LookaheadPolicy
+
+    sc, t0 = params.scenario, time.perf_counter()
+    heavy = cfg.heavy or None
+    start = "heavy" if (cfg.heavy or sc.initial == "heavy") else "random"
+    sol, cached = solved_potential(team, cfg, sc)
+    if sol is not None:
+        policy = potential.OptimalPolicy(sol)
+    else:
+        policy = LookaheadPolicy(params)
+    counted = potential.CountingPolicy(policy, sc.houses, params.tables.levels)
+    res = rollout(params, keys, counted, deadline)
+    first, every = counted.first.result(), counted.all.result()
+    info = {"method": "exact" if sol is not None else "heuristic", "states": potential.Problem(params).states,
+            "joint_actions": sc.houses ** params.n, "horizon": sc.horizon, "start": start,
+            "shared_first": first["shared"], "shared_first_by_level": first["by_level"],
+            "shared_episode": every["shared"], "shared_episode_by_level": every["by_level"]}
+    if sol is not None:
+        info.update(value=sol.value(heavy), seconds=sol.seconds, cached=cached,
+                    starts={name: {"value": sol.value(h), **_first(potential.first_decision(sol, h))}
+                            for name, h in (("random", False), ("heavy", True))})
+        # exact over b⁰, not the trials' sample
+        info.update(shared_first=info["starts"][start]["shared_first"],
+                    shared_first_by_level=info["starts"][start]["shared_first_by_level"])
+    else:
+        info.update(value=float(res.score.mean()), seconds=time.perf_counter() - t0, cached=False,
+                    window=WINDOW, search="exhaustive" if policy.problem is not None else "coordinate ascent",
+                    note="a full-information policy, not an optimum: no bound")
+    return OptimumResults(res.score, res.completion_step, res.failed, potential=info)
+
+
+def _first(s: dict) -> dict:
+    return {"shared_first": s["shared"], "shared_first_by_level": s["by_level"]}
 
 
 def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalConfig) -> list[TrialResults]:
@@ -161,5 +240,14 @@ def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalC
 
 
 def report(learned: TrialResults, baselines: dict[str, TrialResults]) -> dict:
-    """Summary of a team beside its baselines on the same trials."""
-    return {"team": learned.summary(), "baselines": {k: v.summary() for k, v in baselines.items()}}
+    """Summary of a team beside its baselines on the same trials. With the `optimum` baseline,
+    `potential` says what it is, and every summary gets potential_fraction = (mean - random mean) /
+    (optimum mean - random mean) on the same trials (None without random or optimum, or if equal)."""
+    out = {"team": learned.summary(), "baselines": {k: v.summary() for k, v in baselines.items()}}
+    opt, rand = baselines.get(OPTIMUM), baselines.get("random")
+    span = float(opt.score.mean() - rand.score.mean()) if opt is not None and rand is not None else 0.0
+    for s in (out["team"], *out["baselines"].values()):
+        s["potential_fraction"] = (s["mean"] - float(rand.score.mean())) / span if abs(span) > 1e-12 else None
+    if isinstance(opt, OptimumResults):
+        out["potential"] = dict(opt.potential)
+    return out

@@ -331,47 +331,69 @@ def _evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
 
 
 class OptimalPolicy:
-    """A core.evaluation Policy reading the TRUE state (state.levels): the solution's joint action.
-    With record=True it keeps (levels, actions) of every decision for `sharing`."""
+    """A core.evaluation Policy reading the TRUE state (state.levels): the solution's joint action."""
 
-    def __init__(self, solution: Solution, record: bool = False):
-        self.solution, self.record = solution, record
-        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+    def __init__(self, solution: Solution):
+        self.solution = solution
 
     def __call__(self, state: env.EnvState, t: int) -> np.ndarray:
         pb = self.solution.problem
-        actions = pb.joint[self.solution.policy[t, pb.index(state.levels)].astype(np.int64)]
-        if self.record:
-            self.seen.append((state.levels.copy(), actions))
+        return pb.joint[self.solution.policy[t, pb.index(state.levels)].astype(np.int64)]
+
+
+class Sharing:
+    """How often two or more agents share a house, over decisions (levels [N, p, D], actions [N, n]),
+    and by the house's worst demand level l: P(>= 2 agents at a house | its worst level is l)."""
+
+    def __init__(self, houses: int, levels: int):
+        self.houses = houses
+        self.shared, self.mass = 0.0, 0.0
+        self.by_num, self.by_den = np.zeros(levels), np.zeros(levels)
+
+    def add(self, levels: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None) -> None:
+        N = len(actions)
+        w = np.ones(N) if weights is None else np.asarray(weights, float)
+        count = np.zeros((N, self.houses), dtype=np.int64)
+        np.add.at(count, (np.arange(N)[:, None], actions), 1)
+        crowded = count >= 2
+        worst = np.asarray(levels).max(-1)  # [N, p]
+        self.shared += float(w @ crowded.any(1))
+        self.mass += float(w.sum())
+        for lv in range(len(self.by_num)):
+            at = worst == lv
+            self.by_den[lv] += float((w[:, None] * at).sum())
+            self.by_num[lv] += float((w[:, None] * (at & crowded)).sum())
+
+    def result(self) -> dict:
+        by = [float(n / d) if d > 0 else None for n, d in zip(self.by_num, self.by_den, strict=True)]
+        return {"shared": self.shared / self.mass if self.mass > 0 else None, "by_level": by}
+
+
+class CountingPolicy:
+    """Any Policy, with `Sharing` of its first decisions and of all its decisions."""
+
+    def __init__(self, policy, houses: int, levels: int):
+        self.policy = policy
+        self.first, self.all = Sharing(houses, levels), Sharing(houses, levels)
+
+    def __call__(self, state: env.EnvState, t: int) -> np.ndarray:
+        actions = self.policy(state, t)
+        self.all.add(state.levels, actions)
+        if t == 0:
+            self.first.add(state.levels, actions)
         return actions
 
 
-def sharing(levels: np.ndarray, actions: np.ndarray, houses: int, L: int, weights: np.ndarray | None = None) -> dict:
-    """How often two or more agents share a house: over decisions (levels [N, p, D], actions [N, n]),
-    and by the house's worst demand level ℓ, P(>= 2 agents at a house | its worst level is ℓ)."""
-    N = len(actions)
-    w = np.ones(N) / N if weights is None else np.asarray(weights, float) / np.sum(weights)
-    count = np.zeros((N, houses), dtype=np.int64)
-    np.add.at(count, (np.arange(N)[:, None], actions), 1)
-    crowded = count >= 2
-    worst = np.asarray(levels).max(-1)
-    by = []
-    for lv in range(L):
-        m = worst == lv
-        mass = float((w[:, None] * m).sum())
-        by.append(float((w[:, None] * (m & crowded)).sum()) / mass if mass > 0 else None)
-    return {"shared": float(w @ crowded.any(1)), "by_level": by}
-
-
 def first_decision(solution: Solution, heavy: bool | None = None) -> dict:
-    """`sharing` of the first decision, exact: every state weighted by b⁰."""
+    """`Sharing` of the first decision, exact: every state weighted by b⁰."""
     pb = solution.problem
     b0 = pb.initial(heavy)
     s = np.flatnonzero(b0)
-    q = pb.dims[0]
     levels = np.zeros((len(s), pb.scenario.houses, pb.dims[1]), dtype=np.int64)
-    levels[:, :q] = pb.level_table[s]
-    return sharing(levels, pb.joint[solution.policy[0, s].astype(np.int64)], pb.scenario.houses, pb.dims[2], b0[s])
+    levels[:, : pb.dims[0]] = pb.level_table[s]
+    out = Sharing(pb.scenario.houses, pb.dims[2])
+    out.add(levels, pb.joint[solution.policy[0, s].astype(np.int64)], b0[s])
+    return out.result()
 
 
 def problem_for(scenario: ScenarioSpec, team: TeamSpec, *, evaluation: bool = True, heavy: bool | None = None,

@@ -58,3 +58,61 @@ def test_bad_evaluation_options_name_the_field():
                      ({"baselines": ("oracle",)}, "baselines")]:
         with pytest.raises(SpecError, match=name):
             EvalConfig(**kw).validate(p.scenario)
+
+
+def test_optimum_runs_beside_the_baselines_with_its_potential_and_fractions():
+    from core.evaluation import OPTIMUM, TrialResults, report
+
+    p = presets.get_preset("fig4-nh0")
+    cfg = EvalConfig(trials=400)
+    base = evaluate_baselines(p.scenario, p.team, cfg)
+    assert list(base) == ["random", "stay", "worst", OPTIMUM]  # the default set, optimum last
+    team = TrialResults(base["stay"].score + 0.5, base["stay"].completion_step, base["stay"].failed)
+    r = report(team, base)
+    pot = r["potential"]
+    assert pot["method"] == "exact" and pot["states"] == 25**3 and pot["start"] == "random"
+    assert round(pot["value"], 2) == 10.10 and pot["seconds"] > 0
+    assert set(r["baselines"][OPTIMUM]) == set(r["baselines"]["stay"])  # same fields as the other baselines
+    assert r["baselines"]["random"]["potential_fraction"] == pytest.approx(0.0, abs=1e-12)
+    assert r["baselines"][OPTIMUM]["potential_fraction"] == pytest.approx(1.0, abs=1e-12)
+    o, rnd = base[OPTIMUM].score.mean(), base["random"].score.mean()
+    assert r["team"]["potential_fraction"] == pytest.approx((team.score.mean() - rnd) / (o - rnd))
+    assert 0.0 <= pot["shared_first"] <= 1.0 and len(pot["shared_episode_by_level"]) == p.scenario.levels
+    assert pot["starts"]["heavy"]["value"] < pot["starts"]["random"]["value"]
+    again = evaluate_baselines(p.scenario, p.team, cfg)[OPTIMUM]
+    assert again.potential["cached"] and again.potential["value"] == pot["value"]
+    np.testing.assert_array_equal(again.score, base[OPTIMUM].score)  # same trials, same draws
+
+
+def test_heavy_evaluation_takes_the_heavy_value():
+    from core.evaluation import OPTIMUM
+
+    p = presets.get_preset("fig4-nh0")
+    res = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=50, heavy=True, baselines=(OPTIMUM,)))[OPTIMUM]
+    assert res.potential["start"] == "heavy" and round(res.potential["value"], 2) == 6.27
+
+
+def test_potential_fraction_is_null_without_random_or_optimum():
+    from core.evaluation import report
+
+    p = presets.get_preset("firefighting-classic")
+    base = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=50, baselines=("stay", "optimum")))
+    r = report(base["stay"], base)
+    assert r["team"]["potential_fraction"] is None and r["baselines"]["optimum"]["potential_fraction"] is None
+    assert "potential" in r
+    r = report(base["stay"], {"stay": base["stay"]})
+    assert "potential" not in r and r["team"]["potential_fraction"] is None
+
+
+def test_beyond_the_budget_the_optimum_is_the_labelled_heuristic():
+    from core.evaluation import OPTIMUM
+    from core.presets import DISASTER_RELIEF, uniform_team
+    from core.specs import ScenarioSpec
+
+    sc = ScenarioSpec(**{**{f: getattr(DISASTER_RELIEF, f) for f in ("levels", "horizon", "discount")},
+                         "houses": 5, "horizon": 6})
+    res = evaluate_baselines(sc, uniform_team(2), EvalConfig(trials=60, baselines=(OPTIMUM,)))[OPTIMUM]
+    pot = res.potential
+    assert pot["method"] == "heuristic" and pot["states"] == 25**5 and "starts" not in pot
+    assert pot["value"] == pytest.approx(res.score.mean())
+    assert "bound" in pot["note"] and "not" in pot["note"]

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from core import presets
 from core.evaluation import EvalConfig, baseline_policy, eval_params, rollout, trial_keys
-from core.potential import OptimalPolicy, Problem, evaluate, first_decision, problem_for, sharing, solve
+from core.potential import OptimalPolicy, Problem, Sharing, evaluate, first_decision, problem_for, solve
 from core.reference import reference_system_reward, reference_transition_probs
 from core.specs import AgentSpec, ScenarioSpec, TeamSpec, TransitionParams
 from core.tables import FIRE, build_tables
@@ -125,11 +125,6 @@ def test_policy_evaluation_of_the_optimum_is_its_value(case):
     np.testing.assert_allclose(evaluate(pb, sol.policy).V0, sol.V0, atol=1e-10)
 
 
-def _simulate(pb_params, sol, trials):
-    cfg_keys = trial_keys(EvalConfig(trials=trials), 1)
-    return rollout(pb_params, cfg_keys, OptimalPolicy(sol), pb_params.scenario.horizon)
-
-
 @pytest.mark.parametrize("name, overrides, heavy", [
     ("fig4-nh1", {}, False),
     ("fig4-nh0", {}, True),
@@ -218,7 +213,10 @@ def test_no_fixed_policy_beats_the_optimum_in_any_state(sc, team, h, data):
 def test_sharing_counts_houses_with_two_or_more_agents():
     levels = np.array([[[3, 0], [0, 0], [1, 4]], [[2, 2], [0, 0], [0, 0]]])  # [N=2, p=3, D=2]
     actions = np.array([[0, 0, 2], [0, 1, 2]])
-    s = sharing(levels, actions, 3, 5)
+    counter = Sharing(3, 5)
+    counter.add(levels[:1], actions[:1])
+    counter.add(levels[1:], actions[1:])
+    s = counter.result()
     assert s["shared"] == 0.5
     # worst levels: trial 0 (3, 0, 4), trial 1 (2, 0, 0): only the level-3 house was shared
     assert s["by_level"] == [0.0, None, 0.0, 1.0, 0.0]
