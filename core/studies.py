@@ -1,12 +1,13 @@
 """The paper's studies (Sec. III) as presets, and the claims each one tests.
 
 A study is a set of variants (team / reward / scenario) x seeds, trained and
-then evaluated under the study's protocol. `plan(name, quick)` lays out the
-runs in stackable groups (one `Trainer` per group); `run(plan)` trains and
-evaluates them; `summarize` turns per-run results into per-variant statistics
-and the study's claims. Values carry 95% confidence intervals: across seeds
-when there are at least 3 (seed-to-seed spread is the larger noise), else
-across trials, which the claim's note says.
+then evaluated under the study's protocol. `plan(name, quick)` lays the runs
+out as a core.pipeline plan (`StudyPlan`); `run(plan)` trains and evaluates
+them through the pipeline; `summarize` turns per-run results into per-variant
+statistics and the study's claims, which are data on each study (`Claim`).
+Values carry 95% confidence intervals: across seeds when there are at least 3
+(seed-to-seed spread is the larger noise), else across trials, which the
+claim's note says.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .evaluation import EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, mean_ci
-from .learner import LearnerParams, TrainConfig, Trainer, rolling
+from . import pipeline
+from .evaluation import EvalConfig, TrialResults, mean_ci
+from .learner import LearnerParams, TrainConfig, rolling
 from .presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from .specs import ScenarioSpec, TeamSpec
 
@@ -33,6 +35,27 @@ class Variant:
     reward: str = "belief"
 
 
+Check = Callable[[dict[str, dict], dict[str, list[list[dict]]]], tuple[dict, bool, str]]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper a study tests. `check(stats, curves)` -> (values, agrees, note): `stats` per
+    variant (variant_stats), `curves` per variant (one training curve per seed)."""
+
+    id: str
+    statement: str
+    metric: str
+    check: Check
+
+    def evaluate(self, stats: dict[str, dict], curves: dict[str, list[list[dict]]]) -> dict:
+        values, agrees, note = self.check(stats, curves)
+        basis = next(iter(stats.values()))["ci_basis"]
+        ci_note = "" if basis == "seeds" else " CIs cover trial noise only (fewer than 3 seeds)."
+        return {"id": self.id, "statement": self.statement, "metric": self.metric, "values": values,
+                "agrees": bool(agrees), "note": note + ci_note}
+
+
 @dataclass(frozen=True)
 class StudySpec:
     name: str
@@ -42,32 +65,24 @@ class StudySpec:
     scenario: ScenarioSpec
     variants: tuple[Variant, ...]
     eval: EvalConfig
+    claims: tuple[Claim, ...] = ()
     full: dict = field(default_factory=dict)  # episodes, seeds, trials of the full run
     quick: dict = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class StudyGroup:
-    labels: list[str]  # "<variant>/s<seed>", one per config
-    variants: list[str]
-    seeds: list[int]
-    configs: list[TrainConfig]
-    eval: EvalConfig
+StudyGroup = pipeline.Group  # labels "<variant>/s<seed>", one per config
 
 
-@dataclass(frozen=True)
-class StudyPlan:
-    name: str
+@dataclass(frozen=True, kw_only=True)
+class StudyPlan(pipeline.Plan):
     quick: bool
     spec: StudySpec
-    groups: list[StudyGroup]
     episodes: int
     seeds: int
     trials: int
 
-    @property
-    def total_episodes(self) -> int:
-        return sum(c.episodes for g in self.groups for c in g.configs)
+    def summary(self, results: dict[str, dict]) -> dict:
+        return summarize(self.name, self, results)
 
 
 FULL = {"episodes": 3000, "seeds": 5}
@@ -89,33 +104,108 @@ def _noisy_team(n_noisy: int, theta: float, n: int = 4) -> TeamSpec:
     return TeamSpec(agents, name=f"{n_noisy}-noisy-theta{theta:g}").validate()
 
 
+# ---------------------------------------------------------------- claims, declared on each study below
+
+def best_is(target: str) -> Check:
+    def check(stats, curves):
+        best, how = _best(stats)
+        return _scores(stats), best == target, f"best: {best}, {how}."
+    return check
+
+
+def best_and_later_onset(target: str, late: tuple[str, ...], early: tuple[str, ...]) -> Check:
+    """`target` best, and the `late` teams' mean onset after every `early` team's."""
+    def check(stats, curves):
+        best, how = _best(stats)
+        top = max(rolling([r["system_score"] for r in c], 20)[0].max() for cs in curves.values() for c in cs)
+        thr = 0.5 * top
+        onset = {k: [onset_episode(c, thr) for c in cs] for k, cs in curves.items()}
+        horizon_ep = max(len(c) for cs in curves.values() for c in cs)
+        mean_on = {k: float(np.mean([o if o is not None else horizon_ep for o in v])) for k, v in onset.items()}
+        later = min(mean_on[k] for k in late) > max(mean_on[k] for k in early)
+        return ({"score": _scores(stats), "onset_episode": mean_on}, best == target and later,
+                f"best: {best}, {how}; homogeneous teams {'do' if later else 'do not'} start later "
+                f"(onset threshold {thr:.3f}).")
+    return check
+
+
+def interior_best(stats, curves):
+    """The best variant is neither the first nor the last of the sweep."""
+    best, how = _best(stats)
+    ends = {list(stats)[0], list(stats)[-1]}
+    return _scores(stats), best not in ends, f"best: {best}, {how}."
+
+
+def high_threshold_best(high: tuple[str, str], reference: str, prefix: str = "bth") -> Check:
+    """One of `high` best, better than `reference`, and the score std falling with the threshold."""
+    def check(stats, curves):
+        best, how = _best(stats)
+        bth = {k: v for k, v in stats.items() if k != reference}
+        hi_best = best in high
+        top_hi = max(stats[high[0]]["mean"], stats[high[1]]["mean"])
+        beats_full = top_hi > stats[reference]["mean"]
+        xs = [float(k[len(prefix):]) for k in bth]
+        stds = [v["std"] for v in bth.values()]
+        rho = float(np.corrcoef(np.argsort(np.argsort(xs)), np.argsort(np.argsort(stds)))[0, 1])
+        return ({"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()}, "spearman_bth_std": rho},
+                hi_best and beats_full and rho < 0,
+                f"best: {best} ({how}); 0.9/0.99 {'beat' if beats_full else 'do not beat'} '{reference}'; "
+                f"Spearman(b_th, std) = {rho:.2f}.")
+    return check
+
+
+def lowest_failure(target: str) -> Check:
+    def check(stats, curves):
+        order = sorted(stats, key=lambda k: stats[k]["failure_rate"])
+        best = order[0]
+        sep = stats[best]["failure_ci95"][1] < stats[order[1]]["failure_ci95"][0]
+        return (_scores(stats, "failure_rate"), best == target,
+                f"lowest: {best}, {'clearly' if sep else 'but its CI overlaps ' + order[1]}.")
+    return check
+
+
+SCORE = "mean discounted system score over evaluation trials"
+AUX_SCORE = "mean discounted system score, auxiliary tasks active"
+C1 = Claim("C1", "Fig. 4a: the heterogeneous team n_h = 1 has the best mean score.", SCORE, best_is("nh1"))
+C2 = Claim("C2", "Fig. 4b: n_h = 1 is still best, and the homogeneous teams (n_h = 0, 3) start getting reward later "
+           "in training.", "mean score; onset = first episode whose 20-episode rolling system score reaches half "
+           "the best rolling score of any team", best_and_later_onset("nh1", ("nh0", "nh3"), ("nh1", "nh2")))
+C3 = Claim("C3", "Fig. 5a: an interior number of noisy agents gives the best score.", AUX_SCORE, interior_best)
+C4 = Claim("C4", "Fig. 5b: an interior theta gives the best score.", AUX_SCORE, interior_best)
+C5 = Claim("C5", "Fig. 6: b_th 0.9 / 0.99 give the best score, better than training on the system reward, and "
+           "larger b_th gives a smaller score std.", "mean and std of the discounted score, heavy initial demands",
+           high_threshold_best(("bth0.9", "bth0.99"), "full"))
+C6 = Claim("C6", "Fig. 8: a medium uniform prior u gives the lowest failure rate under a sudden event.",
+           "failure rate (not all demands 0 by step 30; all fires to max at step 10)", lowest_failure("medium"))
+
+
 def _specs() -> dict[str, StudySpec]:
     heavy = EvalConfig(trials=1000, heavy=True)
     sudden = EvalConfig(trials=1000, sudden_event=10, deadline=30)
     fig78 = tuple(Variant(k, k, uniform_team(3, u=v)) for k, v in U_LEVELS.items())
     specs = [
         StudySpec("fig4a", "Heterogeneity in capabilities, all agents rational", "Fig. 4a", "n_h",
-                  DISASTER_RELIEF, _fig4(False), EvalConfig(trials=2000)),
+                  DISASTER_RELIEF, _fig4(False), EvalConfig(trials=2000), (C1,)),
         StudySpec("fig4b", "Heterogeneity in capabilities and decision models (n_h agents noisy)", "Fig. 4b",
-                  "n_h", DISASTER_RELIEF, _fig4(True), EvalConfig(trials=2000)),
+                  "n_h", DISASTER_RELIEF, _fig4(True), EvalConfig(trials=2000), (C2,)),
         StudySpec("fig5a", "Number of noisy decision-makers, with auxiliary tasks", "Fig. 5a", "noisy agents",
                   DISASTER_RELIEF_AUX,
                   tuple(Variant(f"noisy{m}", m, _noisy_team(m, NOISY_THETA)) for m in range(5)),
-                  EvalConfig(trials=1000, auxiliary=True)),
+                  EvalConfig(trials=1000, auxiliary=True), (C3,)),
         StudySpec("fig5b", "Rationality theta of the noisy agents, with auxiliary tasks", "Fig. 5b", "theta",
                   DISASTER_RELIEF_AUX,
                   tuple(Variant(f"theta{th:g}", th, _noisy_team(FIG5B_NOISY, th)) for th in FIG5B_THETAS)
                   + (Variant("rational", "rational", _noisy_team(0, NOISY_THETA)),),
-                  EvalConfig(trials=1000, auxiliary=True)),
+                  EvalConfig(trials=1000, auxiliary=True), (C4,)),
         StudySpec("fig6", "Belief reward threshold b_th against the system reward", "Fig. 6", "b_th",
                   DISASTER_RELIEF,
                   tuple(Variant(f"bth{b:g}", b, uniform_team(3, b_th=b)) for b in FIG6_BTH)
                   + (Variant("full", "full", uniform_team(3), reward="system"),),
-                  heavy),
+                  heavy, (C5,)),
         StudySpec("fig7", "Uniform prior u: training curves, belief reward beside system reward", "Fig. 7", "u",
-                  DISASTER_RELIEF, fig78, sudden),
+                  DISASTER_RELIEF, fig78, sudden),  # no claim of its own: the curves of Fig. 7
         StudySpec("fig8", "Uniform prior u: failure under a sudden event at step 10, deadline 30", "Fig. 8", "u",
-                  DISASTER_RELIEF, fig78, sudden),
+                  DISASTER_RELIEF, fig78, sudden, (C6,)),
     ]
     return {s.name: s for s in specs}
 
@@ -134,44 +224,32 @@ def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: i
     seeds = seeds or own.get("seeds", base["seeds"])
     trials = trials or (min(spec.eval.trials, 300) if quick else spec.eval.trials)
     lp = learner or LearnerParams()
-    configs, labels, vs, ss = [], [], [], []
+    configs, labels, variants = [], [], []
     for v in spec.variants:
         for s in range(seeds):
             configs.append(TrainConfig(spec.scenario, v.team, episodes=episodes, seed=s, reward=v.reward,
                                        learner=lp, preset=f"{name}:{v.label}").validate())
             labels.append(f"{v.label}/s{s}")
-            vs.append(v.label)
-            ss.append(s)
-    group = StudyGroup(labels, vs, ss, configs, replace(spec.eval, trials=trials))
-    return StudyPlan(name, quick, spec, [group], episodes, seeds, trials)
+            variants.append(v.label)
+    # The trivial policies run on the same trials once per variant: the yardstick a learned team must beat.
+    p = pipeline.make_plan(name, configs, replace(spec.eval, trials=trials), labels=labels, variants=variants,
+                           baselines=BASELINES_SHOWN, baselines_once=True)
+    return StudyPlan(p.name, p.groups, p.baselines, p.order, quick=quick, spec=spec, episodes=episodes,
+                     seeds=seeds, trials=trials)
 
 
-ProgressFn = Callable[[int, int], None]  # (episodes done, total)
+ProgressFn = pipeline.ProgressFn  # (episodes done, total)
 
 
 def run(p: StudyPlan, on_progress: ProgressFn | None = None,
         should_stop: Callable[[], bool] | None = None) -> dict[str, dict]:
-    """Train every group stacked, then evaluate all its runs in one batched call."""
-    results: dict[str, dict] = {}
-    done, total = 0, p.total_episodes
-    for g in p.groups:
-        trainer = Trainer(g.configs)
-        while not trainer.finished:
-            if should_stop and should_stop():
-                raise InterruptedError("study stopped")
-            rows = trainer.run_round()
-            done += sum(len(r) for r in rows)
-            if on_progress:
-                on_progress(done, total)
-        trials = evaluate_nets(trainer.online, [c.team for c in g.configs], p.spec.scenario, g.eval)
-        for k, label in enumerate(g.labels):
-            results[label] = {"curve": trainer.curves[k], "trials": trials[k]}
-        # The trivial policies on the same trials, once per variant: the yardstick a learned team must beat.
-        for k, (label, seed) in enumerate(zip(g.labels, g.seeds, strict=True)):
-            if seed == min(g.seeds):
-                results[label]["baselines"] = evaluate_baselines(
-                    p.spec.scenario, g.configs[k].team, replace(g.eval, baselines=BASELINES_SHOWN))
-    return results
+    """Train every group stacked, then evaluate all its runs in one batched call (core.pipeline.run)."""
+
+    def check_stop() -> None:
+        if should_stop and should_stop():
+            raise InterruptedError("study stopped")
+
+    return pipeline.run(p, on_progress, pipeline.Hooks(check_stop=check_stop))
 
 
 # ---------------------------------------------------------------- statistics
@@ -227,11 +305,6 @@ def onset_episode(curve: list[dict], threshold: float, key: str = "system_score"
     return int(hit[0]) if len(hit) else None
 
 
-def _claim(cid, statement, metric, values, agrees, note):
-    return {"id": cid, "statement": statement, "metric": metric, "values": values, "agrees": bool(agrees),
-            "note": note}
-
-
 def _best(stats: dict[str, dict]) -> tuple[str, str]:
     order = sorted(stats, key=lambda k: stats[k]["mean"], reverse=True)
     best, second = order[0], order[1]
@@ -243,74 +316,9 @@ def _scores(stats: dict[str, dict], key: str = "mean") -> dict:
     return {k: {"mean": v[key], "ci95": v["ci95" if key == "mean" else "failure_ci95"]} for k, v in stats.items()}
 
 
-def claims_for(name: str, stats: dict[str, dict], curves: dict[str, list[list[dict]]]) -> list[dict]:
-    basis = next(iter(stats.values()))["ci_basis"]
-    ci_note = "" if basis == "seeds" else " CIs cover trial noise only (fewer than 3 seeds)."
-    if name == "fig4a":
-        best, how = _best(stats)
-        return [_claim("C1", "Fig. 4a: the heterogeneous team n_h = 1 has the best mean score.",
-                       "mean discounted system score over evaluation trials", _scores(stats), best == "nh1",
-                       f"best: {best}, {how}.{ci_note}")]
-    if name == "fig4b":
-        best, how = _best(stats)
-        top = max(rolling([r["system_score"] for r in c], 20)[0].max() for cs in curves.values() for c in cs)
-        thr = 0.5 * top
-        onset = {k: [onset_episode(c, thr) for c in cs] for k, cs in curves.items()}
-        horizon_ep = max(len(c) for cs in curves.values() for c in cs)
-        mean_on = {k: float(np.mean([o if o is not None else horizon_ep for o in v])) for k, v in onset.items()}
-        later = min(mean_on["nh0"], mean_on["nh3"]) > max(mean_on["nh1"], mean_on["nh2"])
-        return [_claim(
-            "C2", "Fig. 4b: n_h = 1 is still best, and the homogeneous teams (n_h = 0, 3) start getting "
-            "reward later in training.",
-            "mean score; onset = first episode whose 20-episode rolling system score reaches half the best "
-            "rolling score of any team", {"score": _scores(stats), "onset_episode": mean_on},
-            best == "nh1" and later,
-            f"best: {best}, {how}; homogeneous teams {'do' if later else 'do not'} start later "
-            f"(onset threshold {thr:.3f}).{ci_note}")]
-    if name in ("fig5a", "fig5b"):
-        best, how = _best(stats)
-        ends = {list(stats)[0], list(stats)[-1]}
-        what = "number of noisy agents" if name == "fig5a" else "theta"
-        return [_claim("C3" if name == "fig5a" else "C4",
-                       f"{'Fig. 5a' if name == 'fig5a' else 'Fig. 5b'}: an interior {what} gives the best score.",
-                       "mean discounted system score, auxiliary tasks active", _scores(stats), best not in ends,
-                       f"best: {best}, {how}.{ci_note}")]
-    if name == "fig6":
-        best, how = _best(stats)
-        bth = {k: v for k, v in stats.items() if k != "full"}
-        hi_best = best in ("bth0.9", "bth0.99")
-        top_hi = max(stats["bth0.9"]["mean"], stats["bth0.99"]["mean"])
-        beats_full = top_hi > stats["full"]["mean"]
-        xs = [float(k[3:]) for k in bth]
-        stds = [v["std"] for v in bth.values()]
-        rho = float(np.corrcoef(np.argsort(np.argsort(xs)), np.argsort(np.argsort(stds)))[0, 1])
-        return [_claim(
-            "C5", "Fig. 6: b_th 0.9 / 0.99 give the best score, better than training on the system reward, and "
-            "larger b_th gives a smaller score std.",
-            "mean and std of the discounted score, heavy initial demands",
-            {"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()}, "spearman_bth_std": rho},
-            hi_best and beats_full and rho < 0,
-            f"best: {best} ({how}); 0.9/0.99 {'beat' if beats_full else 'do not beat'} 'full'; Spearman(b_th, "
-            f"std) = {rho:.2f}.{ci_note}")]
-    if name == "fig7":
-        return []
-    if name == "fig8":
-        order = sorted(stats, key=lambda k: stats[k]["failure_rate"])
-        best = order[0]
-        sep = stats[best]["failure_ci95"][1] < stats[order[1]]["failure_ci95"][0]
-        return [_claim("C6", "Fig. 8: a medium uniform prior u gives the lowest failure rate under a sudden event.",
-                       "failure rate (not all demands 0 by step 30; all fires to max at step 10)",
-                       _scores(stats, "failure_rate"), best == "medium",
-                       f"lowest: {best}, {'clearly' if sep else 'but its CI overlaps ' + order[1]}.{ci_note}")]
-    return []
-
-
 def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
     spec = p.spec
-    by_variant: dict[str, list[str]] = {}
-    for g in p.groups:
-        for label, v in zip(g.labels, g.variants, strict=True):
-            by_variant.setdefault(v, []).append(label)
+    by_variant = p.by_variant()
     stats = {v: variant_stats([results[lab]["trials"] for lab in labs]) for v, labs in by_variant.items()}
     curves = {v: [results[lab]["curve"] for lab in labs] for v, labs in by_variant.items()}
     all_scores = np.concatenate([results[lab]["trials"].score for labs in by_variant.values() for lab in labs])
@@ -319,11 +327,10 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
     for v in spec.variants:
         labs = by_variant[v.label]
         pooled = np.concatenate([results[lab]["trials"].score for lab in labs])
-        base = next((results[lab]["baselines"] for lab in labs if "baselines" in results[lab]), {})
         variants.append({
             "label": v.label, "x": v.x, "reward": v.reward, "team": _team_brief(v.team),
             **stats[v.label],
-            "baselines": {k: _brief(r) for k, r in base.items()},
+            **pipeline.beside(results, labs),  # the baselines (and the potential, when evaluated)
             "histogram": histogram(pooled, 30, lo, hi),
             "curve": {"system_score": curve_band(curves[v.label], "system_score"),
                       "belief_reward": curve_band(curves[v.label], "belief_reward")},
@@ -335,12 +342,7 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
                                                                 "deadline")},
         "scenario": spec.scenario.name, "variants": variants,
     }
-    return {"studies": {name: study}, "claims": claims_for(name, stats, curves)}
-
-
-def _brief(r: TrialResults) -> dict:
-    m = r.summary()
-    return {k: m[k] for k in ("mean", "ci95", "std", "failure_rate", "completion_step_mean")}
+    return {"studies": {name: study}, "claims": [c.evaluate(stats, curves) for c in spec.claims]}
 
 
 def _team_brief(t: TeamSpec) -> list[dict]:

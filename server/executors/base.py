@@ -29,7 +29,6 @@ from storage import Storage
 
 from ..settings import Settings
 
-EXECUTORS = ("local", "ray")
 log = logging.getLogger("htlab.executor")
 
 
@@ -92,19 +91,3 @@ class Executor(ABC):
                 log.warning("job %s: %s -> %s", job["id"], reason, action)
                 out.append((job["id"], action))
         return out
-
-
-def create_executor(name: str, storage: Storage, settings: Settings, **options) -> Executor:
-    if name == "local":
-        from .local import LocalExecutor
-
-        return LocalExecutor(storage, settings, **options)
-    if name == "ray":
-        try:
-            from .ray import RayExecutor  # type: ignore[import-not-found]
-        except ModuleNotFoundError as e:
-            if e.name in ("ray", "server.executors.ray"):
-                raise RuntimeError("executor 'ray' needs Ray: pip install 'htlab[ray]'") from None
-            raise
-        return RayExecutor(storage, settings, **options)
-    raise ValueError(f"executor: must be one of {', '.join(EXECUTORS)}, got {name!r}")

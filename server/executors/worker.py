@@ -13,28 +13,23 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes
-import errno
 import logging
 import os
 import signal
-import sqlite3
 import sys
 import threading
 import time
-import traceback
 
-from storage import JobLost, Storage, StorageError
+from storage import JobLost, Storage
 
-from ..jobs import Cancelled, Interrupted, StorageContext, execute
+from ..jobs import StorageContext, execute
 from ..jobs.context import Stopper
 from ..settings import Settings
 from ..versioning import code_version
+from .outcome import Backoff, one_line, run_job
 
 log = logging.getLogger("htlab.worker")
-# A full disk or a read-only database is no fault of the job: it is requeued (an attempt used), the worker backs off.
-STORAGE_ERRORS = (sqlite3.OperationalError, StorageError)
-DISK_ERRNOS = (errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EIO)  # checkpoint writes on a full or read-only disk
-MAX_BACKOFF = 30.0  # seconds between tries while the database refuses writes
+INTERRUPTED = "worker stopped (server shutdown); resumes from its last checkpoint"
 
 
 def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
@@ -44,11 +39,6 @@ def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(sig), 0, 0, 0)  # PR_SET_PDEATHSIG
 
 
-def one_line(e: BaseException) -> str:
-    msg = " ".join(str(e).split())
-    return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
-
-
 class Worker:
     def __init__(self, settings: Settings, worker_id: str, parent: int | None):
         self.settings, self.worker_id, self.parent = settings, worker_id, parent
@@ -56,8 +46,10 @@ class Worker:
         self.storage = Storage.open(settings.db_path)
         self.job: dict | None = None
         self.cancel_for: int | None = None
-        self.storage_failed = False  # the last job stopped because the database refused a write
         self._lock = threading.Lock()
+        # sleeps through self._sleep, looked up on each call (tests count the waits)
+        self.retry = Backoff(settings.poll_interval, lambda: self.stopper.reason == "shutdown", worker_id,
+                             sleep=lambda s: self._sleep(s))
 
     # -- heartbeat thread
     def _beat(self) -> None:
@@ -85,81 +77,23 @@ class Worker:
             self.stopper.request("cancel")
 
     def run_one(self, job: dict) -> str:
+        """Run a claimed job and record its outcome (server/executors/outcome.py decides which)."""
         ctx = StorageContext(self.storage, job, self.settings, self.stopper, code_version())
-        jid, attempt = job["id"], job["attempts"]
-        log.info("%s: job %s (%s) attempt %s", self.worker_id, jid, job["kind"], attempt)
-        self.storage_failed = False
-        try:
-            try:
-                result = execute(ctx)
-                self._settle(lambda: self.storage.finish_job(jid, attempt, "succeeded", result=result))
-                return "succeeded"
-            except Cancelled:
-                self._settle(lambda: self.storage.finish_job(jid, attempt, "cancelled"))
-                return "cancelled"
-            except Interrupted:
-                self._settle(lambda: self.storage.requeue_job(jid, attempt, "worker stopped (server shutdown); "
-                                                              "resumes from its last checkpoint", count_attempt=False))
-                return "requeued"
-            except JobLost:
-                raise
-            except STORAGE_ERRORS as e:
-                return self._storage_failure(job, e)
-            except Exception as e:
-                if isinstance(e, OSError) and e.errno in DISK_ERRNOS:
-                    return self._storage_failure(job, e)
-                log.error("%s: job %s failed:\n%s", self.worker_id, jid, traceback.format_exc())
-                err = one_line(e)
-                self._settle(lambda: self.storage.finish_job(jid, attempt, "failed", error=err))
-                return "failed"
-        except JobLost:
-            log.warning("%s: job %s was taken away (cancelled or recovered)", self.worker_id, jid)
-            return "lost"
+        log.info("%s: job %s (%s) attempt %s", self.worker_id, job["id"], job["kind"], job["attempts"])
+        return run_job(self.storage, job, lambda: execute(ctx), self.retry, interrupted_note=INTERRUPTED,
+                       max_attempts=self.settings.max_attempts)
 
-    def _storage_failure(self, job: dict, e: BaseException) -> str:
-        """The database refused a write mid-job: requeue it (it resumes from its checkpoint) or, on its last
-        attempt, fail it with the reason. Never a crash: the worker backs off and goes on."""
-        jid, attempt, most = job["id"], job["attempts"], job.get("max_attempts") or self.settings.max_attempts
-        self.storage_failed = True
-        reason = f"storage unavailable: {' '.join(str(e).split())}"
-        log.error("%s: job %s: %s", self.worker_id, jid, reason)
-        if attempt >= most:
-            self._settle(lambda: self.storage.finish_job(jid, attempt, "failed",
-                                                         error=f"{reason}; gave up after {attempt} attempts"))
-            return "failed"
-        self._settle(lambda: self.storage.requeue_job(
-            jid, attempt, f"{reason}; requeued after attempt {attempt} of {most}, resumes from its last checkpoint",
-            count_attempt=True))
-        return "requeued"
-
-    def _settle(self, write) -> bool:
-        """Record a job's outcome, retrying with backoff while the database refuses writes (JobLost propagates).
-        Gives up only on shutdown: the job is then still `running`, and recovery requeues it."""
-        delay = self.settings.poll_interval
-        while True:
-            try:
-                write()
-                return True
-            except STORAGE_ERRORS as e:
-                self.storage_failed = True
-                if self.stopper.reason == "shutdown":
-                    log.error("%s: cannot record a job's outcome (%s); leaving it to recovery", self.worker_id,
-                              one_line(e))
-                    return False
-                log.warning("%s: cannot record a job's outcome (%s); retrying in %.1f s", self.worker_id,
-                            one_line(e), delay)
-                self._sleep(delay)
-                delay = min(MAX_BACKOFF, delay * 2)
+    @property
+    def storage_failed(self) -> bool:
+        """The last job stopped (or its outcome waited) because the database refused a write."""
+        return self.retry.failed
 
     def backoff(self, trouble: int) -> float:
         """Seconds to wait after `trouble` storage failures in a row: 2.5, 5, 10, 20, 30, 30, ... by default."""
-        return min(MAX_BACKOFF, 5 * self.settings.poll_interval * 2 ** max(0, trouble - 1))
+        return self.retry.delay(trouble)
 
     def _sleep(self, seconds: float) -> None:
-        """Sleep, waking early on shutdown (a cancel flag does not cut it short)."""
-        end = time.monotonic() + seconds
-        while self.stopper.reason != "shutdown" and (left := end - time.monotonic()) > 0:
-            time.sleep(min(0.2, left))
+        self.retry.wait(seconds)
 
     def serve(self) -> int:
         self.stopper.install_signal_handlers()

@@ -9,13 +9,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 
+from core.pipeline import Stopped
 from storage import Storage
+from storage.files import RunFiles
 
 from ..settings import Settings
 
 
-class Stop(Exception):  # noqa: N818 - control flow, not an error
-    """Raised inside job code to stop it between steps."""
+class Stop(Stopped):
+    """Raised inside job code to stop it between steps (core.pipeline stops on it too)."""
 
 
 class Cancelled(Stop):
@@ -24,6 +26,8 @@ class Cancelled(Stop):
 
 class Interrupted(Stop):
     """The worker is shutting down; the job goes back to the queue and resumes from its checkpoint."""
+
+    keep = True  # the pipeline checkpoints what was trained since the last checkpoint first
 
 
 class Stopper:
@@ -75,13 +79,14 @@ class JobContext(ABC):
 
     job: dict
     checkpoint_every: int
+    files: RunFiles  # where this context keeps its runs' checkpoints (storage/files.py)
 
     # -- reads
     @abstractmethod
     def run(self, run_id: int) -> dict: ...
 
-    @abstractmethod
-    def run_dir(self, run_id: int) -> Path: ...
+    def run_dir(self, run_id: int) -> Path:
+        return self.files.dir(run_id)
 
     @abstractmethod
     def evaluations_done(self) -> dict[int, int]:
@@ -91,7 +96,8 @@ class JobContext(ABC):
     def load_curve(self, run_id: int) -> list[dict]: ...
 
     @abstractmethod
-    def load_trials(self, eval_id: int) -> dict[str, list[dict]]: ...
+    def load_evaluation(self, run_id: int, eval_id: int) -> dict:
+        """A stored evaluation: its `summary` (core.evaluation.report) and `trials` (rows per policy)."""
 
     # -- writes; each may raise Cancelled / Interrupted (stop requested) or storage.JobLost
     @abstractmethod
@@ -133,6 +139,7 @@ class StorageContext(JobContext):
     def __init__(self, storage: Storage, job: dict, settings: Settings, stopper: Stopper | None = None,
                  code_version: str = ""):
         self.storage, self.job, self.settings = storage, job, settings
+        self.files = settings.files
         self.stopper = stopper or Stopper()
         self.attempt = int(job["attempts"])
         self.checkpoint_every = int(job["plan"].get("checkpoint_every") or settings.checkpoint_every)
@@ -149,17 +156,17 @@ class StorageContext(JobContext):
             raise LookupError(f"run {run_id} no longer exists")
         return r
 
-    def run_dir(self, run_id: int) -> Path:
-        return self.settings.run_dir(run_id)
-
     def evaluations_done(self) -> dict[int, int]:
         return {ev["run_id"]: ev["id"] for ev in self.storage.evaluations_for_job(self.job["id"])}
 
     def load_curve(self, run_id: int) -> list[dict]:
         return self.storage.curve(run_id)
 
-    def load_trials(self, eval_id: int) -> dict[str, list[dict]]:
-        return self.storage.evaluation_trials(eval_id)
+    def load_evaluation(self, run_id: int, eval_id: int) -> dict:
+        ev = self.storage.evaluation(run_id, eval_id)
+        if ev is None:
+            raise LookupError(f"evaluation {eval_id} of run {run_id} no longer exists")
+        return ev
 
     def start_runs(self, from_episode: dict[int, int]) -> None:
         self.storage.start_runs(self.job["id"], self.attempt, from_episode,

@@ -1,64 +1,59 @@
 """A `study` job: one of the paper's studies (core.studies) or a custom list of configs.
 
-Units train stacked and are evaluated under the study's protocol; the summary
-is computed from what storage holds (so a resumed job summarises the same
-data), by `core.studies.summarize` for a named study, by `custom_summary` for
-a config list.
+Units train stacked and are evaluated under the study's protocol, beside the
+baselines; the summary is core.pipeline's (a named study's plan brings its own
+statistics and claims), computed from what storage holds, so a resumed job
+summarises the same data and shows the same baselines (and potential) that
+`htlab reproduce` shows.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-from core.evaluation import summarize as trial_summary
+from core import pipeline
+from core.learner import config_from_dict
 
 from .context import JobContext
-from .units import run_units, trial_results
+from .units import eval_from_dict, run_units, trial_results
 
 
 def load_results(ctx: JobContext, eval_ids: dict[int, int]) -> tuple[dict[str, dict], list[dict]]:
+    """{label: {"curve", "trials", "baselines", "report"}} as core.pipeline.run returns, from storage."""
     results, runs = {}, []
     for rid in ctx.job["run_ids"]:
         run = ctx.run(rid)
-        trials = ctx.load_trials(eval_ids[rid])
-        results[run["label"]] = {"curve": ctx.load_curve(rid), "trials": trial_results(trials["team"])}
+        ev = ctx.load_evaluation(rid, eval_ids[rid])
+        trials = {name: trial_results(rows) for name, rows in ev["trials"].items()}
+        results[run["label"]] = {"curve": ctx.load_curve(rid), "trials": trials.pop("team"), "baselines": trials,
+                                 "report": ev["summary"]}
         runs.append({"run_id": rid, "label": run["label"], "seed": run["seed"]})
     return results, runs
 
 
-def run(ctx: JobContext, units=run_units) -> dict:
-    """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units: in this process by default,
-    farmed out as Ray tasks by the ray executor (server/executors/ray.py); the summary is the same code."""
+def job_plan(ctx: JobContext) -> tuple[pipeline.Plan, bool]:
+    """The job's pipeline plan (and whether it is quick): a named study re-planned as submitted, or the
+    job's own configs, whose runs sharing a variant are its seeds."""
     plan = ctx.job["plan"]
-    eval_ids = units(ctx)
-    ctx.progress(0.999, phase="summarizing")
-    results, runs = load_results(ctx, eval_ids)
     if plan.get("study"):
         from core import studies
 
-        name, quick = plan["study"], bool(plan.get("quick", True))
-        sp = studies.plan(name, quick, **plan.get("plan_kw", {}))
-        summary = studies.summarize(name, sp, results)
-    else:
-        name, quick = plan.get("name") or "custom", False
-        summary = custom_summary(name, results, plan.get("variants", {}))
-    summary = {**summary, "runs": runs}
-    ctx.save_study(name, quick, summary)
-    return {"study": name}
+        quick = bool(plan.get("quick", True))
+        return studies.plan(plan["study"], quick, **plan.get("plan_kw", {})), quick
+    runs = [ctx.run(rid) for rid in ctx.job["run_ids"]]
+    labels = [r["label"] for r in runs]
+    variants = plan.get("variants", {})
+    unit = next((u for u in plan["units"] if u.get("eval")), None)
+    return pipeline.make_plan(plan.get("name") or "custom", [config_from_dict(r["config"]) for r in runs],
+                              eval_from_dict(unit["eval"]) if unit else None, labels=labels,
+                              variants=[variants.get(lab, lab) for lab in labels]), False
 
 
-def custom_summary(name: str, results: dict[str, dict], variants: dict[str, str]) -> dict:
-    """Per-variant statistics of a config-list study; runs sharing a variant are its seeds."""
-    by_variant: dict[str, list[str]] = {}
-    for label in results:
-        by_variant.setdefault(variants.get(label, label), []).append(label)
-    rows = []
-    for v, labels in by_variant.items():
-        tr = [results[lab]["trials"] for lab in labels]
-        s = trial_summary(np.concatenate([t.score for t in tr]), np.concatenate([t.completion_step for t in tr]),
-                          np.concatenate([t.failed for t in tr]))
-        last = [float(np.mean([r["system_score"] for r in results[lab]["curve"][-20:]])) for lab in labels]
-        rows.append({"label": v, "x": v, **s, "seeds": len(labels), "runs": labels,
-                     "score_last20": float(np.mean(last))})
-    study = {"name": name, "title": f"custom study {name}", "x_label": "variant", "variants": rows}
-    return {"studies": {name: study}, "claims": []}
+def run(ctx: JobContext, units=run_units) -> dict:
+    """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units: in this process by default,
+    farmed out as Ray tasks by the ray executor (server/executors/ray/); the summary is the same code."""
+    eval_ids = units(ctx)
+    ctx.progress(0.999, phase="summarizing")
+    results, runs = load_results(ctx, eval_ids)
+    plan, quick = job_plan(ctx)
+    summary = {**pipeline.summarize(plan, results), "runs": runs}
+    ctx.save_study(plan.name, quick, summary)
+    return {"study": plan.name}

@@ -3,24 +3,25 @@
 A train or study job is a list of units (`plan["units"]`); each unit is runs
 that share a `Trainer` (stacked: same scenario, team size, learner params and
 episode count) and, optionally, an evaluation protocol run on all of them once
-trained. A unit resumes from its runs' checkpoints; a unit an earlier attempt
-finished is skipped.
+trained. The training and the evaluation are core.pipeline's; this module
+says where they report: progress, curve points, checkpoints and evaluations go
+to the job's context. A unit resumes from its runs' checkpoints; a run an
+earlier attempt already evaluated is not evaluated again.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import shutil
 
 import numpy as np
 
-from core import checkpoint
-from core.evaluation import EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
+from core import checkpoint, pipeline
+from core.evaluation import EvalConfig, TrialResults
 from core.learner import TrainConfig, Trainer, config_from_dict
 
 from ..versioning import code_version
-from .context import Interrupted, JobContext
+from .context import JobContext
 
 log = logging.getLogger("htlab.jobs")
 EVAL_SHARE = 0.1  # share of a job's progress bar given to its evaluations when it has both
@@ -59,18 +60,19 @@ class Progress:
         self.ctx.progress(min(self.fraction, 0.999), episodes_done=self.done, phase=phase, **kw)
 
 
-def _resume_or_start(dirs, configs: list[TrainConfig]) -> Trainer:
-    if all(checkpoint.has_checkpoint(d) for d in dirs):
-        try:
-            eps = {checkpoint.read_config(d)[1].get("episodes_done") for d in dirs}
-            if len(eps) == 1:
-                return checkpoint.resume(dirs, configs)
-            log.warning("checkpoints of a stacked group disagree (%s); restarting it", sorted(eps))
-        except Exception as e:  # a corrupt or foreign checkpoint: train again from scratch
-            log.warning("cannot resume from %s (%s: %s); restarting", dirs[0], type(e).__name__, e)
-    for d in dirs:
-        shutil.rmtree(d, ignore_errors=True)
-    return Trainer(configs)
+def resume(dirs, configs: list[TrainConfig]) -> Trainer | None:
+    """The group's Trainer continued from its checkpoints, or None when they are missing, disagree or
+    cannot be read (then the group trains from scratch)."""
+    if not all(checkpoint.has_checkpoint(d) for d in dirs):
+        return None
+    try:
+        eps = {checkpoint.read_config(d)[1].get("episodes_done") for d in dirs}
+        if len(eps) == 1:
+            return checkpoint.resume(dirs, configs)
+        log.warning("checkpoints of a stacked group disagree (%s); restarting it", sorted(eps))
+    except Exception as e:  # a corrupt or foreign checkpoint: train again from scratch
+        log.warning("cannot resume from %s (%s: %s); restarting", dirs[0], type(e).__name__, e)
+    return None
 
 
 def _save_all(ctx: JobContext, trainer: Trainer, run_ids: list[int], dirs) -> int:
@@ -93,31 +95,26 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     """Train the runs stacked, from their checkpoints if any; curve points after every round."""
     configs = [config_from_dict(ctx.run(rid)["config"]) for rid in run_ids]
     dirs = [ctx.run_dir(rid) for rid in run_ids]
-    trainer = _resume_or_start(dirs, configs)
+    trainer = resume(dirs, configs)
+    saved_at = None if trainer is None else trainer.episodes_done
+    if trainer is None:
+        ctx.files.delete_all(run_ids)  # no stale checkpoint stays beside a fresh curve
+        trainer = Trainer(configs)
     start = trainer.episodes_done
     progress.done += sum(min(start, c.episodes) for c in configs)
     ctx.start_runs({rid: min(start, c.episodes) for rid, c in zip(run_ids, configs, strict=True)})
     progress.report("training")
-    last_ck = start
-    try:
-        while not trainer.finished:
-            ctx.check_stop()
-            rows = trainer.run_round()
-            progress.done += sum(len(r) for r in rows)
-            eps = {rid: min(trainer.episodes_done, c.episodes) for rid, c in zip(run_ids, configs, strict=True)}
-            curves = {rid: rows[k] for k, rid in enumerate(run_ids)}
-            # Points first, then the checkpoint: a checkpoint never gets ahead of the stored curve.
-            progress.report("training", curves=curves, run_episodes=eps)
-            if trainer.episodes_done - last_ck >= ctx.checkpoint_every and not trainer.finished:
-                last_ck = _save_all(ctx, trainer, run_ids, dirs)
-                ctx.checkpointed(run_ids, last_ck)
-    except Interrupted:
-        # Shutting down between rounds: the state is consistent, so keep every finished round.
-        if trainer.episodes_done > last_ck:
-            ctx.checkpointed(run_ids, _save_all(ctx, trainer, run_ids, dirs))
-        raise
-    if trainer.episodes_done > last_ck or not all(checkpoint.has_checkpoint(d) for d in dirs):
-        ctx.checkpointed(run_ids, _save_all(ctx, trainer, run_ids, dirs))
+
+    def on_round(tr: Trainer, rows: list[list[dict]]) -> None:
+        progress.done += sum(len(r) for r in rows)
+        eps = {rid: min(tr.episodes_done, c.episodes) for rid, c in zip(run_ids, configs, strict=True)}
+        progress.report("training", curves={rid: rows[k] for k, rid in enumerate(run_ids)}, run_episodes=eps)
+
+    def save(tr: Trainer) -> None:
+        ctx.checkpointed(run_ids, _save_all(ctx, tr, run_ids, dirs))
+
+    pipeline.train(trainer, pipeline.Hooks(on_round=on_round, check_stop=ctx.check_stop, checkpoint=save,
+                                           checkpoint_every=ctx.checkpoint_every), saved_at=saved_at)
     ctx.finish_runs({rid: train_summary(trainer.curves[k]) for k, rid in enumerate(run_ids)})
     return trainer, configs
 
@@ -132,26 +129,27 @@ def eval_run_summary(summary: dict) -> dict:
 
 def evaluate_group(ctx: JobContext, run_ids: list[int], configs: list[TrainConfig], net, ec: EvalConfig,
                    progress: Progress, skip: dict[int, int] | None = None) -> dict[int, int]:
-    """Evaluate stacked teams (net holds len(run_ids) * n groups) on the same trials; store each run's result."""
+    """Evaluate stacked teams (net holds len(run_ids) * n groups) on the same trials, each beside the
+    baselines; store each run's result. Returns run_id -> eval_id."""
     skip = skip or {}
     out = {rid: skip[rid] for rid in run_ids if rid in skip}
     todo = [k for k, rid in enumerate(run_ids) if rid not in skip]
     progress.evals += len(out)
     if not todo:
         return out
-    scenario = configs[0].scenario
-    progress.report("evaluating")
-    with ctx.interruptible():
-        learned = evaluate_nets(net, [c.team for c in configs], scenario, ec)
-    for k in todo:
-        with ctx.interruptible():
-            base = evaluate_baselines(scenario, configs[k].team, ec)
-        summary = report(learned[k], base)
-        trials = {"team": learned[k].rows(), **{name: r.rows() for name, r in base.items()}}
-        out[run_ids[k]] = ctx.save_evaluation(run_ids[k], protocol=eval_to_dict(ec.validate(scenario)),
-                                              summary=summary, trials=trials, run_summary=eval_run_summary(summary))
+    protocol = eval_to_dict(ec.validate(configs[0].scenario))
+
+    def store(k: int, r: dict) -> None:
+        summary = r["report"]
+        trials = {"team": r["trials"].rows(), **{name: b.rows() for name, b in r["baselines"].items()}}
+        out[run_ids[k]] = ctx.save_evaluation(run_ids[k], protocol=protocol, summary=summary, trials=trials,
+                                              run_summary=eval_run_summary(summary))
         progress.evals += 1
         progress.report("evaluating")
+
+    progress.report("evaluating")
+    pipeline.evaluate(net, configs, ec, todo=todo,
+                      hooks=pipeline.Hooks(guard=ctx.interruptible, on_evaluated=store))
     return out
 
 

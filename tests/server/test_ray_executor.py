@@ -290,8 +290,9 @@ def test_without_the_extra_executor_ray_says_how_to_install_it(tmp_path, monkeyp
     from server.executors import create_executor
 
     monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` meets without the extra
-    for mod in ("server.executors.ray", "server.executors.ray_study"):
-        monkeypatch.delitem(sys.modules, mod, raising=False)
+    for mod in [m for m in sys.modules if m.startswith(("server.executors.ray.", "server.executors.ray_study"))]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.delitem(sys.modules, "server.executors.ray", raising=False)
     s = Settings(db_path=tmp_path / "h.sqlite")
     st = Storage(s.db_path)
     try:

@@ -1,0 +1,73 @@
+"""Connecting to Ray, and how many runs one task stacks."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+
+import ray
+
+from ..outcome import one_line
+
+RUNS_PER_TASK_ENV = "HTLAB_RAY_RUNS_PER_TASK"
+MAX_STACK = 8  # auto never stacks more runs than this in one task
+LOCAL_INSTANCE = {"num_cpus": 2, "include_dashboard": False, "object_store_memory": 200 * 1024**2}
+
+
+def connect(address: str | None = None) -> bool:
+    """Connect this process to Ray. Returns whether it called `ray.init` (then it should shut Ray down)."""
+    if ray.is_initialized():
+        return False
+    if address:
+        reachable(address)
+    try:
+        if address:
+            ray.init(address=address, namespace="htlab")
+        else:
+            ray.init(namespace="htlab", **LOCAL_INSTANCE)
+    except Exception as e:
+        where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+        raise RuntimeError(f"ray: cannot connect to {where}: {one_line(e)}") from None
+    return True
+
+
+def reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail in seconds, not minutes (ray.init retries a dead address for a long time): HOST:PORT and
+    ray://HOST:PORT must accept a TCP connection. `auto` and other forms are left to Ray."""
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit() or address == "auto":
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise RuntimeError(f"ray: cannot reach the Ray cluster at {address}: {e.strerror or e}") from None
+
+
+def runs_per_task_option(value: int | str | None = None) -> int | None:
+    """How many runs a task stacks: an integer >= 1, or None for `auto` (the default; HTLAB_RAY_RUNS_PER_TASK)."""
+    v = value if value is not None else (os.environ.get(RUNS_PER_TASK_ENV) or "auto")
+    if v == "auto":
+        return None
+    try:
+        n = int(v)
+    except (TypeError, ValueError):
+        n = 0
+    if n < 1:
+        raise ValueError(f"runs_per_task ({RUNS_PER_TASK_ENV}): must be an integer >= 1 or auto, got {v!r}")
+    return n
+
+
+def auto_runs_per_task(runs: int, cpus: float) -> int:
+    """Enough tasks to keep every CPU of the cluster busy, with about two tasks per CPU to even out their
+    lengths; beyond that, runs are stacked (up to MAX_STACK), which costs less per run than separate tasks.
+    One run per task on a cluster with at least half as many CPUs as the unit has runs."""
+    return max(1, min(MAX_STACK, math.ceil(runs / max(1.0, 2 * cpus))))
+
+
+def cluster_cpus() -> float:
+    try:
+        return float(ray.cluster_resources().get("CPU", 1.0))
+    except Exception:
+        return 1.0
