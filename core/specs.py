@@ -9,10 +9,11 @@ configs, checkpoints, the API and the database store.
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from dataclasses import dataclass, field
 from typing import Any
+
+# The checks and SpecError live in core/bounds.py (with the bounds as data); imported from here as before.
+from .bounds import NAME_MAX, Bound, SpecError, _choice, _float, _int, trace_bounds  # noqa: F401
 
 CAPABILITY_MAX = 5
 ATTRIBUTES = ("fire", "rescue", "sensing", "comm")
@@ -20,51 +21,49 @@ CHANNELS = ("all", "none", "ring")
 OBSERVATION_MODELS = ("levels", "flames")
 INITIAL_MODES = ("random", "heavy")
 SYSTEM_REWARDS = ("completion", "negative_fire")
+AGENTS_MAX = 16
+HOUSES_MAX = 32
+HORIZON_MAX = 500
 
-
-class SpecError(ValueError):
-    """A spec field is out of range. `field` is its dotted name."""
-
-    def __init__(self, field_name: str, message: str):
-        self.field = field_name
-        super().__init__(f"{field_name}: {message}")
-
-
-def _int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
-    # numbers.Real, not int | float: numpy scalars (np.int64 from an array) are valid integers too.
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or (
-        not math.isfinite(value) or not float(value).is_integer()
-    ):
-        raise SpecError(name, f"must be an integer{_range(lo, hi)}, got {value!r}")
-    value = int(value)
-    if value < lo or (hi is not None and value > hi):
-        raise SpecError(name, f"must be an integer{_range(lo, hi)}, got {value}")
-    return value
-
-
-def _float(name: str, value: Any, lo: float, hi: float | None = None, lo_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise SpecError(name, f"must be a finite number{_frange(lo, hi, lo_open)}, got {value!r}")
-    value = float(value)
-    if value < lo or (lo_open and value == lo) or (hi is not None and value > hi):
-        raise SpecError(name, f"must be a number{_frange(lo, hi, lo_open)}, got {value}")
-    return value
-
-
-def _range(lo, hi) -> str:
-    return f" in {lo}..{hi}" if hi is not None else f" >= {lo}"
-
-
-def _frange(lo, hi, lo_open) -> str:
-    if hi is None:
-        return f" {'>' if lo_open else '>='} {lo}"
-    return f" in {'(' if lo_open else '['}{lo}, {hi}]"
-
-
-def _choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        raise SpecError(name, f"must be one of {', '.join(choices)}, got {value!r}")
-    return value
+# ---------------------------------------------------------------------------- bounds as data
+# The validators below check exactly these (Bound.check); server/api/schemas/ is generated from them.
+UNIT = Bound("float", 0.0, 1.0)
+NAME = Bound("text", max_length=NAME_MAX)
+AGENT_BOUNDS = {
+    **{a: Bound("int", 0, CAPABILITY_MAX) for a in ATTRIBUTES},
+    "theta": Bound("float", 0.0, 1e6, nullable=True),
+    "b_th": Bound("float", 0.0, 1.0, lo_open=True),
+    "u": Bound("float", 0.0, 100.0),
+    "w": UNIT,
+    "name": NAME,
+}
+TEAM_BOUNDS = {"agents": Bound("list", min_items=1, max_items=AGENTS_MAX), "name": NAME}
+TRANSITION_BOUNDS = {  # in the order the validator checks them
+    **{k: UNIT for k in ("spread_neighbour", "spread_alone", "effect_neighbour", "effect_alone", "rescue_effect",
+                         "fire_hindrance")},
+    "level_exponent": Bound("float", 0.0, 4.0),
+    "extinguish_capability": Bound("int", 1, 200, nullable=True),
+}
+OBSERVATION_BOUNDS = {"model": Bound("choice", choices=OBSERVATION_MODELS), "base_accuracy": UNIT,
+                      "accuracy_slope": UNIT}
+COMM_BOUNDS = {"channel": Bound("choice", choices=CHANNELS), "base_reliability": UNIT, "reliability_slope": UNIT,
+               "corrupt_share": UNIT}
+SCENARIO_BOUNDS = {
+    "houses": Bound("int", 1, HOUSES_MAX),
+    "auxiliary": Bound("int", 0, HOUSES_MAX - 1, hi_note="at most houses - 1"),
+    "levels": Bound("int", 2, 10),
+    "rescue": Bound("bool"),
+    "horizon": Bound("int", 1, HORIZON_MAX),
+    "discount": UNIT,
+    "initial": Bound("choice", choices=INITIAL_MODES),
+    "sudden_event": Bound("int", 1, HORIZON_MAX, nullable=True, hi_note="at most horizon"),
+    "deadline": Bound("int", 1, HORIZON_MAX, nullable=True, hi_note="at most horizon"),
+    "system_reward": Bound("choice", choices=SYSTEM_REWARDS),
+    "system_w": UNIT,
+    "name": NAME,
+}
+BOUNDS = {"agent": AGENT_BOUNDS, "team": TEAM_BOUNDS, "scenario": SCENARIO_BOUNDS,
+          "transition": TRANSITION_BOUNDS, "observation": OBSERVATION_BOUNDS, "comm": COMM_BOUNDS}
 
 
 @dataclass(frozen=True)
@@ -88,13 +87,14 @@ class AgentSpec:
     name: str = ""
 
     def validate(self, prefix: str = "agent") -> AgentSpec:
-        vals = {a: _int(f"{prefix}.{a}", getattr(self, a), 0, CAPABILITY_MAX) for a in ATTRIBUTES}
-        theta = None if self.theta is None else _float(f"{prefix}.theta", self.theta, 0.0, 1e6)
-        b_th = _float(f"{prefix}.b_th", self.b_th, 0.0, 1.0, lo_open=True)
-        u = _float(f"{prefix}.u", self.u, 0.0, 100.0)
-        w = _float(f"{prefix}.w", self.w, 0.0, 1.0)
-        if not isinstance(self.name, str) or len(self.name) > 64:
-            raise SpecError(f"{prefix}.name", "must be a string of at most 64 characters")
+        B = AGENT_BOUNDS
+        vals = {a: B[a].check(f"{prefix}.{a}", getattr(self, a)) for a in ATTRIBUTES}
+        theta = B["theta"].check(f"{prefix}.theta", self.theta)
+        b_th = B["b_th"].check(f"{prefix}.b_th", self.b_th)
+        u = B["u"].check(f"{prefix}.u", self.u)
+        w = B["w"].check(f"{prefix}.w", self.w)
+        if not isinstance(self.name, str) or len(self.name) > B["name"].max_length:
+            raise SpecError(f"{prefix}.name", f"must be {B['name'].text()}")
         return AgentSpec(**vals, theta=theta, b_th=b_th, u=u, w=w, name=self.name)
 
     @property
@@ -113,10 +113,11 @@ class TeamSpec:
 
     def validate(self, prefix: str = "team") -> TeamSpec:
         agents = tuple(self.agents) if isinstance(self.agents, list | tuple) else None
+        lo, hi = TEAM_BOUNDS["agents"].pair()
         if not agents:
-            raise SpecError(f"{prefix}.agents", "must list 1..16 agents")
-        if len(agents) > 16:
-            raise SpecError(f"{prefix}.agents", f"must list 1..16 agents, got {len(agents)}")
+            raise SpecError(f"{prefix}.agents", f"must list {lo}..{hi} agents")
+        if len(agents) > hi:
+            raise SpecError(f"{prefix}.agents", f"must list {lo}..{hi} agents, got {len(agents)}")
         out = []
         for i, a in enumerate(agents):
             if isinstance(a, dict):
@@ -161,18 +162,7 @@ class TransitionParams:
     fire_hindrance: float = 0.5
 
     def validate(self, prefix: str = "scenario.transition") -> TransitionParams:
-        f = {
-            k: _float(f"{prefix}.{k}", getattr(self, k), 0.0, 1.0)
-            for k in (
-                "spread_neighbour", "spread_alone", "effect_neighbour", "effect_alone",
-                "rescue_effect", "fire_hindrance",
-            )
-        }
-        f["level_exponent"] = _float(f"{prefix}.level_exponent", self.level_exponent, 0.0, 4.0)
-        ext = self.extinguish_capability
-        f["extinguish_capability"] = None if ext is None else _int(
-            f"{prefix}.extinguish_capability", ext, 1, 200
-        )
+        f = {k: b.check(f"{prefix}.{k}", getattr(self, k)) for k, b in TRANSITION_BOUNDS.items()}
         return TransitionParams(**f)
 
 
@@ -187,9 +177,10 @@ class ObservationParams:
     accuracy_slope: float = 0.09
 
     def validate(self, prefix: str = "scenario.observation") -> ObservationParams:
-        model = _choice(f"{prefix}.model", self.model, OBSERVATION_MODELS)
-        base = _float(f"{prefix}.base_accuracy", self.base_accuracy, 0.0, 1.0)
-        slope = _float(f"{prefix}.accuracy_slope", self.accuracy_slope, 0.0, 1.0)
+        B = OBSERVATION_BOUNDS
+        model = B["model"].check(f"{prefix}.model", self.model)
+        base = B["base_accuracy"].check(f"{prefix}.base_accuracy", self.base_accuracy)
+        slope = B["accuracy_slope"].check(f"{prefix}.accuracy_slope", self.accuracy_slope)
         if base + slope * CAPABILITY_MAX > 1.0 + 1e-12:
             raise SpecError(f"{prefix}.accuracy_slope", "base_accuracy + 5 * accuracy_slope must be <= 1")
         return ObservationParams(model, base, slope)
@@ -207,12 +198,13 @@ class CommParams:
     corrupt_share: float = 0.5
 
     def validate(self, prefix: str = "scenario.comm") -> CommParams:
-        ch = _choice(f"{prefix}.channel", self.channel, CHANNELS)
-        base = _float(f"{prefix}.base_reliability", self.base_reliability, 0.0, 1.0)
-        slope = _float(f"{prefix}.reliability_slope", self.reliability_slope, 0.0, 1.0)
+        B = COMM_BOUNDS
+        ch = B["channel"].check(f"{prefix}.channel", self.channel)
+        base = B["base_reliability"].check(f"{prefix}.base_reliability", self.base_reliability)
+        slope = B["reliability_slope"].check(f"{prefix}.reliability_slope", self.reliability_slope)
         if base + slope * CAPABILITY_MAX > 1.0 + 1e-12:
             raise SpecError(f"{prefix}.reliability_slope", "base_reliability + 5 * reliability_slope must be <= 1")
-        share = _float(f"{prefix}.corrupt_share", self.corrupt_share, 0.0, 1.0)
+        share = B["corrupt_share"].check(f"{prefix}.corrupt_share", self.corrupt_share)
         return CommParams(ch, base, slope, share)
 
 
@@ -243,18 +235,19 @@ class ScenarioSpec:
     name: str = ""
 
     def validate(self, prefix: str = "scenario") -> ScenarioSpec:
-        houses = _int(f"{prefix}.houses", self.houses, 1, 32)
-        aux = _int(f"{prefix}.auxiliary", self.auxiliary, 0, houses - 1)
-        levels = _int(f"{prefix}.levels", self.levels, 2, 10)
+        B = SCENARIO_BOUNDS
+        houses = B["houses"].check(f"{prefix}.houses", self.houses)
+        aux = B["auxiliary"].check(f"{prefix}.auxiliary", self.auxiliary, hi=houses - 1)
+        levels = B["levels"].check(f"{prefix}.levels", self.levels)
         if not isinstance(self.rescue, bool):
             raise SpecError(f"{prefix}.rescue", f"must be true or false, got {self.rescue!r}")
-        horizon = _int(f"{prefix}.horizon", self.horizon, 1, 500)
-        discount = _float(f"{prefix}.discount", self.discount, 0.0, 1.0)
-        initial = _choice(f"{prefix}.initial", self.initial, INITIAL_MODES)
-        ev = None if self.sudden_event is None else _int(f"{prefix}.sudden_event", self.sudden_event, 1, horizon)
-        dl = None if self.deadline is None else _int(f"{prefix}.deadline", self.deadline, 1, horizon)
-        sysr = _choice(f"{prefix}.system_reward", self.system_reward, SYSTEM_REWARDS)
-        sysw = _float(f"{prefix}.system_w", self.system_w, 0.0, 1.0)
+        horizon = B["horizon"].check(f"{prefix}.horizon", self.horizon)
+        discount = B["discount"].check(f"{prefix}.discount", self.discount)
+        initial = B["initial"].check(f"{prefix}.initial", self.initial)
+        ev = B["sudden_event"].check(f"{prefix}.sudden_event", self.sudden_event, hi=horizon)
+        dl = B["deadline"].check(f"{prefix}.deadline", self.deadline, hi=horizon)
+        sysr = B["system_reward"].check(f"{prefix}.system_reward", self.system_reward)
+        sysw = B["system_w"].check(f"{prefix}.system_w", self.system_w)
         tr = _sub(self.transition, TransitionParams, f"{prefix}.transition")
         ob = _sub(self.observation, ObservationParams, f"{prefix}.observation")
         cm = _sub(self.comm, CommParams, f"{prefix}.comm")

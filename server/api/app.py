@@ -27,6 +27,7 @@ from ..versioning import code_version
 from . import errors, security
 from .limits import BodyLimitMiddleware
 from .routes import api_router
+from .schemas.common import SEED_MAX
 
 
 def frontend_dir() -> Path:
@@ -150,12 +151,31 @@ def _install_middleware(app: FastAPI, settings: Settings) -> None:
                        page_hashes=security.PageHashes(frontend_dir() / "index.html"))
 
 
+BIG_BOUNDS = {float(SEED_MAX): SEED_MAX}  # integer bounds past 2**53, which a float cannot hold
+
+
+def _exact_integers(node):
+    """FastAPI's OpenAPI models hold bounds as floats (5.0, and 2**63 - 1 rounded up to 2**63): an integer
+    field's bounds back as the exact integers the server enforces."""
+    if isinstance(node, list):
+        return [_exact_integers(x) for x in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: _exact_integers(v) for k, v in node.items()}
+    if out.get("type") == "integer":
+        for k in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+            v = out.get(k)
+            if isinstance(v, float) and v.is_integer():
+                out[k] = BIG_BOUNDS.get(v, int(v)) if abs(v) >= 2**53 else int(v)
+    return out
+
+
 def _install_docs(app: FastAPI) -> None:
     assets = swagger_assets()
     base_openapi = app.openapi
 
     def openapi() -> dict:
-        schema = base_openapi()
+        schema = _exact_integers(base_openapi())
         schema.setdefault("components", {}).setdefault("securitySchemes", {})["bearerAuth"] = {
             "type": "http", "scheme": "bearer",
             "description": "the server's API token (htlab serve --token / HTLAB_TOKEN), when it has one"}

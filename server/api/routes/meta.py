@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
 from core.learner import LearnerParams
 from core.presets import PRESETS, SCENARIOS
-from core.specs import CAPABILITY_MAX, to_dict
+from core.specs import to_dict
 
 from ...versioning import code_version
 from ..deps import StorageDep
 from ..errors import ApiError
-from ..schemas.common import PresetName
+from ..schemas import bounds
+from ..schemas.common import ErrorPublic
 from ..schemas.jobs import MAX_STUDY_CONFIGS
 from ..schemas.meta import HealthPublic, PresetsPublic
-from ..schemas.specs import MAX_EPISODES, MAX_TRIALS
 
 router = APIRouter(tags=["meta"])
 
@@ -47,17 +47,17 @@ def presets():
     teams = [{"name": p.name, "description": p.description, "scenario": p.scenario.name, "reward": p.reward,
               "agents": p.team.n, "team": to_dict(p.team)} for p in PRESETS.values()]
     scenarios = [{**to_dict(s), "name": name} for name, s in SCENARIOS.items()]
-    limits = {"episodes": [1, MAX_EPISODES], "trials": [1, MAX_TRIALS], "capability": [0, CAPABILITY_MAX],
-              "agents": [1, 16], "houses": [1, 32], "horizon": [1, 500], "study_configs": [1, MAX_STUDY_CONFIGS]}
+    limits = {**bounds.limits(), "study_configs": [1, MAX_STUDY_CONFIGS]}
     return {"teams": teams, "scenarios": scenarios, "studies": _studies(), "limits": limits,
             "defaults": {"learner": to_dict(LearnerParams())}}
 
 
-@router.get("/model")
-def model(preset: Annotated[PresetName, Query(description="a preset name (GET /api/presets)")]):
+PresetParam = Annotated[Literal[tuple(PRESETS)], Query(description="a preset name (GET /api/presets)")]
+
+
+@router.get("/model", responses={422: {"model": ErrorPublic}, 503: {"model": ErrorPublic}})
+def model(preset: PresetParam):
     """The model's tables for a preset's scenario and team size (what `htlab model --json` prints)."""
-    if preset not in PRESETS:
-        raise ApiError(422, f"preset: unknown {preset!r}; known: {', '.join(PRESETS)}", "preset")
     try:
         from core.model_tables import model_json
     except ModuleNotFoundError:

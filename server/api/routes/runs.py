@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response
 
@@ -39,13 +39,10 @@ def list_runs(storage: StorageDep,
               preset: Annotated[PresetName | None, Query()] = None,
               tag: Annotated[Tag | None, Query()] = None,
               job_id: Annotated[IntIn(1, MAX_ID) | None, Query()] = None,
-              sort: Annotated[str, Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")]
-              = "-id",
+              sort: Annotated[Literal[tuple(SORT_VALUES)],
+                              Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")] = "-id",
               limit: Annotated[IntIn(1, 1000), Query()] = 100,
               offset: Annotated[IntIn(0, 10**9), Query()] = 0):
-    if sort not in SORT_VALUES:
-        raise ApiError(422, f"sort: must be one of {', '.join(RUN_SORTS)} (prefix - for descending), got {sort!r}",
-                       "sort")
     items, total = storage.list_runs(status=parse_statuses(status), preset=preset, tag=tag, job_id=job_id,
                                      sort=sort, limit=limit, offset=offset)
     return {"items": [run_public(r) for r in items], "count": total}

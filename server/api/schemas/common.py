@@ -10,6 +10,8 @@ from typing import Annotated, Any
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
+from core.bounds import SpecError, _float, _frange, _int
+
 
 class Strict(BaseModel):
     """Unknown fields are an error, not silently ignored."""
@@ -21,43 +23,36 @@ def _fmt(x: float) -> str:
     return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
 
 
-def _int_check(lo: int, hi: int | None):
-    rng = f" in {lo}..{hi}" if hi is not None else f" >= {lo}"
+def _core(check, kind: str, message=None):
+    """A pydantic validator around a core check (core.bounds): the same rule; the core's message, or
+    `message(value)` (numbers printed short), the field named by the error handler. Text is read as
+    a number first (query strings; lenient bodies)."""
 
-    def check(v: Any) -> int:
+    def validate(v: Any):
         if isinstance(v, str):
             with contextlib.suppress(ValueError):
-                v = int(v.strip())
-        if isinstance(v, bool) or not isinstance(v, int | float) or (
-                isinstance(v, float) and not (math.isfinite(v) and v.is_integer())):
-            raise PydanticCustomError("int_range", "must be an integer{rng}, got {got}", {"rng": rng, "got": repr(v)})
-        v = int(v)
-        if v < lo or (hi is not None and v > hi):
-            raise PydanticCustomError("int_range", "must be an integer{rng}, got {got}", {"rng": rng, "got": str(v)})
-        return v
+                v = int(v.strip()) if kind == "int_range" else float(v.strip())
+        try:
+            return check(v)
+        except SpecError as e:
+            raise PydanticCustomError(kind, "{msg}", {"msg": message(v) if message else e.message}) from None
 
-    return check
+    return validate
+
+
+def _int_check(lo: int, hi: int | None):
+    return _core(lambda v: _int("", v, lo, hi), "int_range")
 
 
 def _float_check(lo: float, hi: float | None, lo_open: bool):
-    if hi is None:
-        rng = f" {'>' if lo_open else '>='} {_fmt(lo)}"
-    else:
-        rng = f" in {'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}]"
+    rng = _frange(_fmt(lo), None if hi is None else _fmt(hi), lo_open)  # the core's words, "[0, 1]" not "[0.0, 1.0]"
 
-    def check(v: Any) -> float:
-        if isinstance(v, str):
-            with contextlib.suppress(ValueError):
-                v = float(v.strip())
+    def message(v) -> str:
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise PydanticCustomError("float_range", "must be a finite number{rng}, got {got}",
-                                      {"rng": rng, "got": repr(v)})
-        v = float(v)
-        if v < lo or (lo_open and v == lo) or (hi is not None and v > hi):
-            raise PydanticCustomError("float_range", "must be a number{rng}, got {got}", {"rng": rng, "got": _fmt(v)})
-        return v
+            return f"must be a finite number{rng}, got {v!r}"
+        return f"must be a number{rng}, got {_fmt(v)}"
 
-    return check
+    return _core(lambda v: _float("", v, lo, hi, lo_open), "float_range", message)
 
 
 def IntIn(lo: int, hi: int | None = None, description: str | None = None):  # noqa: N802 - a type factory

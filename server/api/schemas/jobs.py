@@ -8,8 +8,9 @@ from pydantic import BaseModel, Field, model_validator
 
 from storage import JobKind, JobStatus
 
+from .bounds import BOUNDS, MAX_STUDY_SEEDS
 from .common import MAX_ID, Bool, IntIn, Label, PresetName, Seed, Strict, Tag
-from .specs import MAX_EPISODES, ConfigIn, EvaluationIn
+from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, field_type
 
 MAX_STUDY_CONFIGS = 64
 
@@ -19,11 +20,12 @@ class TrainSpec(Strict):
 
     preset: PresetName | None = Field(None, description="a preset name from GET /api/presets (teams)")
     config: ConfigIn | None = Field(None, description="a full TrainConfig, or overrides of the preset's")
-    episodes: IntIn(1, MAX_EPISODES) | None = None
+    episodes: field_type(BOUNDS["config"]["episodes"]) | None = None
     seed: Seed | None = None
-    horizon: IntIn(1, 500) | None = None
-    reward: Literal["belief", "system"] | None = None
-    num_envs: IntIn(1, 1024) | None = Field(None, description="parallel episodes per training round")
+    horizon: field_type(BOUNDS["scenario"]["horizon"]) | None = None
+    reward: field_type(BOUNDS["config"]["reward"]) | None = None
+    num_envs: field_type(BOUNDS["learner"]["num_envs"]) | None = Field(
+        None, description="parallel episodes per training round")
     label: Label | None = None
 
     @model_validator(mode="after")
@@ -57,9 +59,10 @@ class StudyJobCreate(Strict):
     kind: Literal[JobKind.study]
     study: PresetName | None = Field(None, description="a study name from GET /api/presets (studies)")
     quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
-    episodes: IntIn(1, MAX_EPISODES) | None = Field(None, description="override the study's episodes per run")
-    seeds: IntIn(1, 10) | None = Field(None, description="override the study's seeds per variant")
-    trials: IntIn(1, 100_000) | None = Field(None, description="override the study's evaluation trials")
+    episodes: field_type(BOUNDS["config"]["episodes"]) | None = Field(
+        None, description="override the study's episodes per run")
+    seeds: IntIn(1, MAX_STUDY_SEEDS) | None = Field(None, description="override the study's seeds per variant")
+    trials: IntIn(1, MAX_TRIALS) | None = Field(None, description="override the study's evaluation trials")
     configs: list[StudyConfig] | None = Field(None, min_length=1, max_length=MAX_STUDY_CONFIGS,
                                               description="a custom study: configs trained stacked where they can")
     evaluation: EvaluationIn | None = Field(None, description="protocol for a custom study (default 500 trials)")

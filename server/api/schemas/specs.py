@@ -1,100 +1,103 @@
-"""Request models of scenarios, teams, learner parameters and training configs.
+"""Request models of scenarios, teams, learner parameters, training configs and evaluation
+protocols, generated from the core's bounds (schemas/bounds.py): one field per spec field,
+its type, range and choices from the Bound the core validator checks, so no range or choice
+list is written twice.
 
-Every field is optional: omitted fields take the preset's value (when the body
-names a preset) or the core default. The bounds are the core's (core.specs,
-core.learner); the core validates again after merging, for cross-field rules
-(auxiliary < houses, sudden_event <= horizon, ...), and its `SpecError`s come
-back as 422 naming the field.
+Every field is optional: omitted fields take the preset's value (when the body names a
+preset) or the core default. The core validates again after merging, for cross-field rules
+(auxiliary < houses, sudden_event <= horizon, horizon "finite" needs the clock input, ...),
+and its `SpecError`s come back as 422 naming the field.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+import dataclasses
+from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import Field, create_model
 
-from core.specs import CAPABILITY_MAX
+from core.bounds import Bound
+from core.evaluation import EvalConfig
+from core.learner import LearnerParams
+from core.specs import AgentSpec, CommParams, ObservationParams, ScenarioSpec, TeamSpec, TransitionParams
 
-from .common import Bool, FloatIn, IntIn, Label, PresetName, Seed, Strict
+from .bounds import BOUNDS, MAX_EPISODES
+from .common import Bool, FloatIn, IntIn, PresetName, Seed, Strict
 
-Cap = IntIn(0, CAPABILITY_MAX)
-Unit = FloatIn(0.0, 1.0)
-MAX_EPISODES = 100_000
-MAX_TRIALS = 100_000
+MAX_TRIALS = int(BOUNDS["evaluation"]["trials"].hi)
+__all__ = ["MAX_EPISODES", "MAX_TRIALS", "AgentIn", "CommIn", "ConfigIn", "EvaluationIn", "LearnerIn",
+           "ObservationIn", "ScenarioIn", "TeamIn", "TransitionIn", "field_type"]
 
-
-class AgentIn(Strict):
-    fire: Cap = Field(None, description="fire-fighting capability 0..5")
-    rescue: Cap = Field(None, description="rescue capability 0..5")
-    sensing: Cap = Field(None, description="sensing capability 0..5")
-    comm: Cap = Field(None, description="communication capability 0..5")
-    theta: FloatIn(0.0, 1e6) | None = Field(None, description="Eq. 7 inverse temperature; null = rational")
-    b_th: FloatIn(0.0, 1.0, lo_open=True) = Field(None, description="belief reward threshold in (0, 1]")
-    u: FloatIn(0.0, 100.0) = Field(None, description="uniform prior added to the predicted belief")
-    w: Unit = Field(None, description="partial-credit weight in [0, 1]")
-    name: Label = None
-
-
-class TeamIn(Strict):
-    agents: list[AgentIn] = Field(None, min_length=1, max_length=16)
-    name: Label = None
-
-
-class TransitionIn(Strict):
-    spread_neighbour: Unit = None
-    spread_alone: Unit = None
-    effect_neighbour: Unit = None
-    effect_alone: Unit = None
-    level_exponent: FloatIn(0.0, 4.0) = None
-    extinguish_capability: IntIn(1, 200) | None = None
-    rescue_effect: Unit = None
-    fire_hindrance: Unit = None
+# What a field means (its range is added from its Bound).
+TEXT = {
+    "agent": {"fire": "fire-fighting capability", "rescue": "rescue capability", "sensing": "sensing capability",
+              "comm": "communication capability", "theta": "Eq. 7 inverse temperature; null = rational",
+              "b_th": "belief reward threshold", "u": "uniform prior added to the predicted belief",
+              "w": "partial-credit weight"},
+    "learner": {"num_envs": "parallel episodes per run", "gamma": "null: the scenario's discount",
+                "inputs": "network inputs besides the belief", "horizon": "'finite' needs 'clock' in inputs"},
+    "evaluation": {"trials": "evaluation trials", "sudden_event": "step at which every fire jumps to the top level",
+                   "deadline": "failure if not all demands are 0 by this step",
+                   "auxiliary": "auxiliary houses start at the top level (default: if any)",
+                   "heavy": "heavy initial demands (levels >= 3)"},
+}
 
 
-class ObservationIn(Strict):
-    model: Literal["levels", "flames"] = None
-    base_accuracy: Unit = None
-    accuracy_slope: Unit = None
+def field_type(b: Bound, description: str | None = None) -> Any:
+    """The pydantic type of a Bound: its range in the JSON schema, the core's check behind it."""
+    if b.kind == "int":
+        t = IntIn(int(b.lo), None if b.hi is None else int(b.hi), description)
+    elif b.kind == "float":
+        t = FloatIn(b.lo, b.hi, lo_open=b.lo_open, description=description)
+    elif b.kind == "choice":
+        t = Annotated[Literal[b.choices], Field(description=description)]
+    elif b.kind == "bool":
+        t = Annotated[Bool, Field(description=description)]
+    elif b.kind == "text":
+        t = Annotated[str, Field(max_length=b.max_length, description=description)]
+    elif b.kind == "list" and b.item is not None:
+        t = Annotated[list[field_type(b.item)], Field(min_length=b.min_items, max_length=b.max_items,
+                                                      description=description)]
+    else:
+        raise TypeError(f"no API type for {b}")
+    return t | None if b.nullable else t
 
 
-class CommIn(Strict):
-    channel: Literal["all", "none", "ring"] = None
-    base_reliability: Unit = None
-    reliability_slope: Unit = None
-    corrupt_share: Unit = None
+def _describe(section: str, name: str, b: Bound) -> str:
+    what = TEXT.get(section, {}).get(name)
+    rng = b.text() + (f", {b.hi_note}" if b.hi_note else "")
+    return f"{what}; {rng}" if what else rng
 
 
-class ScenarioIn(Strict):
-    houses: IntIn(1, 32) = None
-    auxiliary: IntIn(0, 31) = None
-    levels: IntIn(2, 10) = None
-    rescue: Bool = None
-    horizon: IntIn(1, 500) = None
-    discount: Unit = None
-    initial: Literal["random", "heavy"] = None
-    sudden_event: IntIn(1, 500) | None = None
-    deadline: IntIn(1, 500) | None = None
-    system_reward: Literal["completion", "negative_fire"] = None
-    system_w: Unit = None
-    transition: TransitionIn = None
-    observation: ObservationIn = None
-    comm: CommIn = None
-    name: Label = None
+def spec_model(name: str, cls, section: str, *, nested: dict[str, Any] | None = None, only=None,
+               defaults: dict[str, Any] | None = None, doc: str | None = None):
+    """A Strict model with one optional field per field of the core dataclass `cls` (those in `only`)."""
+    nested, defaults, bounds = nested or {}, defaults or {}, BOUNDS[section]
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if only is not None and f.name not in only:
+            continue
+        default = defaults.get(f.name)
+        if f.name in nested:
+            fields[f.name] = (nested[f.name], default)
+        elif f.name in bounds:
+            b = bounds[f.name]
+            fields[f.name] = (field_type(b, _describe(section, f.name, b)), default)
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: no bound in core to build the API field from")
+    return create_model(name, __base__=Strict, __doc__=doc or cls.__doc__, **fields)
 
 
-class LearnerIn(Strict):
-    hidden: list[IntIn(1, 1024)] = Field(None, min_length=1, max_length=4)
-    lr: FloatIn(0.0, 1.0, lo_open=True) = None
-    batch_size: IntIn(1, 4096) = None
-    buffer_size: IntIn(1, 1_000_000) = None
-    learning_starts: IntIn(0, 1_000_000) = None
-    train_every: IntIn(1, 1000) = None
-    target_every: IntIn(1, 1_000_000) = None
-    eps_start: Unit = None
-    eps_end: Unit = None
-    eps_fraction: Unit = None
-    num_envs: IntIn(1, 1024) = None
-    gamma: Unit | None = None
+AgentIn = spec_model("AgentIn", AgentSpec, "agent")
+TeamIn = spec_model("TeamIn", TeamSpec, "team", nested={"agents": Annotated[
+    list[AgentIn], Field(min_length=BOUNDS["team"]["agents"].min_items, max_length=BOUNDS["team"]["agents"].max_items,
+                         description=BOUNDS["team"]["agents"].text())]})
+TransitionIn = spec_model("TransitionIn", TransitionParams, "transition")
+ObservationIn = spec_model("ObservationIn", ObservationParams, "observation")
+CommIn = spec_model("CommIn", CommParams, "comm")
+ScenarioIn = spec_model("ScenarioIn", ScenarioSpec, "scenario",
+                        nested={"transition": TransitionIn, "observation": ObservationIn, "comm": CommIn})
+LearnerIn = spec_model("LearnerIn", LearnerParams, "learner")
 
 
 class ConfigIn(Strict):
@@ -102,20 +105,16 @@ class ConfigIn(Strict):
 
     scenario: ScenarioIn = None
     team: TeamIn = None
-    episodes: IntIn(1, MAX_EPISODES) = None
+    episodes: field_type(BOUNDS["config"]["episodes"]) = None
     seed: Seed = None
-    reward: Literal["belief", "system"] = None
+    reward: field_type(BOUNDS["config"]["reward"]) = None
     learner: LearnerIn = None
     preset: PresetName | Literal[""] = None
 
 
-class EvaluationIn(Strict):
-    """An evaluation protocol; omitted fields take the scenario's values."""
-
-    trials: IntIn(1, MAX_TRIALS) = Field(2000, description="evaluation trials, 1..100000")
-    seed: Seed = None
-    sudden_event: IntIn(1, 500) | None = Field(None, description="step at which every fire jumps to the top level")
-    deadline: IntIn(1, 500) | None = Field(None, description="failure if not all demands are 0 by this step")
-    horizon: IntIn(1, 500) | None = None
-    auxiliary: Bool | None = Field(None, description="auxiliary houses start at the top level (default: if any)")
-    heavy: Bool = Field(False, description="heavy initial demands (levels >= 3)")
+# The protocol fields a request may set (baselines are the server's choice).
+EvaluationIn = spec_model(
+    "EvaluationIn", EvalConfig, "evaluation",
+    only=("trials", "seed", "sudden_event", "deadline", "horizon", "auxiliary", "heavy"),
+    defaults={"trials": 2000, "heavy": False},
+    doc="An evaluation protocol; omitted fields take the scenario's values.")

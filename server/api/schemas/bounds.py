@@ -1,0 +1,53 @@
+"""Every bound the API documents and enforces, taken from the core, never written again here.
+
+core.specs' tables (agent, team, scenario, transition, observation, comm) are the ones its
+validators check; LearnerParams', EvalConfig's and TrainConfig's are read off their validators
+(core.bounds.trace_bounds), so a range changed in core/learner.py or core/evaluation.py moves
+the OpenAPI document and GET /api/presets `limits` with it. The server's own work caps
+(episodes per run, study seeds) are the only additions, and they only tighten a core bound.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from core.bounds import Bound, trace_bounds
+from core.evaluation import EvalConfig
+from core.learner import REWARDS, LearnerParams, TrainConfig
+from core.specs import BOUNDS as SPEC_BOUNDS
+from core.specs import HORIZON_MAX, AgentSpec, ScenarioSpec, TeamSpec
+
+MAX_EPISODES = 100_000  # a server cap on one run's episodes (core allows more: bench and CLI runs)
+MAX_STUDY_SEEDS = 10  # seeds per variant of a study request (each is a run trained on this machine)
+
+
+def _capped(b: Bound, hi: float) -> Bound:
+    return dataclasses.replace(b, hi=min(b.hi, hi) if b.hi is not None else hi)
+
+
+LEARNER_BOUNDS = trace_bounds(LearnerParams, prefix="learner")
+# sudden_event and deadline are at most the scenario's horizon: traced with the longest one
+EVAL_BOUNDS = trace_bounds(EvalConfig, lambda e: e.validate(ScenarioSpec(horizon=HORIZON_MAX)), prefix="evaluation")
+_train = trace_bounds(TrainConfig, prefix="config", base=TrainConfig(ScenarioSpec(), TeamSpec((AgentSpec(),))))
+CONFIG_BOUNDS = {
+    "episodes": _capped(_train["episodes"], MAX_EPISODES),
+    "seed": _train["seed"],
+    "reward": Bound("choice", choices=REWARDS),  # TrainConfig checks it with its own `in REWARDS`
+}
+
+BOUNDS: dict[str, dict[str, Bound]] = {**SPEC_BOUNDS, "learner": LEARNER_BOUNDS, "evaluation": EVAL_BOUNDS,
+                                       "config": CONFIG_BOUNDS}
+
+
+def limits() -> dict:
+    """GET /api/presets `limits`: the [lo, hi] pairs the composer draws its inputs with (the keys it has
+    always read, and more), and `bounds`, every field's Bound as JSON."""
+    sc, cfg = BOUNDS["scenario"], BOUNDS["config"]
+    pairs = {
+        "episodes": cfg["episodes"].pair(), "trials": BOUNDS["evaluation"]["trials"].pair(),
+        "capability": BOUNDS["agent"]["fire"].pair(), "agents": BOUNDS["team"]["agents"].pair(),
+        "houses": sc["houses"].pair(), "horizon": sc["horizon"].pair(), "levels": sc["levels"].pair(),
+        "auxiliary": sc["auxiliary"].pair(), "seeds": [1, MAX_STUDY_SEEDS],
+        "num_envs": BOUNDS["learner"]["num_envs"].pair(),
+    }
+    return {**pairs, "bounds": {sec: {k: b.as_dict() for k, b in table.items()} for sec, table in BOUNDS.items()}}
