@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import env, potential, rng, stats
+from . import env, potential, potential_stats, rng, stats
 from .policies import BASELINES, decide, random_policy, stay_policy, worst_believed_policy
 from .specs import ScenarioSpec, SpecError, TeamSpec, _int
 
@@ -164,41 +164,19 @@ def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) 
     return out
 
 
-_SOLVED: dict[tuple, potential.Solution] = {}  # in-process cache of exact solutions (a few MB each)
-_SOLVED_MAX = 8
-
-
-def solved_potential(team: TeamSpec, cfg: EvalConfig, sc: ScenarioSpec) -> tuple[potential.Solution | None, bool]:
-    """(the exact solution of the evaluated env sc = cfg.scenario_for(...), or None beyond the
-    budget; whether it came from the cache). The solution does not depend on the start."""
-    caps = tuple((a.fire, a.rescue) for a in team.agents)
-    key = (sc, caps, cfg.auxiliary, sc.sudden_event)
-    if key in _SOLVED:
-        return _SOLVED[key], True
-    pb = potential.problem_for(sc, team, evaluation=True, heavy=cfg.heavy or None, auxiliary=cfg.auxiliary,
-                               sudden_event=sc.sudden_event)
-    if not pb.fits():
-        return None, False
-    if len(_SOLVED) >= _SOLVED_MAX:
-        _SOLVED.pop(next(iter(_SOLVED)))
-    _SOLVED[key] = potential.solve(pb)
-    return _SOLVED[key], False
-
-
 def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray,
                      deadline: int) -> OptimumResults:
-    """The potential on the evaluation's trials: exact policy if it fits, else the heuristic."""
-    from .potential_heuristic import WINDOW, LookaheadPolicy
+    """The potential on the evaluation's trials: the exact policy if it fits, else the heuristic
+    (core.potential.optimum_policy; the exact solution is cached in-process per env)."""
+    from .potential_heuristic import WINDOW
 
     sc, t0 = params.scenario, time.perf_counter()
     heavy = cfg.heavy or None
     start = "heavy" if (cfg.heavy or sc.initial == "heavy") else "random"
-    sol, cached = solved_potential(team, cfg, sc)
-    if sol is not None:
-        policy = potential.OptimalPolicy(sol)
-    else:
-        policy = LookaheadPolicy(params)
-    counted = potential.CountingPolicy(policy, sc.houses, params.tables.levels)
+    cached = potential.is_cached(params)
+    policy = potential.optimum_policy(params)
+    sol = policy.solution if isinstance(policy, potential.OptimalPolicy) else None
+    counted = potential_stats.CountingPolicy(policy, sc.houses, params.tables.levels)
     res = rollout(params, keys, counted, deadline)
     first, every = counted.first.result(), counted.all.result()
     info = {"method": "exact" if sol is not None else "heuristic", "states": potential.Problem(params).states,
@@ -206,12 +184,11 @@ def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, key
             "shared_first": first["shared"], "shared_first_by_level": first["by_level"],
             "shared_episode": every["shared"], "shared_episode_by_level": every["by_level"]}
     if sol is not None:
-        info.update(value=sol.value(heavy), seconds=sol.seconds, cached=cached,
-                    starts={name: {"value": sol.value(h), **_first(potential.first_decision(sol, h))}
-                            for name, h in (("random", False), ("heavy", True))})
-        # exact over b⁰, not the trials' sample
-        info.update(shared_first=info["starts"][start]["shared_first"],
-                    shared_first_by_level=info["starts"][start]["shared_first_by_level"])
+        starts = {name: {"value": sol.value(h), **_first(potential_stats.first_decision(sol, h))}
+                  for name, h in (("random", False), ("heavy", True))}
+        # the first decision's sharing exact over b⁰, not the trials' sample
+        info.update(value=sol.value(heavy), seconds=sol.seconds, cached=cached, starts=starts,
+                    **{k: starts[start][k] for k in ("shared_first", "shared_first_by_level")})
     else:
         info.update(value=float(res.score.mean()), seconds=time.perf_counter() - t0, cached=False,
                     window=WINDOW, search="exhaustive" if policy.problem is not None else "coordinate ascent",

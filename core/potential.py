@@ -33,7 +33,7 @@ from __future__ import annotations
 import itertools
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -341,59 +341,42 @@ class OptimalPolicy:
         return pb.joint[self.solution.policy[t, pb.index(state.levels)].astype(np.int64)]
 
 
-class Sharing:
-    """How often two or more agents share a house, over decisions (levels [N, p, D], actions [N, n]),
-    and by the house's worst demand level l: P(>= 2 agents at a house | its worst level is l)."""
-
-    def __init__(self, houses: int, levels: int):
-        self.houses = houses
-        self.shared, self.mass = 0.0, 0.0
-        self.by_num, self.by_den = np.zeros(levels), np.zeros(levels)
-
-    def add(self, levels: np.ndarray, actions: np.ndarray, weights: np.ndarray | None = None) -> None:
-        N = len(actions)
-        w = np.ones(N) if weights is None else np.asarray(weights, float)
-        count = np.zeros((N, self.houses), dtype=np.int64)
-        np.add.at(count, (np.arange(N)[:, None], actions), 1)
-        crowded = count >= 2
-        worst = np.asarray(levels).max(-1)  # [N, p]
-        self.shared += float(w @ crowded.any(1))
-        self.mass += float(w.sum())
-        for lv in range(len(self.by_num)):
-            at = worst == lv
-            self.by_den[lv] += float((w[:, None] * at).sum())
-            self.by_num[lv] += float((w[:, None] * (at & crowded)).sum())
-
-    def result(self) -> dict:
-        by = [float(n / d) if d > 0 else None for n, d in zip(self.by_num, self.by_den, strict=True)]
-        return {"shared": self.shared / self.mass if self.mass > 0 else None, "by_level": by}
+def solved(params: env.EnvParams) -> Solution | None:
+    """The exact solution of the env `params` simulates (row 0), cached in-process; None beyond the
+    budget. The solution does not depend on the start, so random and heavy share it."""
+    key = _key(params)
+    if key not in _SOLVED:
+        one = replace(params, **{f: getattr(params, f)[:1] for f in ("caps", "sensing", "comm", "u", "b_th", "w")})
+        pb = Problem(one)
+        if not pb.fits():
+            return None
+        if len(_SOLVED) >= _SOLVED_MAX:
+            _SOLVED.pop(next(iter(_SOLVED)))
+        _SOLVED[key] = solve(pb)
+    return _SOLVED[key]
 
 
-class CountingPolicy:
-    """Any Policy, with `Sharing` of its first decisions and of all its decisions."""
-
-    def __init__(self, policy, houses: int, levels: int):
-        self.policy = policy
-        self.first, self.all = Sharing(houses, levels), Sharing(houses, levels)
-
-    def __call__(self, state: env.EnvState, t: int) -> np.ndarray:
-        actions = self.policy(state, t)
-        self.all.add(state.levels, actions)
-        if t == 0:
-            self.first.add(state.levels, actions)
-        return actions
+_SOLVED: dict[tuple, Solution] = {}  # a few MB each (the policy table is h x S int16)
+_SOLVED_MAX = 8
 
 
-def first_decision(solution: Solution, heavy: bool | None = None) -> dict:
-    """`Sharing` of the first decision, exact: every state weighted by b⁰."""
-    pb = solution.problem
-    b0 = pb.initial(heavy)
-    s = np.flatnonzero(b0)
-    levels = np.zeros((len(s), pb.scenario.houses, pb.dims[1]), dtype=np.int64)
-    levels[:, : pb.dims[0]] = pb.level_table[s]
-    out = Sharing(pb.scenario.houses, pb.dims[2])
-    out.add(levels, pb.joint[solution.policy[0, s].astype(np.int64)], b0[s])
-    return out.result()
+def _key(params: env.EnvParams) -> tuple:
+    return params.scenario, params.caps[0].tobytes(), params.aux_active, params.sudden_event
+
+
+def is_cached(params: env.EnvParams) -> bool:
+    return _key(params) in _SOLVED
+
+
+def optimum_policy(params: env.EnvParams):
+    """The team's potential as a Policy on the true state: the exact optimum when it fits the budget,
+    else the look-ahead heuristic (core.potential_heuristic)."""
+    sol = solved(params)
+    if sol is not None:
+        return OptimalPolicy(sol)
+    from .potential_heuristic import LookaheadPolicy
+
+    return LookaheadPolicy(params)
 
 
 def problem_for(scenario: ScenarioSpec, team: TeamSpec, *, evaluation: bool = True, heavy: bool | None = None,

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from core import presets
 from core.evaluation import EvalConfig, baseline_policy, eval_params, rollout, trial_keys
-from core.potential import OptimalPolicy, Problem, Sharing, evaluate, first_decision, problem_for, solve
+from core.potential import OptimalPolicy, Problem, evaluate, problem_for, solve
+from core.potential_stats import Sharing, first_decision
 from core.reference import reference_system_reward, reference_transition_probs
 from core.specs import AgentSpec, ScenarioSpec, TeamSpec, TransitionParams
 from core.tables import FIRE, build_tables
