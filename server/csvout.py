@@ -1,4 +1,5 @@
-"""CSV downloads: a header row, one row per record, a meaningful file name.
+"""CSV: the one writer, for downloads (a header row, one row per record, a meaningful file name)
+and for the files `htlab train` / `evaluate` write.
 
 Every cell, header row included, goes through `cell()`, the one place to neutralise
 spreadsheet formulas or change number formatting. A text cell that a spreadsheet would
@@ -9,10 +10,12 @@ apostrophe, as OWASP recommends; numbers are written as numbers (a negative scor
 
 from __future__ import annotations
 
+import csv
 import io
+import os
 import re
-
-from fastapi.responses import Response
+from pathlib import Path
+from typing import TextIO
 
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n")
 
@@ -37,27 +40,41 @@ def neutralise(text: str) -> str:
     return "'" + text if text.startswith(FORMULA_START) or text.lstrip(" ").startswith(FORMULA_START) else text
 
 
-def field(text: str) -> str:
-    """RFC 4180 quoting: a field with a comma, a quote, CR or LF is quoted, its quotes doubled. (The csv
-    module leaves a lone CR unquoted when the line terminator is LF, which splits the row in a reader.)"""
-    if any(ch in text for ch in ',"\r\n'):
-        return '"' + text.replace('"', '""') + '"'
-    return text
+def write_rows(f: TextIO, rows: list[dict], columns: list[str] | None = None) -> None:
+    """Header and rows to a text file with the csv module, every cell through `cell()`. RFC 4180 line ends
+    (CRLF): the csv module quotes a field holding a character of the line terminator, so a cell with a lone
+    CR or LF is quoted and never splits its row in a reader."""
+    columns = columns or (list(rows[0]) if rows else [])
+    if not columns:
+        return  # nothing to say: an empty file, not an empty header
+    w = csv.writer(f, lineterminator="\r\n")
+    w.writerow([cell(c) for c in columns])
+    for r in rows:
+        w.writerow([cell(r.get(c)) for c in columns])
 
 
 def csv_text(rows: list[dict], columns: list[str] | None = None) -> str:
-    columns = columns or (list(rows[0]) if rows else [])
     buf = io.StringIO()
-    buf.write(",".join(field(cell(c)) for c in columns) + "\n")
-    for r in rows:
-        buf.write(",".join(field(cell(r.get(c))) for c in columns) + "\n")
+    write_rows(buf, rows, columns)
     return buf.getvalue()
+
+
+def write_csv(path: str | os.PathLike, rows: list[dict], columns: list[str] | None = None) -> Path:
+    """A CSV file written atomically (a temporary file renamed into place): `htlab train` / `evaluate`."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as f:
+        write_rows(f, rows, columns)
+    tmp.replace(path)
+    return path
 
 
 def safe_filename(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "htlab.csv"
 
 
-def csv_response(rows: list[dict], filename: str, columns: list[str] | None = None) -> Response:
+def csv_response(rows: list[dict], filename: str, columns: list[str] | None = None):
+    from fastapi.responses import Response  # here: the CLI writes CSV files without loading the web stack
+
     return Response(csv_text(rows, columns), media_type="text/csv; charset=utf-8",
                     headers={"Content-Disposition": f'attachment; filename="{safe_filename(filename)}"'})

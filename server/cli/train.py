@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ from core.configs import build_config
 from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets, report
 from core.learner import Trainer, curve_table
 
+from ..csvout import write_csv
 from ..progress import Progress
 from ..versioning import code_version
 
@@ -43,16 +43,6 @@ def add_parsers(sub) -> None:
     e.add_argument("--heavy", action="store_true", help="heavy initial demands (>= 3)")
     e.add_argument("--json", action="store_true", help="print the summary as JSON")
     e.set_defaults(func=run_evaluate)
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", newline="") as f:
-        if rows:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-    tmp.replace(path)
 
 
 def run_train(args: argparse.Namespace) -> int:

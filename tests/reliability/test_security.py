@@ -142,6 +142,14 @@ def test_csv_numbers_and_plain_text_are_left_alone():
         ["-1.5", "-3", "0.25", "", "true", "abc", "a=b", "1-2"]
 
 
+def is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def test_formula_injection_through_run_labels_end_to_end(client, settings):
     evil = ['=HYPERLINK("http://evil.example","x")', "+cmd|' /C calc'!A0", "-2+3", "@SUM(A1:A2)", "\tTAB",
             "\rCR"]
@@ -155,7 +163,8 @@ def test_formula_injection_through_run_labels_end_to_end(client, settings):
     assert r.status_code == 200
     rows = parse_csv(r.text)
     assert sorted(row["label"] for row in rows) == sorted("'" + e for e in evil)
-    assert all(not v.startswith(security_formula) for row in rows for v in row.values()
+    # text cells never start a formula; numbers stay numbers (a CI bound or a potential fraction may be negative)
+    assert all(not v.startswith(security_formula) for row in rows for v in row.values() if not is_number(v)
                for security_formula in ("=", "+", "-", "@", "\t", "\r"))
     assert '"' not in r.headers["content-disposition"].split('filename="', 1)[1][:-1]
     for path in (f"/api/runs/{train['run_id']}/curve.csv", f"/api/runs/{train['run_id']}/evaluation.csv"):

@@ -7,7 +7,10 @@ import sys
 
 import pytest
 
+from core.evaluation import ALL_BASELINES
+from server import csvout
 from server.cli import main
+from server.cli import train as cmd_train
 
 
 def read_csv(path):
@@ -30,8 +33,19 @@ def test_train_then_evaluate(tmp_path, capsys):
     rows = read_csv(out / "evaluation.csv")
     assert len(rows) == 50 and list(rows[0]) == ["trial", "score", "completion_step", "failed"]
     summary = json.loads((out / "evaluation.json").read_text())
-    assert summary["protocol"]["sudden_event"] == 5 and set(summary["baselines"]) == {"random", "stay", "worst"}
+    assert summary["protocol"]["sudden_event"] == 5 and set(summary["baselines"]) == set(ALL_BASELINES)
     assert summary["team"]["trials"] == 50
+
+
+def test_the_cli_writes_csv_with_the_one_writer(tmp_path):
+    """htlab train / evaluate write their CSV files through server/csvout.py: formulas neutralised, the header
+    too; numbers and booleans as the API's downloads write them."""
+    assert cmd_train.write_csv is csvout.write_csv
+    path = csvout.write_csv(tmp_path / "x.csv", [{"=cmd": "=1+1", "n": -1.5, "ok": True, "none": None}])
+    rows = read_csv(path)
+    assert rows == [{"'=cmd": "'=1+1", "n": "-1.5", "ok": "true", "none": ""}]
+    assert not list(tmp_path.glob("*.tmp"))
+    assert csvout.write_csv(tmp_path / "empty.csv", []).read_text() == ""
 
 
 def test_train_resume_extends_the_run(tmp_path):
