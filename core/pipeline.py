@@ -27,12 +27,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .evaluation import EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
+from .evaluation import OPTIMUM, EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
 from .evaluation import summarize as trial_summary
 from .learner import LearnerParams, TrainConfig, Trainer, stack_key
 from .specs import ScenarioSpec, TeamSpec
 
 BRIEF = ("mean", "ci95", "std", "failure_rate", "completion_step_mean")  # a baseline's fields in a summary
+VOLATILE = ("seconds", "cached")  # fields of a potential that describe the process, not the team
 
 
 class Stopped(Exception):  # noqa: N818 - control flow, not an error
@@ -256,14 +257,25 @@ def brief(r: TrialResults) -> dict:
     return {k: m[k] for k in BRIEF}
 
 
-def beside(results: dict[str, dict], labels: list[str]) -> dict:
-    """What a variant is shown beside: the baselines of its first run that has them, and the team's
-    potential when core.evaluation's report gives one."""
+def beside(results: dict[str, dict], labels: list[str], mean: float | None = None) -> dict:
+    """What a variant is shown beside: the baselines of its first run that has them (they do not depend on
+    the seed: every run plays the same trials), and the team's potential when core.evaluation's report
+    gives one, with the variant's `mean` as a fraction of the way from random to the optimum."""
     r = next((results[lab] for lab in labels if "baselines" in results[lab]), {})
-    out: dict = {"baselines": {k: brief(b) for k, b in r.get("baselines", {}).items()}}
-    potential = (r.get("report") or {}).get("potential")
-    if potential is not None:
-        out["potential"] = potential
+    rep = r.get("report") or {}
+    base = {}
+    for k, b in r.get("baselines", {}).items():
+        base[k] = brief(b)
+        frac = rep.get("baselines", {}).get(k, {}).get("potential_fraction")
+        if frac is not None:
+            base[k]["potential_fraction"] = frac
+    out: dict = {"baselines": base}
+    if rep.get("potential") is not None:
+        # how long the solve took, and whether a cache had it, say nothing about the team
+        out["potential"] = {k: v for k, v in rep["potential"].items() if k not in VOLATILE}
+        lo, hi = base.get("random", {}).get("mean"), base.get(OPTIMUM, {}).get("mean")
+        if mean is not None and lo is not None and hi is not None and abs(hi - lo) > 1e-12:
+            out["potential_fraction"] = (mean - lo) / (hi - lo)
     return out
 
 
@@ -280,7 +292,7 @@ def generic_summary(plan: Plan, results: dict[str, dict]) -> dict:
         s = trial_summary(p.score, p.completion_step, p.failed)
         last = [float(np.mean([r["system_score"] for r in results[lab]["curve"][-20:]])) for lab in labels]
         rows.append({"label": v, "x": v, **s, "seeds": len(labels), "runs": labels,
-                     "score_last20": float(np.mean(last)), **beside(results, labels)})
+                     "score_last20": float(np.mean(last)), **beside(results, labels, s["mean"])})
     study = {"name": plan.name, "title": f"custom study {plan.name}", "x_label": "variant", "variants": rows}
     return {"studies": {plan.name: study}, "claims": []}
 

@@ -330,7 +330,7 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
         variants.append({
             "label": v.label, "x": v.x, "reward": v.reward, "team": _team_brief(v.team),
             **stats[v.label],
-            **pipeline.beside(results, labs),  # the baselines (and the potential, when evaluated)
+            **pipeline.beside(results, labs, stats[v.label]["mean"]),  # baselines (and potential, if evaluated)
             "histogram": histogram(pooled, 30, lo, hi),
             "curve": {"system_score": curve_band(curves[v.label], "system_score"),
                       "belief_reward": curve_band(curves[v.label], "belief_reward")},

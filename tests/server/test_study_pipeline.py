@@ -1,0 +1,57 @@
+"""Study jobs go through core.pipeline like `htlab reproduce`: a named study's job summary is reproduce's
+summary (same statistics, histograms, curves, claims), and the studies API shows the baselines and the
+potential beside every variant, for named and custom studies."""
+
+from __future__ import annotations
+
+import json
+
+from server_helpers import FAST, drain
+
+from core import studies
+
+
+def _same(a, b) -> None:
+    assert json.loads(json.dumps(a)) == json.loads(json.dumps(b))
+
+
+def _beside_every_variant(variants: list[dict]) -> None:
+    for v in variants:
+        assert set(v["baselines"]) == {"random", "stay", "worst", "optimum"}, v["label"]
+        assert v["potential"]["method"] in ("exact", "heuristic") and "seconds" not in v["potential"]
+        assert v["potential"]["value"] > v["baselines"]["random"]["mean"]
+        lo, hi = v["baselines"]["random"]["mean"], v["baselines"]["optimum"]["mean"]
+        assert abs(v["potential_fraction"] - (v["mean"] - lo) / (hi - lo)) < 1e-9
+
+
+def test_a_named_study_job_summarises_as_reproduce_does(client, settings):
+    kw = {"episodes": 8, "seeds": 1, "trials": 16}
+    job = client.post("/api/jobs", json={"kind": "study", "study": "fig4a", "quick": True, **kw}).json()
+    assert drain(settings) == ["succeeded"]
+    got = client.get(f"/api/studies/{job['id']}").json()["results"]
+    plan = studies.plan("fig4a", True, **kw)
+    ref = studies.summarize("fig4a", plan, studies.run(plan))
+    _same(got["claims"], ref["claims"])
+    g, r = got["studies"]["fig4a"], ref["studies"]["fig4a"]
+    _same({k: v for k, v in g.items() if k != "variants"}, {k: v for k, v in r.items() if k != "variants"})
+    _beside_every_variant(g["variants"])
+    for gv, rv in zip(g["variants"], r["variants"], strict=True):
+        # reproduce shows stay and random (the job's evaluations hold every baseline): the same numbers
+        _same({k: {f: x for f, x in gv["baselines"][k].items() if f != "potential_fraction"}
+               for k in studies.BASELINES_SHOWN}, {k: rv["baselines"][k] for k in studies.BASELINES_SHOWN})
+        strip = ("baselines", "potential", "potential_fraction")
+        _same({k: v for k, v in gv.items() if k not in strip}, {k: v for k, v in rv.items() if k not in strip})
+
+
+def test_a_custom_study_shows_the_baselines_and_potential_beside_every_variant(client, settings):
+    body = {"kind": "study", "name": "pair", "evaluation": {"trials": 16}, "configs": [
+        {"preset": p, "episodes": 8, "num_envs": 8, "config": FAST, "seed": s, "label": p}
+        for p in ("fig4-nh0", "fig4-nh2") for s in (0, 1)]}
+    job = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    variants = client.get(f"/api/studies/{job['id']}").json()["results"]["studies"]["pair"]["variants"]
+    assert [v["label"] for v in variants] == ["fig4-nh0", "fig4-nh2"] and all(v["seeds"] == 2 for v in variants)
+    _beside_every_variant(variants)
+    ev = client.get(f"/api/runs/{job['run_ids'][0]}/evaluation").json()  # the lowest seed's evaluation
+    assert variants[0]["baselines"]["stay"]["mean"] == ev["summary"]["baselines"]["stay"]["mean"]
+    assert variants[0]["potential"]["value"] == ev["summary"]["potential"]["value"]
