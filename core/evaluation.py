@@ -196,6 +196,15 @@ def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, key
     return OptimumResults(res.score, res.completion_step, res.failed, potential=info)
 
 
+def potential_report(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) -> dict:
+    """The potential alone (`htlab potential`, /api/potential): `potential`'s fields, and the summaries
+    of the optimum (`simulated`) and of random on the same trials, under the protocol cfg."""
+    base = evaluate_baselines(scenario, team, replace(cfg, baselines=("random", OPTIMUM)))
+    r = report(base[OPTIMUM], base)
+    return {**r["potential"], "trials": cfg.trials, "simulated": r["baselines"][OPTIMUM],
+            "random": r["baselines"]["random"]}
+
+
 def _first(s: dict) -> dict:
     return {"shared_first": s["shared"], "shared_first_by_level": s["by_level"]}
 

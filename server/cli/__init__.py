@@ -1,4 +1,4 @@
-"""The `htlab` console script: serve, train, evaluate, reproduce, bench, model.
+"""The `htlab` console script: serve, train, evaluate, reproduce, bench, model, potential.
 
 Each subcommand lives in its own module (server/cli/<command>.py, bench/cli.py) and is
 imported lazily, so `htlab model` does not pay for torch or FastAPI imports.
@@ -13,7 +13,8 @@ import sys
 from core.specs import SpecError
 
 # subcommand -> module with add_parsers(sub) (several commands) or add_parser(sub) + run(args)
-MODULES = ["server.cli.train", "server.cli.model", "server.cli.serve", "server.cli.reproduce", "bench.cli"]
+MODULES = ["server.cli.train", "server.cli.model", "server.cli.potential", "server.cli.serve", "server.cli.reproduce",
+           "bench.cli"]
 
 
 def build_parser() -> argparse.ArgumentParser:

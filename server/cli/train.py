@@ -107,9 +107,15 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     print(f"evaluation of {d} over {ec.trials} trials (evaluation.csv, evaluation.json)")
-    print(f"{'policy':<10} {'mean score':>11} {'std':>8} {'95% CI':>20} {'failure':>8} {'done at':>8}")
+    print(f"{'policy':<10} {'mean score':>11} {'std':>8} {'95% CI':>20} {'failure':>8} {'done at':>8}"
+          f" {'of potential':>13}")
     for name, s in [("team", summary["team"]), *summary["baselines"].items()]:
         ci = f"[{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
         step = f"{s['completion_step_mean']:.1f}" if s["completion_step_mean"] is not None else "-"
-        print(f"{name:<10} {s['mean']:>11.3f} {s['std']:>8.3f} {ci:>20} {s['failure_rate']:>8.1%} {step:>8}")
+        frac = "-" if s.get("potential_fraction") is None else f"{s['potential_fraction']:.1%}"
+        print(f"{name:<10} {s['mean']:>11.3f} {s['std']:>8.3f} {ci:>20} {s['failure_rate']:>8.1%} {step:>8} {frac:>13}")
+    if summary.get("potential"):
+        from .potential import potential_line
+
+        print(potential_line(summary["potential"]))
     return 0

@@ -2,10 +2,10 @@
 
 from fastapi import APIRouter
 
-from . import compare, episodes, jobs, meta, runs, studies
+from . import compare, episodes, jobs, meta, potential, runs, studies
 
 api_router = APIRouter(prefix="/api")
-for _m in (meta, jobs, runs, episodes, compare, studies):
+for _m in (meta, jobs, runs, episodes, compare, studies, potential):
     api_router.include_router(_m.router)
 
 

@@ -1,0 +1,54 @@
+"""GET /api/potential?preset=NAME[&heavy=true&horizon=H], POST /api/potential {train job body}.
+
+The team's potential (core.potential): the exact centralised full-information optimum under the
+evaluation protocol, or beyond the solver's budget the labelled look-ahead heuristic; what
+`htlab potential --json` prints. Computed in the request (exact solutions are cached in-process).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query
+
+from core.evaluation import potential_report
+from core.presets import PRESETS
+
+from ..schemas.bounds import BOUNDS
+from ..schemas.common import Bool, ErrorPublic, IntIn
+from ..schemas.jobs import TrainSpec
+from ..schemas.potential import PotentialCreate, PotentialPublic
+from ..schemas.specs import MAX_TRIALS, EvaluationIn, field_type
+from ..submit import build_eval, build_train_config
+
+router = APIRouter(tags=["potential"])
+ERRORS = {422: {"model": ErrorPublic}}
+DEFAULT_TRIALS = 500
+PresetParam = Annotated[Literal[tuple(PRESETS)], Query(description="a preset name (GET /api/presets)")]
+
+
+def _compute(cfg, ec) -> dict:
+    return {"preset": cfg.preset, "scenario": cfg.scenario.name, "team": cfg.team.name,
+            "houses": cfg.scenario.houses, "agents": cfg.team.n, **potential_report(cfg.scenario, cfg.team, ec)}
+
+
+@router.get("/potential", response_model=PotentialPublic, responses=ERRORS)
+def potential_of_preset(
+        preset: PresetParam,
+        heavy: Annotated[Bool, Query(description="heavy initial demands (>= 3)")] = False,
+        horizon: Annotated[field_type(BOUNDS["scenario"]["horizon"]) | None, Query()] = None,
+        trials: Annotated[IntIn(1, MAX_TRIALS), Query(description="simulated trials")] = DEFAULT_TRIALS):
+    """A preset's potential under its evaluation protocol."""
+    cfg = build_train_config(TrainSpec(preset=preset, horizon=horizon))
+    ec = build_eval(EvaluationIn(trials=trials, heavy=heavy), cfg, prefix="")
+    return _compute(cfg, ec)
+
+
+@router.post("/potential", response_model=PotentialPublic, responses=ERRORS)
+def potential_of_config(body: PotentialCreate):
+    """The potential of a train job's team and scenario, under its `evaluation` protocol."""
+    cfg = build_train_config(body)
+    ev = body.evaluation or EvaluationIn(trials=DEFAULT_TRIALS)
+    if body.heavy:
+        ev = ev.model_copy(update={"heavy": True})
+    return _compute(cfg, build_eval(ev, cfg, prefix="evaluation"))

@@ -1,0 +1,78 @@
+"""The team's potential (GET/POST /api/potential): request body and response."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, Field
+
+from storage import JobKind
+
+from .common import Bool, IntIn, Tag
+from .jobs import TrainSpec
+from .specs import MAX_EPISODES, EvaluationIn
+
+Share = Annotated[float, Field(ge=0.0, le=1.0)]
+ByLevel = Annotated[list[Share | None], Field(
+    description="index = a house's worst demand level: of the decisions where a house is at that level, the "
+                "share with two or more agents there (null if no house was)")]
+
+
+class PotentialCreate(TrainSpec):
+    """The same body as a train job (POST /api/jobs, kind "train"); training fields are ignored,
+    `evaluation` is the protocol the potential is computed under."""
+
+    kind: Literal[JobKind.train] | None = None
+    tags: list[Tag] = Field(default_factory=list, max_length=16, description="ignored")
+    checkpoint_every: IntIn(1, MAX_EPISODES) | None = Field(None, description="ignored")
+    evaluation: EvaluationIn | None = Field(None, description="the protocol (default: 500 trials)")
+    heavy: Bool = Field(False, description="heavy initial demands; the same as evaluation.heavy")
+
+
+class ScoreSummary(BaseModel):
+    trials: int = Field(ge=1)
+    mean: float = Field(description="mean discounted system score over the trials")
+    std: float = Field(ge=0.0)
+    ci95: list[float] = Field(min_length=2, max_length=2, description="Student t 95% interval of the mean")
+    failure_rate: Share
+    potential_fraction: float | None = Field(
+        description="(mean - random mean) / (optimum mean - random mean) on the same trials")
+
+
+class StartPublic(BaseModel):
+    value: float = Field(description="exact expected value from this start's b0")
+    shared_first: Share | None = Field(description="share of first decisions with two or more agents at a house")
+    shared_first_by_level: ByLevel
+
+
+class PotentialPublic(BaseModel):
+    """What a team could score with full information and central coordination."""
+
+    preset: str | None
+    scenario: str
+    team: str
+    houses: int = Field(ge=1)
+    agents: int = Field(ge=1)
+    method: Literal["exact", "heuristic"] = Field(
+        description="exact: the centralised fully observable optimum, an upper bound on every policy of "
+                    "the team; heuristic: a look-ahead policy on the true state, no bound")
+    value: float = Field(description="exact: the optimum's expected value from b0; heuristic: its mean score")
+    states: int = Field(ge=1, description="joint states (L^D per house in the state, to the number of houses)")
+    joint_actions: int = Field(ge=1)
+    seconds: float = Field(ge=0.0, description="exact: time to solve; heuristic: time to simulate")
+    cached: bool = Field(description="the exact solution was already solved in this process")
+    horizon: int = Field(ge=1)
+    start: Literal["random", "heavy"]
+    trials: int = Field(ge=1, description="simulated trials (the sharing over an episode, the heuristic's value)")
+    shared_first: Share | None = Field(description="first decisions with two or more agents at one house "
+                                       "(exact over b0 for the exact method)")
+    shared_first_by_level: ByLevel
+    shared_episode: Share | None = Field(description="every decision of the simulated episodes")
+    shared_episode_by_level: ByLevel
+    starts: dict[Literal["random", "heavy"], StartPublic] | None = Field(
+        None, description="exact only: value and first-decision sharing from each start")
+    window: int | None = Field(None, ge=1, description="heuristic only: look-ahead steps")
+    search: str | None = Field(None, description="heuristic only: exhaustive or coordinate ascent")
+    note: str | None = None
+    simulated: ScoreSummary = Field(description="the optimum (or heuristic) on the trials")
+    random: ScoreSummary = Field(description="random on the same trials")
