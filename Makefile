@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test serve lint bench reproduce browser-deps clean
+.PHONY: install test serve lint bench reproduce browser-deps node-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -22,9 +22,25 @@ browser-deps:
 	  else echo "chromium missing: browser tests will be skipped"; fi; \
 	fi
 
-test: $(STAMP) browser-deps
+# axe-core for the browser tests' accessibility checks (tests/frontend/test_frontend_a11y.py), from the npm
+# registry at the version package-lock.json pins, into node_modules/ (git-ignored); npm from Debian if missing.
+NPM ?= npm
+AXE := node_modules/axe-core/axe.min.js
+
+node-deps: $(AXE)
+
+$(AXE): package.json package-lock.json
+	@if ! command -v $(NPM) >/dev/null 2>&1; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq npm >/dev/null; \
+	  else echo "npm missing (apt-get install npm): axe-core cannot be installed"; exit 1; fi; \
+	fi
+	$(NPM) ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+test: $(STAMP) browser-deps node-deps
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest
 
 serve: $(STAMP)
 	$(BIN)/htlab serve

@@ -1,6 +1,8 @@
 // Plotly wrappers: one theme (read from the CSS custom properties), one palette, helpers for
 // bands, CI bars and heatmaps. Every chart keeps `uirevision`, so redrawing it with new data keeps the
-// user's zoom; a theme switch restyles every chart on the page in place.
+// user's zoom; a theme switch restyles every chart on the page in place. A chart is a labelled figure
+// (never role="img": plotly draws focusable buttons inside), and its modebar is one keyboard toolbar.
+import { h, nextId } from "./dom.js";
 
 export const PALETTE = ["#4e79a7", "#f28e2b", "#e15759", "#59a14f", "#b07aa1", "#76b7b2", "#edc948", "#ff9da7",
   "#9c755f", "#8cd17d"];
@@ -38,9 +40,57 @@ export function ready() {
 export const CONFIG = {
   responsive: true,
   displaylogo: false,
-  modeBarButtonsToRemove: ["select2d", "lasso2d", "autoScale2d", "toggleSpikelines"],
+  // sendChartToCloud would upload the chart to a server outside this one
+  modeBarButtonsToRemove: ["select2d", "lasso2d", "autoScale2d", "toggleSpikelines", "sendChartToCloud"],
   toImageButtonOptions: { format: "png", scale: 2 },
 };
+
+/** The element a chart is drawn in: a figure named by `label` (what the chart shows; its numbers are in the
+ *  card's table or CSV link). */
+export function chartBox(label, { id, cls = "", data = null, ...attrs } = {}) {
+  const el = h("div", { class: `chart ${cls}`.trim(), id, role: "figure", "aria-label": label, ...attrs });
+  if (data) dataOf(el, data);
+  return el;
+}
+
+/** Point a chart at the control or table holding its numbers (read after the chart's name). */
+export function dataOf(chartEl, dataEl) {
+  if (!dataEl.id) dataEl.id = nextId("data");
+  chartEl.setAttribute("aria-describedby", dataEl.id);
+  return chartEl;
+}
+
+/** Plotly's modebar as one tab stop (the ARIA toolbar pattern): Tab reaches its first button, the arrow keys
+ *  move between buttons, Enter / Space press one; the bar shows while focus is inside (CSS). Plotly may
+ *  rebuild the buttons on a redraw, so this runs after every draw. */
+export function keyboardModebar(el, label) {
+  const bar = el.querySelector(".modebar");
+  if (!bar) return;
+  bar.setAttribute("role", "toolbar");
+  bar.setAttribute("aria-label", `Chart tools${label ? `: ${label}` : ""}`);
+  const buttons = [...bar.querySelectorAll(".modebar-btn")];
+  if (!buttons.length) return;
+  let current = buttons.findIndex((b) => b.tabIndex === 0 && b.dataset.roving === "1");
+  if (current < 0) current = 0;
+  buttons.forEach((b, i) => {
+    b.tabIndex = i === current ? 0 : -1;
+    b.dataset.roving = "1";
+  });
+  if (bar.dataset.keys === "1") return;
+  bar.dataset.keys = "1";
+  bar.addEventListener("keydown", (e) => {
+    const list = [...bar.querySelectorAll(".modebar-btn")];
+    const i = list.indexOf(document.activeElement);
+    if (i < 0) return;
+    const to = { ArrowRight: i + 1, ArrowDown: i + 1, ArrowLeft: i - 1, ArrowUp: i - 1, Home: 0, End: list.length - 1 }[e.key];
+    if (to === undefined) return;
+    e.preventDefault();
+    const j = (to + list.length) % list.length;
+    list[i].tabIndex = -1;
+    list[j].tabIndex = 0;
+    list[j].focus();
+  });
+}
 
 function axisTheme(t) {
   return {
@@ -82,6 +132,7 @@ export function themed(layout = {}) {
     font: { color: t.muted, family: t.font },
     legend: { font: { color: t.fg } },
     hoverlabel: { bgcolor: t.surface, bordercolor: t.border, font: { color: t.fg, family: t.font, size: 12 } },
+    modebar: { bgcolor: t.surface, color: t.muted, activecolor: t.fg },
   };
   let out = merge(merge(base, layout), colours);
   const axes = Object.keys(out).filter((k) => /^[xy]axis\d*$/.test(k));
@@ -90,13 +141,53 @@ export function themed(layout = {}) {
   return out;
 }
 
+/** The heatmaps' colour scale, opaque (so a cell's colour, and the label colour read on it, is known):
+ *  from the card's second surface to the accent. */
 export function heatScale() {
   const t = theme();
-  return [[0, t.surface2], [0.5, rgba(hexOf(t.accent), 0.55)], [1, t.accent]];
+  const lo = hexOf(t.surface2, "#f0f2f5");
+  const hi = hexOf(t.accent, "#2a63c9");
+  return [[0, lo], [0.5, mix(lo, hi, 0.55)], [1, hi]];
 }
 
-function hexOf(c) {
-  return c.startsWith("#") ? c : "#2f6fdf";
+function hexOf(c, fallback) {
+  return /^#[0-9a-f]{6}$/i.test(c) ? c : fallback;
+}
+
+const rgbOf = (hex) => [1, 3, 5].map((i) => Number.parseInt(hex.slice(i, i + 2), 16));
+
+function mix(a, b, w) {
+  const [x, y] = [rgbOf(a), rgbOf(b)];
+  return `#${x.map((v, i) => Math.round(v + (y[i] - v) * w).toString(16).padStart(2, "0")).join("")}`;
+}
+
+function luminance(hex) {
+  const lin = (c) => {
+    const v = c / 255;
+    return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+  };
+  const [r, g, b] = rgbOf(hex);
+  return 0.2126 * lin(r) + 0.7152 * lin(g) + 0.0722 * lin(b);
+}
+
+/** The colour of scale `scale` at u in [0, 1]. */
+function scaleAt(scale, u) {
+  let k = 1;
+  while (k < scale.length - 1 && scale[k][0] < u) k++;
+  const [u0, c0] = scale[k - 1];
+  const [u1, c1] = scale[k];
+  return mix(c0, c1, u1 > u0 ? Math.max(0, Math.min(1, (u - u0) / (u1 - u0))) : 0);
+}
+
+/** Black or white, whichever reads better on `hex`: one of them is always at least 4.58:1 (WCAG AA). */
+export function inkOn(hex) {
+  const l = luminance(hex);
+  return (l + 0.05) / 0.05 >= 1.05 / (l + 0.05) ? "#000000" : "#ffffff";
+}
+
+function labelColours(trace) {
+  const scale = heatScale();
+  return trace.customdata.map((u) => (u === null ? "rgba(0,0,0,0)" : inkOn(scaleAt(scale, u))));
 }
 
 /** Draw or redraw a chart. Data is replaced; the view (zoom, hidden traces) survives via uirevision. */
@@ -105,6 +196,7 @@ export async function plot(el, traces, layout = {}, config = {}) {
   if (!el.isConnected) return;
   const lay = themed({ uirevision: "keep", ...layout });
   await Plotly.react(el, traces, lay, { ...CONFIG, ...config });
+  keyboardModebar(el, el.getAttribute("aria-label"));
   live.add(el);
 }
 
@@ -131,8 +223,13 @@ export function retheme() {
       live.delete(el);
       continue;
     }
-    const data = el.data.map((tr) => (tr.type === "heatmap" && tr.meta === "themed" ? { ...tr, colorscale: heatScale() } : tr));
-    window.Plotly.react(el, data, themed(el.layout), { ...CONFIG });
+    const data = el.data.map((tr) => {
+      if (tr.type === "heatmap" && tr.meta === "themed") return { ...tr, colorscale: heatScale() };
+      if (tr.meta === "heatlabels") return { ...tr, textfont: { ...tr.textfont, color: labelColours(tr) } };
+      return tr;
+    });
+    window.Plotly.react(el, data, themed(el.layout), { ...CONFIG, ...(el._context && el._context.displayModeBar === false
+      ? { displayModeBar: false } : {}) }).then(() => keyboardModebar(el, el.getAttribute("aria-label")));
   }
 }
 
@@ -156,13 +253,29 @@ export function ciErrors(m, lo, hi, col) {
   };
 }
 
-/** A labelled heatmap of probabilities. */
-export function heatTrace(z, x, y, { zmin = 0, zmax = 1, hover = "from %{y} to %{x}: %{z:.3f}", showscale = true } = {}) {
-  return {
+/** A labelled heatmap of probabilities: the heatmap, and its cell labels as a text trace on top, each label
+ *  black or white by the colour of its cell (plotly's own heatmap labels take one grey that mid cells fail). */
+export function heatTraces(z, x, y, { zmin = 0, zmax = 1, hover = "from %{y} to %{x}: %{z:.3f}", showscale = true } = {}) {
+  const heat = {
     type: "heatmap", z, x, y, zmin, zmax, colorscale: heatScale(), meta: "themed", showscale,
-    texttemplate: "%{z:.2f}", textfont: { size: 11 }, hovertemplate: `${hover}<extra></extra>`, xgap: 1, ygap: 1,
+    hovertemplate: `${hover}<extra></extra>`, xgap: 1, ygap: 1,
     colorbar: { thickness: 10, outlinewidth: 0, len: 0.9 },
   };
+  const lx = [];
+  const ly = [];
+  const text = [];
+  const u = [];
+  z.forEach((row, i) => row.forEach((v, j) => {
+    lx.push(x[j]);
+    ly.push(y[i]);
+    const ok = v !== null && v !== undefined && Number.isFinite(v);
+    text.push(ok ? v.toFixed(2) : "");
+    u.push(ok ? Math.max(0, Math.min(1, (v - zmin) / (zmax - zmin || 1))) : null);
+  }));
+  const labels = { type: "scatter", mode: "text", x: lx, y: ly, text, customdata: u, meta: "heatlabels", hoverinfo: "skip",
+    showlegend: false, textfont: { size: 11 } };
+  labels.textfont.color = labelColours(labels);
+  return [heat, labels];
 }
 
 document.addEventListener("themechange", retheme);

@@ -3,9 +3,10 @@
 // histograms; bars of mean score (95% CI), failure rate and first completion step. The state (runs,
 // smoothing, metric, grouping) lives in the URL, so a copied link reopens the same comparison.
 import { api, csvUrl, mapLimit, runDetail } from "./api.js";
-import { band, ciErrors, color, plot, rgba } from "./charts.js";
+import { band, chartBox, ciErrors, color, dataOf, plot, rgba } from "./charts.js";
 import { csvButton, csvLink } from "./csv.js";
 import { card, emptyState, fill, h, icon } from "./dom.js";
+import { FRACTION_HELP, fractionText, hasFraction } from "./evaluation.js";
 import { ci, num, pct } from "./format.js";
 import { histogramTraces } from "./run.js";
 import { scenarioText, teamText } from "./runs.js";
@@ -200,15 +201,18 @@ export function mount(root, { params }) {
       }));
 
     const metrics = METRICS[metric];
-    curveEls = metrics.map((m) => h("div", { class: "chart tall", id: `curve-${m}`, role: "img", "aria-label": `${METRIC_LABEL[m]} learning curves` }));
+    const curveCsvs = metrics.map(() => csvLink(csvUrl.compare(ids, smooth), "CSV", "Download the aligned curves as CSV"));
+    curveEls = metrics.map((m, i) => chartBox(`${METRIC_LABEL[m]} learning curves`, { id: `curve-${m}`, cls: "tall", data: curveCsvs[i] }));
     const curveCards = metrics.map((m, i) => card(`${METRIC_LABEL[m]} during training`, {
       id: `card-${m}`, sub: `${m === "belief_reward" ? "from the agents' beliefs" : "from the true state"} · band ± std`,
-      actions: csvLink(csvUrl.compare(ids, smooth), "CSV", `Download the aligned curves (rolling window ${smooth}) as CSV`),
+      actions: curveCsvs[i],
       body: h("div", { class: "card-b" }, curveEls[i]),
     }));
     const evalRuns = data.compare.runs.filter((r) => data.evals.has(r.id));
-    const histEl = h("div", { class: "chart", id: "compare-hist", role: "img", "aria-label": "Evaluation score histograms" });
-    const barEls = ["score", "failure", "completion"].map((k) => h("div", { class: "chart", id: `bars-${k}`, role: "img", "aria-label": `${k} by configuration` }));
+    const histCsvBtn = csvButton(() => histCsv(), "CSV", "Download every evaluation trial shown as CSV");
+    const histEl = chartBox("Evaluation score histograms", { id: "compare-hist", data: histCsvBtn });
+    const barEls = [["score", "Mean score"], ["failure", "Failure rate"], ["completion", "First completion step"]].map(([k, t]) =>
+      chartBox(`${t} by configuration, with 95% CI`, { id: `bars-${k}` }));
     const stats = groups.map(groupStats);
     const summaryCols = ["group", "runs", "seeds", "trials", "mean_score", "ci95_low", "ci95_high", "failure_rate",
       "failure_ci95_low", "failure_ci95_high", "completion_step_mean", "completion_ci95_low", "completion_ci95_high", "training_score_last20"];
@@ -217,28 +221,38 @@ export function mount(root, { params }) {
       mean_score: s.score.mean, ci95_low: s.score.lo, ci95_high: s.score.hi, failure_rate: s.failure.p,
       failure_ci95_low: s.failure.lo, failure_ci95_high: s.failure.hi, completion_step_mean: s.completion.mean,
       completion_ci95_low: s.completion.lo, completion_ci95_high: s.completion.hi, training_score_last20: s.last20,
+      potential_fraction: s.potential ? s.potential.potential_fraction : null, optimum_mean: s.optimum ? s.optimum.mean : null,
     }));
-    const summaryCsv = () => ({ name: `htlab-compare-${ids.join("-")}-summary.csv`, columns: summaryCols, rows: summaryRows });
+    const summaryCsv = () => ({ name: `htlab-compare-${ids.join("-")}-summary.csv`, rows: summaryRows,
+      columns: hasFraction(stats.map((s) => s.potential)) ? [...summaryCols, "potential_fraction", "optimum_mean"] : summaryCols });
+    const withFraction = hasFraction(stats.map((s) => s.potential));
+    const heads = ["Configuration", "Runs", "Trials", "Mean score", "95% CI", ...(withFraction ? ["Of potential", "Optimum"] : []),
+      "Failure", "First completion", "Training (last 20)"];
     const table = h("table", { class: "data", id: "compare-summary" },
-      h("thead", {}, h("tr", {}, ...["", "Configuration", "Runs", "Trials", "Mean score", "95% CI", "Failure", "First completion", "Training (last 20)"]
-        .map((t, i) => h("th", { class: i >= 3 ? "num" : "" }, t)))),
+      h("caption", { class: "sr-only" }, "Summary of each configuration"),
+      h("thead", {}, h("tr", {}, h("th", { scope: "col", class: "c" }, h("span", { class: "sr-only" }, "Colour")),
+        ...heads.map((t, i) => h("th", { scope: "col", class: i >= 2 ? "num" : "", title: t === "Of potential" ? FRACTION_HELP : null }, t)))),
       h("tbody", {}, stats.map((s) => h("tr", {},
         h("td", { class: "c" }, h("span", { class: "chip swatch", style: { display: "inline-block", width: "10px", height: "10px", padding: 0, border: 0, borderRadius: "3px", background: s.color } })),
-        h("td", {}, s.label, h("div", { class: "small faint" }, teamText(data.details.get(s.runs[0].id).config))),
+        h("th", { scope: "row" }, s.label, h("div", { class: "small faint" }, teamText(data.details.get(s.runs[0].id).config))),
         h("td", { class: "small" }, s.runs.map((r) => `#${r.id}`).join(" ")),
         h("td", { class: "num" }, s.trials ? String(s.trials) : "—"),
         h("td", { class: "num" }, num(s.score.mean, 3)), h("td", { class: "num small muted" }, s.score.mean === null ? "" : ci([s.score.lo, s.score.hi])),
+        withFraction ? [h("td", { class: "num", dataset: { col: "potential" } }, fractionText(s.potential)),
+          h("td", { class: "num", dataset: { col: "optimum" } }, s.optimum ? num(s.optimum.mean, 3) : "—")] : null,
         h("td", { class: "num" }, pct(s.failure.p, 1)), h("td", { class: "num" }, num(s.completion.mean, 1)),
         h("td", { class: "num" }, num(s.last20, 2))))));
+    const barsCsv = csvButton(summaryCsv, "CSV", "Download the bar values as CSV");
+    for (const el of barEls) dataOf(el, barsCsv);
 
     fill(body, 
       h("div", { class: metrics.length > 1 ? "grid two" : "stack" }, curveCards),
       evalRuns.length ? h("div", { class: "grid two" },
         card("Evaluation scores", { id: "card-hist", sub: grouped ? "trials pooled over seeds" : "per run",
-          actions: csvButton(() => histCsv(), "CSV", "Download every evaluation trial shown as CSV"),
+          actions: histCsvBtn,
           body: h("div", { class: "card-b" }, histEl) }),
         card("Results with 95% CI", { id: "card-bars", sub: "mean score · failure rate · first completion step",
-          actions: csvButton(summaryCsv, "CSV", "Download the bar values as CSV"),
+          actions: barsCsv,
           body: h("div", { class: "card-b grid three", style: { gap: "6px" } }, barEls) }))
         : card("Evaluation", { body: emptyState("None of these runs is evaluated yet", "Open a run and evaluate it, or train with “Evaluate after training”.") }),
       card("Summary", { id: "card-summary", actions: csvButton(summaryCsv, "CSV", "Download the summary table as CSV"),
@@ -258,7 +272,8 @@ export function mount(root, { params }) {
     const base = { ...g, trials: trials.length, last20: last20.length ? last20.reduce((a, b) => a + b, 0) / last20.length : null };
     if (evs.length === 1) {
       const s = evs[0].summary.team;
-      return { ...base,
+      const optimum = evs[0].summary.baselines ? evs[0].summary.baselines.optimum || null : null;
+      return { ...base, potential: s, optimum,
         score: { mean: s.mean, lo: s.ci95[0], hi: s.ci95[1] },
         failure: { p: s.failure_rate, lo: s.failure_ci95[0], hi: s.failure_ci95[1] },
         completion: { mean: s.completion_step_mean ?? null, lo: s.completion_step_ci95 ? s.completion_step_ci95[0] : null,

@@ -29,16 +29,22 @@ export function download(filename, text, type = "text/csv") {
   setTimeout(() => URL.revokeObjectURL(url), 1000);
 }
 
+/** The accessible name of a download control: its visible text first, then what it downloads
+ *  ("Trials CSV, download every evaluation trial as CSV"), so speech input users can say what they see. */
+export function downloadName(label, title) {
+  return title ? `${label}, ${title.charAt(0).toLowerCase()}${title.slice(1)}` : label;
+}
+
 /** A "CSV" link to a server CSV file. */
 export function csvLink(href, label = "CSV", title = "Download as CSV") {
-  return h("a", { class: "btn sm ghost csv", href, download: "", title, "aria-label": `${title}` },
+  return h("a", { class: "btn sm ghost csv", href, download: "", title, "aria-label": downloadName(label, title) },
     icon("download"), label);
 }
 
 /** A "CSV" button that builds the file when clicked: make() -> {name, columns, rows}. */
 export function csvButton(make, label = "CSV", title = "Download as CSV") {
   return h("button", {
-    type: "button", class: "btn sm ghost csv", title, "aria-label": title,
+    type: "button", class: "btn sm ghost csv", title, "aria-label": downloadName(label, title),
     onclick: () => {
       const { name, columns, rows } = make();
       download(name.endsWith(".csv") ? name : `${name}.csv`, toCSV(columns, rows));

@@ -88,3 +88,12 @@ export function fill(el, ...children) {
   el.replaceChildren();
   return append(el, children);
 }
+
+/** Say `text` to screen readers through the page's polite live region (#announcer); the same text twice in a
+ *  row is said twice. Callers announce changes worth hearing (a job started, finished, a quarter done), not ticks. */
+export function announce(text) {
+  const box = document.getElementById("announcer");
+  if (!box) return;
+  box.textContent = "";
+  setTimeout(() => { box.textContent = text; }, 60);
+}

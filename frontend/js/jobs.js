@@ -1,8 +1,10 @@
 // Jobs: every train / evaluate / study job with a live progress bar, elapsed time, time left and a
-// cancel button; the selected job's learning curve grows live below the list.
+// cancel button; the selected job's learning curve grows live below the list. Screen readers hear a job
+// start and finish, and the watched job's progress by quarters (a polite live region), not every tick.
 import { api, csvUrl, poll } from "./api.js";
+import { chartBox, dataOf } from "./charts.js";
 import { csvButton, csvLink } from "./csv.js";
-import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
+import { announce, card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
 import { ago, duration, pct, stamp } from "./format.js";
 import { liveCurve } from "./livecurve.js";
 import { replaceParams } from "./state/url.js";
@@ -24,6 +26,25 @@ function progressText(job) {
   const ep = job.episodes_total ? `${job.episodes_done}/${job.episodes_total} ep` : "";
   const ph = job.phase && job.status === "running" ? job.phase : "";
   return [pct(job.progress), ep, ph].filter(Boolean).join(" · ");
+}
+
+/** What to announce about the jobs since the last poll: starts and ends of any job, and quarters of the
+ *  watched one. `seen` maps job id -> {status, quarter} and is updated. */
+export function progressNews(jobs, seen, watched) {
+  const news = [];
+  const first = seen.size === 0;
+  for (const j of jobs) {
+    const quarter = Math.floor(4 * (j.progress || 0));
+    const was = seen.get(j.id);
+    seen.set(j.id, { status: j.status, quarter });
+    if (first || !was) continue; // the page's first look, or a job that just appeared: shown, not announced
+    if (was.status !== j.status) {
+      news.push(`Job ${j.id} ${j.status}${j.status === "failed" && j.error ? `: ${j.error.slice(0, 80)}` : ""}`);
+    } else if (j.id === watched && j.status === "running" && quarter > was.quarter && quarter < 4) {
+      news.push(`Job ${j.id}: ${25 * quarter}% done`);
+    }
+  }
+  return news;
 }
 
 export function mount(root, { params }) {
@@ -55,8 +76,9 @@ export function mount(root, { params }) {
   const table = h("table", { class: "data", id: "jobs-table" },
     h("caption", { class: "sr-only" }, "Jobs, newest first"),
     h("thead", {}, h("tr", {},
-      ...["Job", "Kind", "Subject", "Status", "Progress", "Elapsed", "Time left", "Created", ""].map((t, i) =>
-        h("th", { scope: "col", class: [5, 6].includes(i) ? "num" : "" }, t)))),
+      ...["Job", "Kind", "Subject", "Status", "Progress", "Elapsed", "Time left", "Created"].map((t, i) =>
+        h("th", { scope: "col", class: [5, 6].includes(i) ? "num" : "" }, t)),
+      h("th", { scope: "col" }, h("span", { class: "sr-only" }, "Actions")))),
     tbody);
   const empty = emptyState("No jobs yet", "Compose a team and press Train, or launch a study.",
     h("div", { style: { marginTop: "10px" } }, h("a", { class: "btn primary", href: "#/compose" }, "Compose a team")));
@@ -74,7 +96,7 @@ export function mount(root, { params }) {
   function select(id) {
     selected = id;
     replaceParams({ filter: filter === "all" ? null : filter, job: id });
-    for (const [jid, tr] of rows) tr.classList.toggle("selected", jid === id);
+    for (const [jid, tr] of rows) markSelected(tr, jid === id);
     renderDetail(true);
   }
 
@@ -105,13 +127,18 @@ export function mount(root, { params }) {
     return out;
   }
 
+  function markSelected(tr, on) {
+    tr.classList.toggle("selected", on);
+    const b = tr.querySelector("button.linkish");
+    if (b) b.setAttribute("aria-pressed", on ? "true" : "false");
+  }
+
   function fillRow(tr, job) {
     const key = `${job.status}|${job.cancel_requested}`;
     const bar = h("div", { class: `progress ${job.status}`, role: "progressbar", "aria-valuemin": 0, "aria-valuemax": 100,
-      "aria-valuenow": Math.round(100 * job.progress), "aria-label": `Job ${job.id} progress` },
+      "aria-valuenow": Math.round(100 * job.progress), "aria-valuetext": progressText(job), "aria-label": `Job ${job.id} progress` },
     h("span", { style: { width: `${(100 * job.progress).toFixed(1)}%` } }));
     const cells = [
-      h("td", { class: "nowrap" }, h("strong", {}, `#${job.id}`)),
       h("td", {}, job.kind),
       h("td", { title: job.error || "" }, subject(job), job.error ? h("div", { class: "small", style: { color: "var(--err)" } }, job.error.slice(0, 120)) : null),
       h("td", {}, statusPill(job.status)),
@@ -120,15 +147,19 @@ export function mount(root, { params }) {
       h("td", { class: "num" }, job.status === "running" ? duration(job.eta) : "—"),
       h("td", { class: "small muted nowrap", title: stamp(job.created_at) }, ago(job.created_at)),
     ];
-    const old = tr.cells.length ? tr.cells[8] : null;
-    if (old && tr.dataset.key === key) {
-      // keep the action buttons (and keyboard focus on them) while the job's state is unchanged
-      for (let k = 0; k < 8; k++) tr.deleteCell(0);
-      tr.prepend(...cells);
-    } else {
-      fill(tr, ...cells, h("td", {}, h("div", { class: "row-actions" }, ...actionsFor(job))));
-      tr.dataset.key = key;
+    if (!tr.cells.length) {
+      // the job's select button: the keyboard's way to what a click on the row does
+      tr.append(h("td", { class: "nowrap" }, h("button", { type: "button", class: "linkish", "aria-pressed": "false",
+        title: `Show job ${job.id} below`, onclick: (ev) => {
+          ev.stopPropagation();
+          select(job.id);
+        } }, `#${job.id}`)));
     }
+    // keep the select and action buttons (and keyboard focus on them) while the job's state is unchanged
+    while (tr.cells.length > 1 && !(tr.cells.length === 2 && tr.dataset.key === key)) tr.deleteCell(1);
+    if (tr.cells.length === 2) tr.cells[0].after(...cells);
+    else tr.append(...cells, h("td", {}, h("div", { class: "row-actions" }, ...actionsFor(job))));
+    tr.dataset.key = key;
     tr.dataset.status = job.status;
   }
 
@@ -142,18 +173,12 @@ export function mount(root, { params }) {
       keep.add(job.id);
       let tr = rows.get(job.id);
       if (!tr) {
-        tr = h("tr", { class: "clickable", tabindex: 0, dataset: { job: String(job.id) }, "aria-label": `Job ${job.id}` });
+        tr = h("tr", { class: "clickable", dataset: { job: String(job.id) } });
         tr.addEventListener("click", () => select(job.id));
-        tr.addEventListener("keydown", (e) => {
-          if ((e.key === "Enter" || e.key === " ") && e.target === tr) {
-            e.preventDefault();
-            select(job.id);
-          }
-        });
         rows.set(job.id, tr);
       }
       fillRow(tr, job);
-      tr.classList.toggle("selected", job.id === selected);
+      markSelected(tr, job.id === selected);
       if (prev ? prev.nextSibling !== tr : tbody.firstChild !== tr) {
         if (prev) prev.after(tr);
         else tbody.prepend(tr);
@@ -183,13 +208,15 @@ export function mount(root, { params }) {
       stopCurve = null;
       detailFor = job.id;
       const stats = h("dl", { class: "kv" });
-      const chart = h("div", { class: "chart", id: "job-curve", "aria-label": `Learning curve of job ${job.id}`, role: "img" });
+      const chart = chartBox(`Learning curve of job ${job.id}`, { id: "job-curve" });
       const extra = h("div", {});
       const actions = h("div", { class: "row" });
       const body = [h("div", { class: "card-b" }, stats), extra];
       if (job.kind === "train" && job.run_id) {
         body.splice(0, 1, h("div", { class: "card-b job-detail-grid" }, stats, chart));
-        actions.append(csvLink(csvUrl.curve(job.run_id), "Curve CSV", `Download the learning curve of run ${job.run_id} as CSV`));
+        const csv = csvLink(csvUrl.curve(job.run_id), "Curve CSV", `Download the learning curve of run ${job.run_id} as CSV`);
+        actions.append(csv);
+        dataOf(chart, csv);
         stopCurve = liveCurve(chart, job.run_id);
       }
       fill(detail, card(`Job #${job.id}`, { id: "job-detail-card", sub: `${job.kind} · ${subject(job)}`, actions, body }));
@@ -223,10 +250,13 @@ export function mount(root, { params }) {
     }
   }
 
+  const seen = new Map();
   async function refresh() {
     const res = await api.jobs({ limit: 200 });
     jobs = res.items;
     render();
+    const news = progressNews(jobs, seen, detailFor);
+    if (news.length) announce(news.slice(0, 3).join(". "));
     const count = (st) => jobs.filter((j) => j.status === st).length;
     if (res.count <= jobs.length) {
       document.dispatchEvent(new CustomEvent("jobcounts", { detail: { running: count("running"), queued: count("queued") } }));

@@ -1,7 +1,7 @@
 // Model: heatmaps of the scenario's tables — fire and rescue transitions by joint capability, the
 // observation model by sensing capability, the comm channel by comm capability — from GET /api/model.
 import { api } from "./api.js";
-import { color, heatTrace, plot } from "./charts.js";
+import { chartBox, color, dataOf, heatTraces, plot } from "./charts.js";
 import { csvButton } from "./csv.js";
 import { card, fill, h, nextId } from "./dom.js";
 import { replaceParams } from "./state/url.js";
@@ -16,6 +16,12 @@ function slider(labelText, min, max, value, onInput) {
     onInput(Number(inp.value));
   });
   return { el: h("label", { class: "slider", for: id }, h("span", {}, labelText), inp, out), inp };
+}
+
+/** The CSV control `ctl`, after pointing chart `el` at it. */
+function withData(el, ctl) {
+  dataOf(el, ctl);
+  return ctl;
 }
 
 function decreaseProb(matrix) {
@@ -77,18 +83,18 @@ export function mount(root, { params }) {
     const isFire = demand === "fire";
     let k = Math.min(2, kmax);
     let cond = isFire ? false : 0; // neighbour burning (fire) or fire level (rescue)
-    const matEl = h("div", { class: "chart", role: "img", "aria-label": `${demand} transition matrix` });
-    const overEl = h("div", { class: "chart", role: "img", "aria-label": `${demand}: chance of lowering a level by joint capability` });
+    const matEl = chartBox(`${demand} transition matrix`);
+    const overEl = chartBox(`${demand}: chance of lowering a level by joint capability`);
     const pick = () => entries.find((e) => e.joint_capability === k && (isFire ? e.neighbour_burning === cond : e.fire_level === cond));
     const condLabel = () => (isFire ? (cond ? "a neighbour burning" : "no neighbour burning") : `fire level ${cond}`);
     const draw = () => {
       const e = pick();
       const L = levels();
-      plot(matEl, [heatTrace(e.matrix, L, L, { hover: "level %{y} → %{x}: %{z:.3f}" })],
+      plot(matEl, heatTraces(e.matrix, L, L, { hover: "level %{y} → %{x}: %{z:.3f}" }),
         { ...LEVEL_LAYOUT("next level", "current level"), uirevision: `${demand}-mat` });
       const rows = entries.filter((x) => (isFire ? x.neighbour_burning === cond : x.fire_level === cond));
       const z = rows.map((x) => decreaseProb(x.matrix));
-      plot(overEl, [heatTrace(z, L, rows.map((x) => String(x.joint_capability)), { hover: "k = %{y}, level %{x}: %{z:.3f}" })],
+      plot(overEl, heatTraces(z, L, rows.map((x) => String(x.joint_capability)), { hover: "k = %{y}, level %{x}: %{z:.3f}" }),
         { ...LEVEL_LAYOUT("current level", "joint capability k"), uirevision: `${demand}-over`,
           yaxis: { title: { text: "joint capability k" }, type: "category", autorange: true } });
       title.textContent = `P(next | current) with joint ${demand} capability ${k}, ${condLabel()}`;
@@ -116,6 +122,8 @@ export function mount(root, { params }) {
         joint_capability: e.joint_capability, neighbour_burning: e.neighbour_burning, fire_level: e.fire_level, level: i, next_level: j, probability: p,
       })))),
     }), "CSV", `Download the ${demand} transition table as CSV`);
+    dataOf(matEl, csv);
+    dataOf(overEl, csv);
     return card(`${isFire ? "Fire" : "Rescue"} transition`, {
       id: `model-${demand}`, sub: isFire ? "no capability: fires grow, faster beside a burning house" : "rescue is hindered by fire",
       actions: csv,
@@ -128,11 +136,11 @@ export function mount(root, { params }) {
     const demands = Object.keys(m.observation);
     let d = demands[0];
     let s = 2;
-    const el = h("div", { class: "chart", role: "img", "aria-label": "observation matrix" });
+    const el = chartBox("observation matrix");
     const title = h("h3", {});
     const draw = () => {
       const e = m.observation[d].find((x) => x.sensing === s);
-      plot(el, [heatTrace(e.matrix, e.outcomes.map((o) => o.replace("level ", "")), levels(), { hover: "true %{y}, observed %{x}: %{z:.3f}" })],
+      plot(el, heatTraces(e.matrix, e.outcomes.map((o) => o.replace("level ", "")), levels(), { hover: "true %{y}, observed %{x}: %{z:.3f}" }),
         { ...LEVEL_LAYOUT("observed", "true level"), uirevision: "obs" });
       title.textContent = `P(observed | true ${d} level), sensing ${s}`;
     };
@@ -141,37 +149,37 @@ export function mount(root, { params }) {
     const sSlider = slider("sensing", 0, 5, s, (v) => { s = v; draw(); });
     setTimeout(draw);
     return card("Observation", { id: "model-observation", sub: "exact with a chance that grows with sensing",
-      actions: csvButton(() => ({
+      actions: withData(el, csvButton(() => ({
         name: `htlab-model-${preset}-observation.csv`, columns: ["demand", "sensing", "level", "observed", "probability"],
         rows: demands.flatMap((dd) => m.observation[dd].flatMap((e) => e.matrix.flatMap((row, i) => row.map((p, j) => ({
           demand: dd, sensing: e.sensing, level: i, observed: e.outcomes[j], probability: p }))))),
-      }), "CSV", "Download the observation table as CSV"),
+      }), "CSV", "Download the observation table as CSV")),
       body: [h("div", { class: "heat-controls" }, dSel, sSlider.el), h("div", { class: "card-b" }, title, el)] });
   }
 
   function commCard() {
-    const el = h("div", { class: "chart", role: "img", "aria-label": "communication outcomes by comm capability" });
+    const el = chartBox("communication outcomes by comm capability");
     const cols = ["intact", "corrupted", "lost"];
-    setTimeout(() => plot(el, [heatTrace(m.communication.map((c) => cols.map((k) => c[k])), cols,
-      m.communication.map((c) => String(c.comm)), { hover: "comm %{y}: %{x} %{z:.3f}" })],
+    setTimeout(() => plot(el, heatTraces(m.communication.map((c) => cols.map((k) => c[k])), cols,
+      m.communication.map((c) => String(c.comm)), { hover: "comm %{y}: %{x} %{z:.3f}" }),
     { ...LEVEL_LAYOUT("message", "sender's comm capability"), uirevision: "comm" }));
     return card("Communication", { id: "model-comm", sub: `${m.scenario.comm.channel} channel`,
-      actions: csvButton(() => ({ name: `htlab-model-${preset}-communication.csv`, columns: ["comm", ...cols], rows: m.communication }),
-        "CSV", "Download the communication table as CSV"),
+      actions: withData(el, csvButton(() => ({ name: `htlab-model-${preset}-communication.csv`, columns: ["comm", ...cols], rows: m.communication }),
+        "CSV", "Download the communication table as CSV")),
       body: [h("div", { class: "heat-controls" }, h("span", { class: "muted" }, "A message carries the sender's observation and assignment.")),
         h("div", { class: "card-b" }, h("h3", {}, "P(outcome | comm capability)"), el)] });
   }
 
   function initialCard() {
-    const el = h("div", { class: "chart short", role: "img", "aria-label": "initial level distribution" });
+    const el = chartBox("initial level distribution", { cls: "short" });
     const ds = Object.keys(m.initial);
     setTimeout(() => plot(el, ds.map((d, i) => ({ type: "bar", name: d, x: levels(), y: m.initial[d], marker: { color: color(i === 0 ? 2 : 0) },
       hovertemplate: `${d} level %{x}: %{y:.3f}<extra></extra>` })), {
       barmode: "group", xaxis: { title: { text: "level" }, type: "category" }, yaxis: { title: { text: "probability" }, rangemode: "tozero" }, uirevision: "init",
     }));
     return card("Initial demand levels", { id: "model-initial", sub: m.scenario.initial === "heavy" ? "heavy start" : "random start",
-      actions: csvButton(() => ({ name: `htlab-model-${preset}-initial.csv`, columns: ["demand", "level", "probability"],
-        rows: ds.flatMap((d) => m.initial[d].map((p, l) => ({ demand: d, level: l, probability: p }))) }), "CSV", "Download the initial distribution as CSV"),
+      actions: withData(el, csvButton(() => ({ name: `htlab-model-${preset}-initial.csv`, columns: ["demand", "level", "probability"],
+        rows: ds.flatMap((d) => m.initial[d].map((p, l) => ({ demand: d, level: l, probability: p }))) }), "CSV", "Download the initial distribution as CSV")),
       body: h("div", { class: "card-b" }, el) });
   }
 

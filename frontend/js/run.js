@@ -1,17 +1,18 @@
-// One run: its live learning curve, its evaluation (histogram against the baselines), a form to evaluate
-// it again under another protocol, and its full config (open it in the composer to vary it).
+// One run: its live learning curve, its evaluation (histogram against the baselines, the optimum and each
+// score's share of the potential), a form to evaluate it again under another protocol, and its full config
+// (open it in the composer to vary it).
 import { api, csvUrl, forgetRun, poll } from "./api.js";
-import { color, plot } from "./charts.js";
+import { chartBox, color, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
 import { csvButton, csvLink, download } from "./csv.js";
-import { card, emptyState, fill, h, icon, nextId, statusPill, toast } from "./dom.js";
+import { announce, card, emptyState, fill, h, icon, nextId, statusPill, toast } from "./dom.js";
+import { BASELINE_COLORS, FRACTION_HELP, fractionText, hasFraction, policyName, policyRows, potentialNote } from "./evaluation.js";
 import { ci, num, pct, stamp } from "./format.js";
 import { liveCurve } from "./livecurve.js";
 import { scenarioText, teamText } from "./runs.js";
 import { go } from "./state/url.js";
 
 const ACTIVE = new Set(["queued", "running"]);
-const BASELINE_COLORS = { random: "#9aa5b4", stay: "#edc948", worst: "#b07aa1" };
 
 export function histogramTraces(groups, { nbins = 30, opacity = 0.55 } = {}) {
   const all = groups.flatMap((g) => g.values);
@@ -41,11 +42,12 @@ export function mount(root, { arg }) {
   const actions = h("div", { class: "actions" });
   root.append(h("div", { class: "page-head" }, h("div", {}, title, subtitle), actions));
   const stats = h("div", { class: "stat-row", id: "run-stats" });
-  const chart = h("div", { class: "chart tall", id: "run-curve", role: "img", "aria-label": `Learning curve of run ${id}` });
+  const curveCsv = csvLink(csvUrl.curve(id), "CSV", `Download the learning curve of run ${id} as CSV`);
+  const chart = chartBox(`Learning curve of run ${id}`, { id: "run-curve", cls: "tall", data: curveCsv });
   const progress = h("span", { class: "small muted", id: "run-progress" });
   const curveCard = card("Learning curve", {
     id: "curve-card", sub: "raw per episode, faint; rolling mean of 20",
-    actions: h("div", { class: "row" }, progress, csvLink(csvUrl.curve(id), "CSV", `Download the learning curve of run ${id} as CSV`)),
+    actions: h("div", { class: "row" }, progress, curveCsv),
     body: [stats, h("div", { class: "card-b" }, chart)],
   });
   const evalBody = h("div", {});
@@ -85,8 +87,9 @@ export function mount(root, { arg }) {
     const s = run.summary || {};
     const stat = (labelText, value, sub) => h("div", { class: "stat" }, h("div", { class: "label" }, labelText),
       h("div", { class: "value" }, value), h("div", { class: "sub" }, sub || " "));
-    fill(stats, 
-      stat("Mean score", num(s.mean_score, 2), s.score_ci95 ? `95% CI ${ci(s.score_ci95)}` : "not evaluated yet"),
+    const frac = s.potential_fraction !== undefined && s.potential_fraction !== null ? `, ${pct(s.potential_fraction)} of potential` : "";
+    fill(stats,
+      stat("Mean score", num(s.mean_score, 2), s.score_ci95 ? `95% CI ${ci(s.score_ci95)}${frac}` : "not evaluated yet"),
       stat("Failure rate", pct(s.failure_rate, 1), s.eval_trials ? `${s.eval_trials} trials` : ""),
       stat("First completion step", num(s.completion_step_mean, 1), "mean over completed trials"),
       stat("Training score", num(s.score_last20, 2), "system score, last 20 episodes"));
@@ -95,14 +98,15 @@ export function mount(root, { arg }) {
   function paintConfig() {
     const c = run.config;
     const rows = c.team.agents.map((a, i) => h("tr", {},
-      h("td", {}, a.name || `a${i}`), ...["fire", "rescue", "sensing", "comm"].map((k) => h("td", { class: "num" }, String(a[k]))),
+      h("th", { scope: "row" }, a.name || `a${i}`), ...["fire", "rescue", "sensing", "comm"].map((k) => h("td", { class: "num" }, String(a[k]))),
       h("td", {}, a.theta === null ? "rational" : `θ = ${a.theta}`), h("td", { class: "num" }, String(a.b_th)),
       h("td", { class: "num" }, String(a.u)), h("td", { class: "num" }, String(a.w))));
     const sc = c.scenario;
     fill(configBody, 
       h("div", { class: "table-wrap" }, h("table", { class: "data" },
+        h("caption", { class: "sr-only" }, "Agents of the team"),
         h("thead", {}, h("tr", {}, ...["Agent", "Fire", "Rescue", "Sensing", "Comm", "Decision", "b_th", "u", "w"].map((t, i) =>
-          h("th", { class: i && i < 5 || i > 5 ? "num" : "" }, t)))),
+          h("th", { scope: "col", class: i && i < 5 || i > 5 ? "num" : "" }, t)))),
         h("tbody", {}, rows))),
       h("div", { class: "card-b" }, h("dl", { class: "kv" },
         h("dt", {}, "Scenario"), h("dd", {}, `${sc.name || "custom"} — ${scenarioText(c)}`),
@@ -132,34 +136,43 @@ export function mount(root, { arg }) {
       return;
     }
     const ev = await api.evaluation(id);
+    const potential = ev.summary.potential || null;
     // baselines light behind, the team strong on top
-    const groups = [...Object.entries(ev.baseline_trials).map(([k, v]) => ({ name: `${k} (baseline)`, values: v.map((t) => t.score),
-      color: BASELINE_COLORS[k] || "#999", opacity: 0.35 })),
+    const groups = [...Object.entries(ev.baseline_trials).map(([k, v]) => ({ name: `${policyName(k, potential)} (baseline)`,
+      values: v.map((t) => t.score), color: BASELINE_COLORS[k] || "#999", opacity: 0.35 })),
     { name: "team", values: ev.trials.map((t) => t.score), color: color(0), opacity: 0.8 }];
-    const chartEl = h("div", { class: "chart", id: "eval-hist", role: "img", "aria-label": "Histogram of evaluation scores" });
     const s = ev.summary.team;
-    const rows = [["team", s], ...Object.entries(ev.summary.baselines || {})].map(([k, v]) => h("tr", {},
-      h("td", {}, k === "team" ? h("strong", {}, "team") : k), h("td", { class: "num" }, num(v.mean, 3)),
-      h("td", { class: "num small muted" }, ci(v.ci95)), h("td", { class: "num" }, pct(v.failure_rate, 1)),
+    const policies = policyRows(ev.summary);
+    const withFraction = hasFraction(policies.map(([, v]) => v));
+    const rows = policies.map(([k, v]) => h("tr", { dataset: { policy: k } },
+      h("th", { scope: "row" }, k === "team" ? h("strong", {}, "team") : policyName(k, potential)), h("td", { class: "num" }, num(v.mean, 3)),
+      h("td", { class: "num small muted" }, ci(v.ci95)),
+      withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
+      h("td", { class: "num" }, pct(v.failure_rate, 1)),
       h("td", { class: "num" }, num(v.completion_step_mean, 1))));
     const p = ev.protocol;
-    fill(evalBody, 
+    const summaryCsv = csvButton(() => ({
+      name: `htlab-run${id}-eval${ev.eval_id}-summary.csv`,
+      columns: ["policy", "trials", "mean", "ci95_low", "ci95_high", "std", "failure_rate", "completion_step_mean",
+        ...(withFraction ? ["potential_fraction"] : [])],
+      rows: policies.map(([k, v]) => ({ policy: k, ...v, ci95_low: v.ci95[0], ci95_high: v.ci95[1] })),
+    }), "Summary CSV", "Download the evaluation summary as CSV");
+    const trialsCsv = csvLink(csvUrl.evaluation(id, ev.eval_id), "Trials CSV", "Download every evaluation trial as CSV");
+    const chartEl = chartBox("Histogram of evaluation scores, team against the baselines", { id: "eval-hist", data: trialsCsv });
+    fill(evalBody,
       h("div", { class: "card-b", style: { paddingBottom: 0 } }, h("div", { class: "small muted" },
         `${p.trials} trials, seed ${p.seed}, horizon ${p.horizon}${p.heavy ? ", heavy start" : ""}${p.sudden_event ? `, sudden event at ${p.sudden_event}` : ""}`
-        + `${p.deadline ? `, deadline ${p.deadline}` : ""}${p.auxiliary ? ", auxiliary houses on" : ""}`)),
+        + `${p.deadline ? `, deadline ${p.deadline}` : ""}${p.auxiliary ? ", auxiliary houses on" : ""}`),
+      potentialNote(potential, { id: "eval-potential" })),
       h("div", { class: "card-b" }, chartEl),
       h("div", { class: "table-wrap" }, h("table", { class: "data", id: "eval-summary" },
-        h("thead", {}, h("tr", {}, h("th", {}, "Policy"), h("th", { class: "num" }, "Mean score"), h("th", { class: "num" }, "95% CI"),
-          h("th", { class: "num" }, "Failure"), h("th", { class: "num" }, "Completion step"))),
+        h("caption", { class: "sr-only" }, "Evaluation summary: the team and the baselines"),
+        h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Policy"), h("th", { scope: "col", class: "num" }, "Mean score"),
+          h("th", { scope: "col", class: "num" }, "95% CI"),
+          withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
+          h("th", { scope: "col", class: "num" }, "Failure"), h("th", { scope: "col", class: "num" }, "Completion step"))),
         h("tbody", {}, rows))));
-    fill(evalActions, 
-      csvButton(() => ({
-        name: `htlab-run${id}-eval${ev.eval_id}-summary.csv`,
-        columns: ["policy", "trials", "mean", "ci95_low", "ci95_high", "std", "failure_rate", "completion_step_mean"],
-        rows: [["team", s], ...Object.entries(ev.summary.baselines || {})].map(([k, v]) => ({
-          policy: k, ...v, ci95_low: v.ci95[0], ci95_high: v.ci95[1] })),
-      }), "Summary CSV", "Download the evaluation summary as CSV"),
-      csvLink(csvUrl.evaluation(id, ev.eval_id), "Trials CSV", "Download every evaluation trial as CSV"));
+    fill(evalActions, summaryCsv, trialsCsv);
     await plot(chartEl, histogramTraces(groups), {
       barmode: "overlay", xaxis: { title: { text: "discounted system score" } }, yaxis: { title: { text: "trials" } },
       uirevision: `eval-${ev.eval_id}`,
@@ -172,7 +185,7 @@ export function mount(root, { arg }) {
     const sudden = h("input", { type: "number", min: 1, max: 500, placeholder: "none", id: nextId("se"), dataset: { field: "sudden_event" } });
     const deadline = h("input", { type: "number", min: 1, max: 500, placeholder: "horizon", id: nextId("dl"), dataset: { field: "deadline" } });
     const seed = h("input", { type: "number", min: 0, placeholder: "default", id: nextId("sd"), dataset: { field: "seed" } });
-    const msg = h("div", { role: "alert" });
+    const msg = h("div", {});
     const btn = h("button", { type: "button", class: "btn primary", id: "launch-evaluate" }, icon("play"), "Evaluate");
     const f = (labelText, inp, hint) => h("div", { class: "field" }, h("label", { for: inp.id }, labelText), inp, hint ? h("span", { class: "hint" }, hint) : null);
     fill(evalForm, h("div", { class: "card-b" },
@@ -194,7 +207,7 @@ export function mount(root, { arg }) {
       try {
         const job = await api.submit(body);
         pendingEval = job.id;
-        toast(`Queued evaluation job #${job.id}`, "ok");
+        toast(`Queued evaluation job #${job.id}`, "ok"); // the toasts are a polite live region
         fill(msg, h("span", { class: "small muted" }, `job #${job.id} queued…`));
       } catch (e) {
         const el = evalForm.querySelector(`[data-field="${e.field}"]`);
@@ -203,7 +216,7 @@ export function mount(root, { arg }) {
           el.closest(".field").append(h("div", { class: "field-error" }, e.detail.replace(/^[\w.]+: /, "")));
           el.focus();
         }
-        fill(msg, h("span", { class: "field-error" }, e.detail));
+        fill(msg, h("span", { class: "field-error", role: "alert" }, e.detail));
       } finally {
         btn.disabled = false;
       }
@@ -225,6 +238,7 @@ export function mount(root, { arg }) {
       throw e;
     }
     const first = !run;
+    if (!first && fresh.status !== run.status) announce(`Run ${id} ${fresh.status}`);
     run = fresh;
     if (first) {
       paintConfig();
@@ -242,6 +256,7 @@ export function mount(root, { arg }) {
       const job = await api.job(pendingEval);
       if (!ACTIVE.has(job.status)) {
         fill(evalMsg, h("span", { class: "small muted" }, `job #${job.id} ${job.status}${job.error ? `: ${job.error}` : ""}`));
+        announce(`Evaluation job ${job.id} ${job.status}`);
         pendingEval = null;
         evalShownFor = null;
         run = await api.run(id);

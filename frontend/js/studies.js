@@ -1,10 +1,12 @@
 // Studies: the paper's figures (Sec. III) from study jobs — Fig. 4 learning curves and histograms, the
 // sweeps of Fig. 5, 6 and 8 with 95% CIs, Fig. 7's belief-vs-system curves — and the claims table that
-// sets each claim of the paper beside the measured result.
+// sets each claim of the paper beside the measured result; beside every variant its baselines (the optimum
+// first) and its share of the potential, where the server has them.
 import { api, csvUrl, poll } from "./api.js";
-import { band, ciErrors, color, plot, SERIES } from "./charts.js";
+import { band, chartBox, ciErrors, color, dataOf, plot, SERIES } from "./charts.js";
 import { csvButton, csvLink } from "./csv.js";
 import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
+import { FRACTION_HELP, fractionText, hasFraction, isHeuristic, orderedBaselines, policyName, potentialText } from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 import { replaceParams } from "./state/url.js";
 
@@ -18,6 +20,39 @@ function valueLines(v, prefix = "") {
   if ("mean" in v) return [`${prefix}${num(v.mean, 3)}${v.ci95 ? ` ${ci(v.ci95)}` : ""}`];
   return Object.entries(v).flatMap(([k, x]) => (typeof x === "object" && x !== null && !("mean" in x)
     ? [h("div", { class: "faint" }, k), ...valueLines(x, "  ")] : valueLines(x, `${prefix}${k}: `)));
+}
+
+/** The CSV control `ctl`, after pointing chart `el` at it. */
+function withData(el, ctl) {
+  dataOf(el, ctl);
+  return ctl;
+}
+
+/** Each variant beside its baselines (optimum first) and its share of the potential; null when the study
+ *  holds no baselines (results from before they were kept). */
+export function baselinesTable(name, study) {
+  const vs = study.variants || [];
+  const names = [];
+  for (const v of vs) for (const [k] of orderedBaselines(v.baselines)) if (!names.includes(k)) names.push(k);
+  if (!names.length) return null;
+  const potentialOf = (v) => v.potential || (study.potential && study.potential[v.label]) || null;
+  const withFraction = hasFraction(vs);
+  const anyPotential = vs.some((v) => potentialText(potentialOf(v)));
+  const heuristic = vs.some((v) => isHeuristic(potentialOf(v)));
+  const mean = (s) => (s && s.mean !== undefined ? num(s.mean, 3) : "—");
+  return h("div", { class: "table-wrap" }, h("table", { class: "data", id: `baselines-${name}` },
+    h("caption", { class: "sr-only" }, `${study.figure}: each variant beside its baselines`),
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, study.x_label || "variant"), h("th", { scope: "col", class: "num" }, "Team"),
+      withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
+      ...names.map((k) => h("th", { scope: "col", class: "num" }, heuristic ? policyName(k, { method: "heuristic" }) : k)),
+      anyPotential ? h("th", { scope: "col" }, "Potential") : null)),
+    h("tbody", {}, vs.map((v) => h("tr", { dataset: { variant: v.label } },
+      h("th", { scope: "row" }, String(v.label)), h("td", { class: "num" }, mean(v)),
+      withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
+      ...names.map((k) => h("td", { class: "num", dataset: { col: k }, title: policyName(k, potentialOf(v)) },
+        mean((v.baselines || {})[k]))),
+      anyPotential ? h("td", { class: `small ${isHeuristic(potentialOf(v)) ? "heuristic" : "muted"}` },
+        potentialText(potentialOf(v)) || "—") : null)))));
 }
 
 export function mount(root, { params }) {
@@ -190,7 +225,8 @@ export function mount(root, { params }) {
     const vs = study.variants.filter((v) => v.curve);
     if (/^fig7/.test(name)) {
       // Fig. 7: per u level, belief reward (blue) beside the reward the system would have given (green)
-      const els = vs.map((v) => h("div", { class: "chart short", role: "img", "aria-label": `${v.label}: belief and system reward` }));
+      const csv = csvButton(() => curveCsv(study), "CSV", "Download the curves as CSV");
+      const els = vs.map((v) => chartBox(`${v.label}: belief and system reward`, { cls: "short", data: csv }));
       setTimeout(() => vs.forEach((v, i) => {
         const tr = [];
         for (const [m, c, label] of [["belief_reward", SERIES.belief, "belief reward"], ["system_score", SERIES.system, "system reward"]]) {
@@ -206,10 +242,11 @@ export function mount(root, { params }) {
         h("span", { style: { width: "18px", height: "3px", background: c, borderRadius: "2px" } }), t);
       return card("Training curves", { sub: "mean ± std over seeds, per uniform prior level", id: `curves-${name}`,
         actions: h("div", { class: "row" }, h("span", { class: "row small muted", style: { gap: "14px", marginRight: "8px" } },
-          key(SERIES.belief, "belief reward"), key(SERIES.system, "reward the system would give")), csvButton(() => curveCsv(study), "CSV")),
+          key(SERIES.belief, "belief reward"), key(SERIES.system, "reward the system would give")), csv),
         body: h("div", { class: "card-b grid three" }, els) });
     }
-    const el = h("div", { class: "chart tall", role: "img", "aria-label": `${study.figure} learning curves` });
+    const csv = csvButton(() => curveCsv(study), "CSV", "Download the curves as CSV");
+    const el = chartBox(`${study.figure} learning curves`, { cls: "tall", data: csv });
     const metricSel = h("select", { "aria-label": "Curve metric" }, h("option", { value: "belief_reward" }, "belief reward (training reward)"),
       h("option", { value: "system_score" }, "system score"));
     const draw = () => {
@@ -228,7 +265,7 @@ export function mount(root, { params }) {
     metricSel.addEventListener("change", draw);
     setTimeout(draw);
     return card("Learning curves", { id: `curves-${name}`, sub: "mean ± std over seeds",
-      actions: h("div", { class: "row" }, metricSel, csvButton(() => curveCsv(study), "CSV")),
+      actions: h("div", { class: "row" }, metricSel, csv),
       body: h("div", { class: "card-b" }, el) });
   }
 
@@ -246,7 +283,7 @@ export function mount(root, { params }) {
 
   function histCard(name, study) {
     const vs = study.variants.filter((v) => v.histogram);
-    const el = h("div", { class: "chart", role: "img", "aria-label": `${study.figure} evaluation histograms` });
+    const el = chartBox(`${study.figure} evaluation histograms`);
     setTimeout(() => plot(el, vs.map((v, i) => {
       const e = v.histogram.edges;
       const total = v.histogram.counts.reduce((a, b) => a + b, 0) || 1;
@@ -256,20 +293,22 @@ export function mount(root, { params }) {
     }), { barmode: "overlay", xaxis: { title: { text: "discounted system score" } }, yaxis: { title: { text: "% of trials" } },
       uirevision: `hist-${name}` }));
     return card("Evaluation histograms", { id: `hist-${name}`, sub: `${study.trials} trials per seed`,
-      actions: csvButton(() => {
+      actions: withData(el, csvButton(() => {
         const rows = [];
         for (const v of vs) {
           v.histogram.counts.forEach((c, k) => rows.push({ variant: v.label, x: v.x, bin_low: v.histogram.edges[k], bin_high: v.histogram.edges[k + 1], count: c }));
         }
         return { name: `htlab-study-${study.name}-histograms.csv`, columns: ["variant", "x", "bin_low", "bin_high", "count"], rows };
-      }, "CSV"),
+      }, "CSV", "Download the histograms as CSV")),
       body: h("div", { class: "card-b" }, el) });
   }
 
   function sweepCard(name, study, jobId) {
     const vs = study.variants;
     const xs = vs.map((v) => String(v.x));
-    const els = [0, 1, 2].map(() => h("div", { class: "chart short", role: "img" }));
+    const csv = csvLink(csvUrl.studySummary(jobId), "CSV", "Download the per-variant summary as CSV");
+    const els = ["Mean score", "Failure rate", "First completion step"].map((t) =>
+      chartBox(`${study.figure}: ${t.toLowerCase()} by ${study.x_label}`, { cls: "short", data: csv }));
     const numeric = vs.every((v) => typeof v.x === "number");
     const kind = numeric && vs.length > 3 ? "line" : "bar";
     const specs = [
@@ -296,17 +335,18 @@ export function mount(root, { params }) {
       });
     }));
     return card(`${study.figure}: results by ${study.x_label}`, { id: `sweep-${name}`, sub: "95% CI",
-      actions: csvLink(csvUrl.studySummary(jobId), "CSV", "Download the per-variant summary as CSV"),
-      body: h("div", { class: "card-b grid three", style: { gap: "8px" } }, els) });
+      actions: csv,
+      body: [h("div", { class: "card-b grid three", style: { gap: "8px" } }, els), baselinesTable(name, study)] });
   }
 
   function claimsCard(jobId, claims) {
     return card("Claims of the paper", { id: "claims", sub: "each claim beside our measured result",
       actions: csvLink(csvUrl.studyClaims(jobId), "CSV", "Download the claims table as CSV"),
       body: claims.length ? h("div", { class: "table-wrap" }, h("table", { class: "data top", id: "claims-table" },
-        h("thead", {}, h("tr", {}, ...["Claim", "Statement", "Measured", "Agrees", "Note"].map((t) => h("th", {}, t)))),
+        h("caption", { class: "sr-only" }, "Claims of the paper and our measured results"),
+        h("thead", {}, h("tr", {}, ...["Claim", "Statement", "Measured", "Agrees", "Note"].map((t) => h("th", { scope: "col" }, t)))),
         h("tbody", {}, claims.map((c) => h("tr", {},
-          h("td", {}, h("strong", {}, c.id)),
+          h("th", { scope: "row" }, h("strong", {}, c.id)),
           h("td", {}, c.statement, h("div", { class: "small faint" }, c.metric)),
           h("td", { class: "small mono", style: { whiteSpace: "pre" } }, valueLines(c.values).map((l) => (typeof l === "string" ? h("div", {}, l) : l))),
           h("td", {}, h("span", { class: `pill plain ${c.agrees ? "yes" : "no"}` }, c.agrees ? "agrees" : "differs")),

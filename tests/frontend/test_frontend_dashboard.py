@@ -262,7 +262,10 @@ def test_run_page_curve_evaluation_and_evaluate_again(page, server, trained):
     open_view(page, f"#/run/{rid}", "#eval-hist .main-svg")
     page.wait_for_function("document.querySelector('#run-curve').dataset.points === '30'")
     assert chart_points(page, "#run-curve", 0) == 30
-    expect(page.locator("#eval-summary tbody tr")).to_have_count(4)  # team + 3 baselines
+    summary = server.get(f"/api/runs/{rid}/evaluation")["summary"]
+    # the team and every baseline the server evaluated (random, stay, worst; optimum where the potential exists)
+    expect(page.locator("#eval-summary tbody tr")).to_have_count(1 + len(summary["baselines"]))
+    assert len(summary["baselines"]) >= 3
     expect(page.locator("#run-stats")).to_contain_text("95% CI")
     shot(page, "run")
     with page.expect_download() as dl:

@@ -1,6 +1,6 @@
 // The team card: one row per agent (capabilities, decision model, b_th, u, w), add / duplicate / remove, the
 // paper's teams to start from, the capability profile chart and the team summary bar.
-import { plot } from "../charts.js";
+import { chartBox, plot } from "../charts.js";
 import { csvButton } from "../csv.js";
 import { card, fill, h, icon } from "../dom.js";
 import { num } from "../format.js";
@@ -21,18 +21,18 @@ export function teamCard(ctx) {
   const summary = h("div", { class: "summary-bar", id: "team-summary", "aria-live": "polite" });
   const teamName = h("input", { type: "text", id: "team-name", class: "name-input", "aria-label": "Team name", placeholder: "team name", style: { width: "150px" } });
   const addBtn = h("button", { type: "button", class: "btn", id: "add-agent" }, icon("plus"), "Add agent");
-  const capsHead = h("th", { class: "group-h group-start", colspan: 4 }, "Capabilities");
+  const capsHead = h("th", { scope: "colgroup", class: "group-h group-start", colspan: 4 }, "Capabilities");
 
-  const profileEl = h("div", { class: "chart profile-chart", id: "team-profile", role: "img", "aria-label": "Capabilities of each agent" });
+  const profileEl = chartBox("Capabilities of each agent, as in the team table", { id: "team-profile", cls: "profile-chart" });
   const table = h("table", { class: "data team-table", id: "team-table" },
     h("caption", { class: "sr-only" }, "Agents of the team, one per row"),
     h("thead", {},
       h("tr", {},
-        h("th", { class: "group-h", colspan: 2 }, ""),
+        h("td", { class: "group-h", colspan: 2 }),
         capsHead,
-        h("th", { class: "group-h group-start", colspan: 2 }, "Decision model"),
-        h("th", { class: "group-h group-start", colspan: 3 }, "Belief & reward"),
-        h("th", { class: "group-h" }, "")),
+        h("th", { scope: "colgroup", class: "group-h group-start", colspan: 2 }, "Decision model"),
+        h("th", { scope: "colgroup", class: "group-h group-start", colspan: 3 }, "Belief & reward"),
+        h("td", { class: "group-h" })),
       h("tr", {},
         h("th", { scope: "col" }, "#"), h("th", { scope: "col" }, "Name"),
         ...CAPS.map((k, i) => h("th", { scope: "col", class: i === 0 ? "group-start" : "" },
@@ -181,6 +181,10 @@ export function teamCard(ctx) {
     scheduleProfile();
     ctx.paintPlan();
     const kinds = [...st.varies.map((k) => CAP_LABEL[k].toLowerCase()), ...(st.decisionVaries ? ["decision model"] : [])];
+    // the bar is a polite live region: redraw it only when what it says changes, not on every keystroke
+    const sig = JSON.stringify([st.n, st.noisy, st.below, st.homogeneous, kinds]);
+    if (summary.dataset.sig === sig) return;
+    summary.dataset.sig = sig;
     fill(summary,
       h("div", { class: "m" }, h("span", { class: "k" }, "Agents"), h("span", { class: "v" }, String(st.n))),
       h("div", { class: "m" }, h("span", { class: "k" }, "Decision models"),
