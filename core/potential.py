@@ -40,6 +40,7 @@ import numpy as np
 import torch
 
 from . import env
+from .potential_heuristic import MAX_LEAVES, LookaheadPolicy
 from .specs import ScenarioSpec, TeamSpec
 from .tables import FIRE, RESCUE, initial_table
 
@@ -374,9 +375,14 @@ def optimum_policy(params: env.EnvParams):
     sol = solved(params)
     if sol is not None:
         return OptimalPolicy(sol)
-    from .potential_heuristic import LookaheadPolicy
+    return LookaheadPolicy(params, heuristic_problem(params))
 
-    return LookaheadPolicy(params)
+
+def heuristic_problem(params: env.EnvParams) -> Problem | None:
+    """The Problem whose leaves the heuristic tries exhaustively, or None if there are too many."""
+    pb = Problem(params)
+    small = params.scenario.houses ** params.n <= MAX_JOINT and len(pb.leaves[1]) <= MAX_LEAVES
+    return pb if small else None
 
 
 def problem_for(scenario: ScenarioSpec, team: TeamSpec, *, evaluation: bool = True, heavy: bool | None = None,

@@ -19,7 +19,6 @@ from __future__ import annotations
 import numpy as np
 
 from . import env
-from .potential import MAX_JOINT, Problem
 from .tables import FIRE
 
 WINDOW = 10  # look-ahead steps: chosen on tuning teams (docs/model.md, "Potential")
@@ -31,7 +30,9 @@ EPS = 1e-12  # a move must gain more than this
 class LookaheadPolicy:
     """A core.evaluation Policy that reads state.levels (the true state)."""
 
-    def __init__(self, params: env.EnvParams, window: int = WINDOW, sweeps: int = SWEEPS):
+    def __init__(self, params: env.EnvParams, problem=None, window: int = WINDOW, sweeps: int = SWEEPS):
+        """problem: a core.potential.Problem of params to search its leaves exhaustively, or None
+        (too many assignments) for coordinate ascent."""
         s, t = params.scenario, params.tables
         self.params, self.window, self.sweeps = params, window, sweeps
         self.q = s.houses if params.aux_active else s.regular
@@ -51,10 +52,7 @@ class LookaheadPolicy:
         self.event_of = np.ravel_multi_index(tuple(ev.T), (L,) * D)
         self.caps = params.caps[0]  # [n, D]
         self._tables: dict[tuple[int, int], np.ndarray] = {}
-        # Exhaustive search over the distinct joint capabilities when they are few, else coordinate ascent.
-        pb = Problem(params)
-        fits = s.houses**params.n <= MAX_JOINT and len(pb.leaves[1]) <= MAX_LEAVES
-        self.problem = pb if fits else None
+        self.problem = problem
 
     def _stats(self, t: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Per chain c = (kf, kr, nb) and house state m, over the next tau = 1..window steps of

@@ -231,3 +231,38 @@ def test_first_decision_shares_only_when_every_optimal_action_does():
     zero = int(sol.problem.index(np.zeros((1, 2, 2), int))[0])
     a = sol.problem.joint[sol.policy[0, zero]]
     assert a[0] != a[1]
+
+
+def test_simulation_matches_the_value_of_its_own_initial_states():
+    """Sharper than the CI of the mean: the initial states' sampling noise taken out, each trial's
+    score minus V_0(its initial state) has mean 0 (within its 95% CI)."""
+    from core import env
+
+    p = presets.get_preset("firefighting-classic")
+    for h in (3, 10):
+        sc = dataclasses.replace(p.scenario, horizon=h).validate()
+        cfg = EvalConfig(trials=20000, seed=5).validate(sc)
+        params = eval_params(sc, [p.team], cfg)
+        keys = trial_keys(cfg, 1)
+        sol = solve(Problem(params))
+        start = sol.V0[sol.problem.index(env.reset(keys, params).levels)]
+        resid = rollout(params, keys, OptimalPolicy(sol), h).score - start
+        assert abs(resid.mean()) <= 1.96 * resid.std(ddof=1) / np.sqrt(len(resid)), (h, resid.mean())
+
+
+@pytest.mark.parametrize("exhaustive", [True, False])
+def test_the_heuristic_never_beats_the_optimum_beyond_noise(exhaustive):
+    from core.potential import heuristic_problem
+    from core.potential_heuristic import LookaheadPolicy
+
+    for name, overrides in (("fig4-nh2", {"horizon": 15, "sudden_event": 6}), ("firefighting-classic", {})):
+        p = presets.get_preset(name)
+        sc = dataclasses.replace(p.scenario, **overrides).validate()
+        cfg = EvalConfig(trials=1000).validate(sc)
+        params = eval_params(sc, [p.team], cfg)
+        value = solve(Problem(params)).value()
+        policy = LookaheadPolicy(params, heuristic_problem(params) if exhaustive else None)
+        s = rollout(params, trial_keys(cfg, 1), policy, sc.horizon).summary()
+        rand = rollout(params, trial_keys(cfg, 1), baseline_policy("random", params), sc.horizon).summary()
+        assert s["ci95"][0] <= value, (name, s["mean"], value)
+        assert s["mean"] > rand["ci95"][1], (name, s["mean"], rand["mean"])  # and it is a policy worth having

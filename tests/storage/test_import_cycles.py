@@ -107,9 +107,8 @@ def test_the_reader_sees_imports_and_cycles(tmp_path):
 
 
 # Cycles known and owned elsewhere, each to be broken by its owner; an entry whose cycle is gone fails
-# the test below, so the list only shrinks. core.potential imports core.potential_heuristic inside a
-# function, which imports core.potential at module level.
-KNOWN = [{"core.potential", "core.potential_heuristic"}]
+# the test below, so the list only shrinks.
+KNOWN: list[set[str]] = []
 
 
 def strongly_connected(g: dict[str, set[str]]) -> list[set[str]]:
