@@ -8,6 +8,8 @@ training    environment transitions per second of the batched learner against th
             evaluation score on the small `disaster-relief` preset.
 evaluation  seconds for 2000 evaluation trials of a trained 3-agent team.
 sweep       wall time to train 4 teams stacked in one Trainer against 4 separate Trainers.
+potential   seconds and peak memory of the exact optimum (core.potential.solve) by scenario size,
+            each in a fresh child process so its peak memory is its own.
 
 Rates are per second of wall time; ratios are htlab / other (for the sweep separate / stacked).
 Every size lives in `Sizes`, so the test can run the whole suite tiny.
@@ -65,6 +67,7 @@ class Sizes:
     eval_reps: int = 5
     sweep_episodes: int = 160
     learning_starts: int = 1000
+    potential: tuple[tuple[int, int], ...] = ((3, 3), (4, 3), (3, 4))  # (houses, agents) solved exactly
 
 
 FULL = Sizes()
@@ -73,7 +76,7 @@ QUICK = Sizes(rollout_batch=1024, rollout_reps=3, loop_seconds=2.0, throughput_r
 TINY = Sizes(rollout_batch=8, rollout_reps=1, loop_seconds=0.05, learner_envs=4, race_envs=4, throughput_rounds=1,
              baseline_steps=10, race_steps=120, race_checks=2, race_trials=8, race_max_factor=1.0, eval_trials=16,
              eval_reps=1,
-             sweep_episodes=4, learning_starts=16)
+             sweep_episodes=4, learning_starts=16, potential=((2, 2),))
 SIZES = {"full": FULL, "quick": QUICK, "tiny": TINY}
 
 
@@ -346,6 +349,47 @@ def sweep(sz: Sizes) -> dict:
             "one_s": one, "stacked_vs_one": stacked / one, "teams": len(configs), "episodes": sz.sweep_episodes}
 
 
+# ---------------------------------------------------------------- the potential
+
+POTENTIAL_CAPS = [(1, 1), (3, 2), (2, 3), (2, 1)]  # fig4-nh1's team (all capabilities distinct), a 4th agent
+
+
+def potential_child(houses: int, agents: int) -> dict:
+    """One exact solve of disaster-relief with `houses` houses and the first `agents` of POTENTIAL_CAPS,
+    horizon 30: seconds, and the peak resident memory it added to this (fresh) process."""
+    import resource
+
+    from core.potential import problem_for, solve
+    from core.specs import AgentSpec, TeamSpec
+
+    sc = dataclasses.replace(presets.DISASTER_RELIEF, houses=houses).validate()
+    team = TeamSpec(tuple(AgentSpec(fire=f, rescue=r) for f, r in POTENTIAL_CAPS[:agents])).validate()
+    pb = problem_for(sc, team)
+    _ = pb.leaves, pb.contractions
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    sol = solve(pb)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # KiB on Linux
+    return {"houses": houses, "agents": agents, "states": pb.states, "joint_actions": len(pb.joint),
+            "leaves": len(pb.leaves[1]), "contractions_per_step": pb.contractions, "horizon": sc.horizon,
+            "seconds": sol.seconds, "peak_mib": peak / 1024, "value": sol.value()}
+
+
+def potential(sz: Sizes) -> dict:
+    """{"<h>h_<n>a": potential_child(h, n)} for every size, each in its own process."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    envv = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = {}
+    for h, n in sz.potential:
+        code = f"import json; from bench.suite import potential_child; print(json.dumps(potential_child({h}, {n})))"
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=envv)
+        out[f"{h}h_{n}a"] = json.loads(r.stdout.strip().splitlines()[-1])
+    return out
+
+
 def run(size: str = "full", progress: Callable[[str], None] | None = None, threads: int = 1) -> dict:
     sz = SIZES[size]
     say = progress or (lambda _msg: None)
@@ -358,5 +402,7 @@ def run(size: str = "full", progress: Callable[[str], None] | None = None, threa
     out["evaluation_2000_s"] = evaluation(sz, trainer)
     say("sweep")
     out["sweep"] = sweep(sz)
+    say("potential")
+    out["potential"] = potential(sz)
     out["machine"] = {**machine(), "bench_size": size}
     return out

@@ -25,7 +25,9 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys):
     out = capsys.readouterr().out
     result = json.loads(out)  # exactly one JSON document: json.loads rejects anything after it
     assert isinstance(result, dict)
-    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine"}
+    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential"}
+    for size in result["potential"].values():  # the exact optimum's time and memory by scenario size
+        assert positive(size["seconds"]) and size["peak_mib"] >= 0 and size["states"] >= 1
     for section, keys in SHAPE.items():
         assert keys <= set(result[section]), section
     for key in ("batched", "reference", "pettingzoo", "ratio_reference", "ratio_pettingzoo"):
