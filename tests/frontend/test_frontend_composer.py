@@ -12,13 +12,18 @@ pytestmark = pytest.mark.browser
 expect = pytest.importorskip("playwright.sync_api").expect
 
 LIMITS = {"episodes": [1, 777], "trials": [1, 555], "capability": [0, 3], "agents": [1, 4], "houses": [1, 9],
-          "horizon": [1, 40], "study_configs": [1, 64], "seeds": [1, 3]}
+          "auxiliary": [0, 31], "horizon": [1, 40], "study_configs": [1, 64], "seeds": [1, 3]}
 
 
 def altered_presets(route):
     resp = route.fetch()
     body = resp.json()
-    body["limits"] = LIMITS
+    bounds = body["limits"]["bounds"]  # the per-field table: narrow some of its fields too
+    bounds["agent"]["u"]["hi"] = 7.0
+    bounds["agent"]["theta"]["hi"] = 50.0
+    bounds["agent"]["name"]["max_length"] = 12
+    bounds["scenario"]["discount"]["hi"] = 0.99
+    body["limits"] = {**LIMITS, "bounds": bounds}
     route.fulfill(response=resp, body=json.dumps(body))
 
 
@@ -35,6 +40,10 @@ def test_composer_bounds_come_from_the_served_limits(page):
                       ("evaluation.trials", "555"), ("seeds", "3")):
         expect(page.locator(f'[data-field="{field}"]')).to_have_attribute("max", hi)
     expect(page.locator("#training-card")).to_contain_text("runs of the same team, 1–3")
+    expect(page.locator('input[data-field="team.agents[0].u"]')).to_have_attribute("max", "7")
+    expect(page.locator('input[data-field="team.agents[0].theta"]')).to_have_attribute("max", "50")
+    expect(page.locator('input[data-field="team.agents[0].name"]')).to_have_attribute("maxlength", "12")
+    expect(page.locator('[data-field="scenario.discount"]')).to_have_attribute("max", "0.99")
 
     # agents: at most 4, so from 3 one more can be added, then adding and duplicating are off
     rows = page.locator("#team-table tbody tr")

@@ -15,7 +15,7 @@ export function scenarioCard(ctx) {
   const sudden = numIn({ step: 1, "aria-label": "Sudden event step" });
   const deadlineOn = h("input", { type: "checkbox", id: "deadline-on" });
   const deadline = numIn({ step: 1, "aria-label": "Deadline step" });
-  const discount = numIn({ min: 0, max: 1, step: 0.01 });
+  const discount = numIn({ step: 0.01 });
   const channel = h("select", {}, ...["all", "ring", "none"].map((c) => h("option", { value: c }, c)));
   sudden.dataset.field = "scenario.sudden_event";
   F["scenario.sudden_event"] = sudden;
@@ -47,6 +47,7 @@ export function scenarioCard(ctx) {
     setRange(horizon, b.horizon);
     setRange(sudden, b.step);
     setRange(deadline, b.step);
+    setRange(discount, b.discount);
   }
 
   function paint() {

@@ -8,22 +8,33 @@ export const CAP_COLOR = { fire: "#e4572e", rescue: "#3b6fd8", sensing: "#17a398
 export const NOISY_THETA = 5;
 export const DEFAULT_TRAINING = { episodes: 500, seeds: 1, seed: 0, reward: "belief", evaluate: true, trials: 500, label: "" };
 
-// Used only until /api/presets answers (the inputs are drawn again with the served limits then), and for the
-// seeds of one launch where the server serves no bound: it is how many train jobs the composer submits.
+// Used only until /api/presets answers; the inputs are drawn again with the served limits then.
 const FALLBACK = { episodes: [1, 100000], trials: [1, 100000], capability: [0, 5], agents: [1, 16], houses: [1, 32],
-  horizon: [1, 500], seeds: [1, 10] };
+  auxiliary: [0, 31], horizon: [1, 500], seeds: [1, 10] };
+const FALLBACK_FIELDS = { theta: [0, 1e6], b_th: [0, 1], u: [0, 100], w: [0, 1], discount: [0, 1], step: [1, 500], name: 64 };
 
-/** Every bound of the composer's inputs from the served `limits`; those derived follow the core's cross-field
- *  rules (auxiliary houses < houses, a sudden event or deadline within the horizon). */
+/** Every bound of the composer's inputs from the served `limits` (its [lo, hi] pairs, and the per-field
+ *  `bounds` table for the agents' and the scenario's numbers); the core's cross-field rules narrow them
+ *  (auxiliary houses < houses, a sudden event or deadline within the horizon). */
 export function boundsFrom(limits) {
-  const pick = (k) => {
+  const pair = (k) => {
     const v = limits && limits[k];
     return Array.isArray(v) && v.length === 2 && v.every(Number.isFinite) ? v : FALLBACK[k];
   };
+  const table = (limits && limits.bounds) || {};
+  const range = (group, k, fb) => {
+    const f = table[group] && table[group][k];
+    return f && Number.isFinite(f.lo) && Number.isFinite(f.hi) ? [f.lo, f.hi] : fb;
+  };
   const b = {};
-  for (const k of Object.keys(FALLBACK)) b[k] = pick(k);
-  b.auxiliary = [0, b.houses[1] - 1];
-  b.step = [1, b.horizon[1]];
+  for (const k of Object.keys(FALLBACK)) b[k] = pair(k);
+  b.auxiliary = [b.auxiliary[0], Math.min(b.auxiliary[1], b.houses[1] - 1)];
+  const step = range("scenario", "sudden_event", FALLBACK_FIELDS.step);
+  b.step = [step[0], Math.min(step[1], b.horizon[1])];
+  b.discount = range("scenario", "discount", FALLBACK_FIELDS.discount);
+  for (const k of ["theta", "b_th", "u", "w"]) b[k] = range("agent", k, FALLBACK_FIELDS[k]);
+  const name = table.agent && table.agent.name;
+  b.nameMax = name && Number.isFinite(name.max_length) ? name.max_length : FALLBACK_FIELDS.name;
   return b;
 }
 

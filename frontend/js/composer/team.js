@@ -100,13 +100,14 @@ export function teamCard(ctx) {
 
   function agentRow(a, i) {
     const agents = ctx.state.agents;
-    const name = h("input", { type: "text", class: "name", value: a.name || "", maxlength: 64, "aria-label": `Agent ${i + 1} name`,
+    const b = ctx.bounds;
+    const name = h("input", { type: "text", class: "name", value: a.name || "", maxlength: b.nameMax, "aria-label": `Agent ${i + 1} name`,
       dataset: { field: `team.agents[${i}].name` } });
     name.addEventListener("input", () => {
       a.name = name.value;
       ctx.changed(name);
     });
-    const theta = floatInput(i, "theta", a, { min: 0 });
+    const theta = floatInput(i, "theta", a, { min: b.theta[0], max: b.theta[1] });
     theta.setAttribute("aria-label", `Agent ${i + 1} theta (inverse temperature)`);
     const decision = h("select", { "aria-label": `Agent ${i + 1} decision model`, dataset: { field: `team.agents[${i}].decision` } },
       h("option", { value: "rational" }, "rational"), h("option", { value: "noisy" }, "noisy"));
@@ -127,9 +128,9 @@ export function teamCard(ctx) {
       }
       ctx.changed(decision);
     });
-    const bth = floatInput(i, "b_th", a, { min: 0, max: 1, step: 0.01 });
-    const u = floatInput(i, "u", a, { min: 0, step: 0.01 });
-    const w = floatInput(i, "w", a, { min: 0, max: 1, step: 0.05 });
+    const bth = floatInput(i, "b_th", a, { min: b.b_th[0], max: b.b_th[1], step: 0.01 });
+    const u = floatInput(i, "u", a, { min: b.u[0], max: b.u[1], step: 0.01 });
+    const w = floatInput(i, "w", a, { min: b.w[0], max: b.w[1], step: 0.05 });
     const full = agents.length >= ctx.bounds.agents[1];
     const dup = h("button", { type: "button", class: "btn icon sm ghost", title: "Duplicate agent", "aria-label": `Duplicate agent ${i + 1}`,
       disabled: full,
