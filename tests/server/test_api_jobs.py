@@ -8,6 +8,7 @@ import math
 import pytest
 from server_helpers import drain, num, parse_csv, train_body
 
+from core.evaluation import ALL_BASELINES
 from core.learner import rolling
 
 JOB_FIELDS = {"id", "kind", "status", "progress", "run_id", "run_ids", "error", "pid", "created_at", "started_at",
@@ -114,16 +115,16 @@ def test_evaluation_json_and_csv_agree(client, trained):
     rid = trained[0]
     ev = client.get(f"/api/runs/{rid}/evaluation").json()
     assert ev["protocol"]["trials"] == 40 and len(ev["trials"]) == 40
-    assert set(ev["baseline_trials"]) == {"random", "stay", "worst"}
+    assert set(ev["baseline_trials"]) == set(ALL_BASELINES)  # random, stay, worst and the optimum
     team = ev["summary"]["team"]
     assert close(team["mean"], sum(t["score"] for t in ev["trials"]) / 40, 1e-9)
     assert close(team["failure_rate"], sum(t["failed"] for t in ev["trials"]) / 40)
-    assert set(ev["summary"]["baselines"]) == {"random", "stay", "worst"}
+    assert set(ev["summary"]["baselines"]) == set(ALL_BASELINES)
     r = client.get(f"/api/runs/{rid}/evaluation.csv")
     assert f'filename="htlab-run{rid}-eval{ev["eval_id"]}-trials.csv"' in r.headers["content-disposition"]
     rows = parse_csv(r.text)
     assert list(rows[0]) == ["policy", "trial", "score", "completion_step", "failed"]
-    assert len(rows) == 4 * 40
+    assert len(rows) == (1 + len(ALL_BASELINES)) * 40  # the team and each baseline
     team_rows = [x for x in rows if x["policy"] == "team"]
     for row, t in zip(team_rows, ev["trials"], strict=True):
         assert int(row["trial"]) == t["trial"] and num(row["score"]) == t["score"]

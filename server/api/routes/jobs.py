@@ -18,8 +18,9 @@ from ..submit import submit
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="job id")]
 STATUS_TEXT = f"one or more of {', '.join(STATUSES)}, comma-separated"
-StatusParam = Annotated[str | None, Query(max_length=64, pattern=list_pattern("|".join(STATUSES), text=STATUS_TEXT),
-                                          description=STATUS_TEXT)]
+# Optional query parameters are typed without null (`= None` is "absent"): a query string cannot say null.
+StatusParam = Annotated[str, Query(max_length=64, pattern=list_pattern("|".join(STATUSES), text=STATUS_TEXT),
+                                   description=STATUS_TEXT)]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
 
 EXAMPLES = {
@@ -54,8 +55,8 @@ def create_job(storage: StorageDep, settings: SettingsDep,
 @router.get("", response_model=JobsPublic, responses=ERRORS)
 def list_jobs(storage: StorageDep,
               status: StatusParam = None,
-              kind: JobKind | None = None,
-              after_id: Annotated[IntIn(0, MAX_ID) | None, Query(description="only jobs with a larger id")] = None,
+              kind: JobKind = None,
+              after_id: Annotated[IntIn(0, MAX_ID), Query(description="only jobs with a larger id")] = None,
               limit: Annotated[IntIn(1, 1000), Query()] = 100,
               offset: Annotated[IntIn(0, 10**9), Query()] = 0,
               order: Literal["asc", "desc"] = "desc"):

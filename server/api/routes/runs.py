@@ -20,8 +20,8 @@ from .jobs import StatusParam, parse_statuses
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
 Window = Annotated[IntIn(1, 1000), Query(description="episodes in the rolling mean / std")]
-After = Annotated[IntIn(-1, 10**9) | None, Query(description="only points with episode > after (live polling)")]
-EvalId = Annotated[IntIn(1, MAX_ID) | None, Query(description="a specific evaluation; default the latest")]
+After = Annotated[IntIn(-1, 10**9), Query(description="only points with episode > after (live polling)")]
+EvalId = Annotated[IntIn(1, MAX_ID), Query(description="a specific evaluation; default the latest")]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
 SORT_VALUES = [*RUN_SORTS, *(f"-{s}" for s in RUN_SORTS)]
 
@@ -36,9 +36,9 @@ def get_or_404(storage, run_id: int) -> dict:
 @router.get("", response_model=RunsPublic, responses=ERRORS)
 def list_runs(storage: StorageDep,
               status: StatusParam = None,
-              preset: Annotated[PresetName | None, Query()] = None,
-              tag: Annotated[Tag | None, Query()] = None,
-              job_id: Annotated[IntIn(1, MAX_ID) | None, Query()] = None,
+              preset: Annotated[PresetName, Query()] = None,
+              tag: Annotated[Tag, Query()] = None,
+              job_id: Annotated[IntIn(1, MAX_ID), Query()] = None,
               sort: Annotated[Literal[tuple(SORT_VALUES)],
                               Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")] = "-id",
               limit: Annotated[IntIn(1, 1000), Query()] = 100,
@@ -77,7 +77,7 @@ def _curve(storage, run_id: int, window: int, after: int | None, limit: int | No
 
 @router.get("/{run_id}/curve", response_model=CurvePublic, responses=ERRORS)
 def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After = None,
-              limit: Annotated[IntIn(1, 1_000_000) | None, Query(description="at most this many points")] = None):
+              limit: Annotated[IntIn(1, 1_000_000), Query(description="at most this many points")] = None):
     """The learning curve, one point per episode, with a trailing rolling mean / std.
     Poll with ?after=<last_episode> to get only the points written since; page with ?after=&limit=."""
     run, pts = _curve(storage, run_id, window, after, limit)

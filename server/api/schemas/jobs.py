@@ -6,19 +6,24 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
+from core.presets import PRESETS
+from core.studies import STUDIES
 from storage import JobKind, JobStatus
 
 from .bounds import BOUNDS, MAX_STUDY_SEEDS
-from .common import MAX_ID, Bool, IntIn, Label, PresetName, Seed, Strict, Tag
+from .common import MAX_ID, Bool, IntIn, Label, Seed, Strict, Tag
 from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, field_type
 
 MAX_STUDY_CONFIGS = 64
+# Names the server knows, as enums: the document lists exactly the presets and studies a job may name.
+PresetChoice = Literal[tuple(PRESETS)]
+StudyChoice = Literal[tuple(STUDIES)]
 
 
 class TrainSpec(Strict):
     """A preset and/or a config, plus the common overrides."""
 
-    preset: PresetName | None = Field(None, description="a preset name from GET /api/presets (teams)")
+    preset: PresetChoice | None = Field(None, description="a preset name from GET /api/presets (teams)")
     config: ConfigIn | None = Field(None, description="a full TrainConfig, or overrides of the preset's")
     episodes: field_type(BOUNDS["config"]["episodes"]) | None = None
     seed: Seed | None = None
@@ -57,7 +62,7 @@ class StudyConfig(TrainSpec):
 
 class StudyJobCreate(Strict):
     kind: Literal[JobKind.study]
-    study: PresetName | None = Field(None, description="a study name from GET /api/presets (studies)")
+    study: StudyChoice | None = Field(None, description="a study name from GET /api/presets (studies)")
     quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
     episodes: field_type(BOUNDS["config"]["episodes"]) | None = Field(
         None, description="override the study's episodes per run")
