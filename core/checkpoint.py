@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 
-from .learner import TrainConfig, Trainer, config_from_dict
+from .learner import TrainConfig, Trainer, config_from_dict, make_net
 from .qnet import StackedMLP
 
 CONFIG, STATE = "config.json", "state.pt"
@@ -61,9 +61,7 @@ def load_team(directory: str | os.PathLike) -> tuple[TrainConfig, StackedMLP]:
     """The run's config and its agents' online networks (n groups)."""
     cfg, _ = read_config(directory)
     st = load_state(directory)
-    sizes = [cfg.scenario.houses * cfg.scenario.demands * cfg.scenario.levels, *cfg.learner.hidden,
-             cfg.scenario.houses]
-    net = StackedMLP(cfg.team.n, sizes)
+    net = make_net(cfg.learner, cfg.scenario, cfg.team.n, cfg.team.n)  # knows the inputs it reads
     with torch.no_grad():
         for p, v in zip(net.parameters(), st["online"], strict=True):
             p.copy_(v)

@@ -128,6 +128,10 @@ class EnvState:
     # (belief, the same belief level-major [D, L, p, B*n]) as `step` left it: the form the update
     # computes in, kept so the next step need not convert again. Used only while `belief` is that object.
     belief_lm: tuple | None = field(default=None, compare=False, repr=False)
+    # The last step's assignments and which messages arrived (None before the first step): what an
+    # agent's network may read besides its belief (observation_vector). `step` itself never reads them.
+    actions: np.ndarray | None = field(default=None, compare=False, repr=False)  # [B, n]
+    heard: np.ndarray | None = field(default=None, compare=False, repr=False)  # [B, n, n] i <- j arrived
 
 
 @dataclass(frozen=True)
@@ -353,10 +357,50 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
     newly = all_zero & (state.completion < 0) & (t_next >= params.completion_after)
     completion = np.where(newly, t_next, state.completion)
     info = StepInfo(system_reward=system_reward(levels, s), belief_reward=b_reward, obs=obs, heard=heard)
-    new_state = replace(state, levels=levels, belief=belief, t=t_next, completion=completion, belief_lm=(belief, post))
+    new_state = replace(state, levels=levels, belief=belief, t=t_next, completion=completion, belief_lm=(belief, post),
+                        actions=actions, heard=heard)
     return new_state, info
 
 
-def observation_vector(belief: np.ndarray) -> np.ndarray:
-    """The Q-network input: the agent's belief, flattened per agent -> [B, n, p*D*L]."""
-    return belief.reshape(belief.shape[:2] + (-1,))
+INPUTS = ("heard", "clock")  # optional network inputs besides the belief, in this order
+
+
+def extra_inputs(state: EnvState, houses: int, inputs: tuple[str, ...], horizon: int) -> np.ndarray | None:
+    """[B, n, F] the optional inputs of every agent, from what it knows itself (None if none asked):
+
+    - "heard": for each teammate j != i in team order, the one-hot house that j's message header
+      put it at in the last step, zeros if i did not receive j's message (or before the first step):
+      (n - 1) * p numbers. A lost message tells nothing; a corrupted one keeps its header.
+    - "clock": the one-hot step t about to be taken, 0..horizon-1 (later steps read as the last)."""
+    parts = []
+    B, n = state.belief.shape[:2]
+    for name in inputs:
+        if name == "heard":
+            x = np.zeros((B, n, n, houses))
+            if state.actions is not None:
+                hot = np.eye(houses)[state.actions]  # [B, j, p]
+                x = state.heard[..., None] * hot[:, None, :, :]  # [B, i, j, p]
+            others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.int64).reshape(n, n - 1)
+            parts.append(x[:, np.arange(n)[:, None], others].reshape(B, n, -1))
+        elif name == "clock":
+            x = np.zeros((B, n, horizon))
+            x[..., min(state.t, horizon - 1)] = 1.0
+            parts.append(x)
+        else:
+            raise ValueError(f"inputs: unknown {name!r}; known: {', '.join(INPUTS)}")
+    return np.concatenate(parts, axis=-1) if parts else None
+
+
+def observation_vector(x: np.ndarray | EnvState, inputs: tuple[str, ...] = (), horizon: int | None = None,
+                       houses: int | None = None) -> np.ndarray:
+    """The Q-network input [B, n, F]: the agent's belief flattened per agent (p*D*L numbers), then the
+    optional `inputs` (extra_inputs; they need the EnvState, and its horizon and houses)."""
+    belief = x.belief if isinstance(x, EnvState) else x
+    flat = belief.reshape(belief.shape[:2] + (-1,))
+    if not inputs:
+        return flat
+    if not isinstance(x, EnvState):
+        raise ValueError(f"inputs {list(inputs)}: need the EnvState, not only the belief")
+    if "clock" in inputs and horizon is None:
+        raise ValueError("inputs: the clock needs the horizon")
+    return np.concatenate([flat, extra_inputs(x, houses or belief.shape[2], inputs, horizon or 1)], axis=-1)

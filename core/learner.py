@@ -9,131 +9,39 @@ target network, replay memory and Adam state; they are stored stacked
 Randomness is counter-based (core.rng), keyed by each run's seed: a run gets
 identical draws whether it is trained alone or stacked with others, and a run
 resumed from a checkpoint continues exactly as if it had never stopped.
+
+Options beyond Algorithm 1 (LearnerParams; docs/model.md, "Learner ablations"): inputs besides the
+belief that the agent knows itself (teammates' houses from this step's message headers, a clock),
+a finite-horizon target, Double DQN, the Huber loss, and `mixer = "vdn"`, a separately named
+learner with centralised training (the run's agents' Q summed in the loss) and decentralised
+execution (each agent still acts on its own network and inputs).
 """
 
 from __future__ import annotations
-
-import dataclasses
-import math
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import torch
 
 from . import env, rng
+from .curves import curve_table, discounted, rolling  # noqa: F401  (re-exported: callers import them from here)
+from .learner_config import (  # noqa: F401  (re-exported: callers import them from here)
+    HORIZONS,
+    LOSSES,
+    MIXERS,
+    REWARDS,
+    TARGETS,
+    LearnerParams,
+    TrainConfig,
+    config_from_dict,
+    epsilon_at,
+    replace_config,
+    stack_key,
+)
 from .policies import decide, epsilon_greedy
 from .qnet import StackedMLP
-from .specs import (
-    ScenarioSpec,
-    SpecError,
-    TeamSpec,
-    _float,
-    _from_dict,
-    _int,
-    scenario_from_dict,
-    team_from_dict,
-    to_dict,
-)
+from .specs import ScenarioSpec
 
-REWARDS = ("belief", "system")
 S_ACT, S_REPLAY = 7001, 7002
-
-
-@dataclass(frozen=True)
-class LearnerParams:
-    hidden: tuple[int, ...] = (64, 64)
-    lr: float = 3e-4
-    batch_size: int = 64
-    buffer_size: int = 20_000  # transitions per agent
-    learning_starts: int = 1_000  # transitions per agent before the first update
-    train_every: int = 1  # environment steps per gradient update
-    target_every: int = 100  # gradient updates between target-network copies
-    eps_start: float = 1.0
-    eps_end: float = 0.05
-    eps_fraction: float = 0.5  # share of the episodes over which epsilon anneals linearly
-    num_envs: int = 8  # parallel episodes per run
-    gamma: float | None = None  # None: the scenario's discount, capped at 0.99
-
-    def validate(self, prefix: str = "learner") -> LearnerParams:
-        hidden = self.hidden
-        if not isinstance(hidden, list | tuple) or not 1 <= len(hidden) <= 4:
-            raise SpecError(f"{prefix}.hidden", "must list 1..4 layer sizes")
-        hidden = tuple(_int(f"{prefix}.hidden[{i}]", h, 1, 1024) for i, h in enumerate(hidden))
-        return LearnerParams(
-            hidden=hidden,
-            lr=_float(f"{prefix}.lr", self.lr, 0.0, 1.0, lo_open=True),
-            batch_size=_int(f"{prefix}.batch_size", self.batch_size, 1, 4096),
-            buffer_size=_int(f"{prefix}.buffer_size", self.buffer_size, 1, 1_000_000),
-            learning_starts=_int(f"{prefix}.learning_starts", self.learning_starts, 0, 1_000_000),
-            train_every=_int(f"{prefix}.train_every", self.train_every, 1, 1000),
-            target_every=_int(f"{prefix}.target_every", self.target_every, 1, 1_000_000),
-            eps_start=_float(f"{prefix}.eps_start", self.eps_start, 0.0, 1.0),
-            eps_end=_float(f"{prefix}.eps_end", self.eps_end, 0.0, 1.0),
-            eps_fraction=_float(f"{prefix}.eps_fraction", self.eps_fraction, 0.0, 1.0),
-            num_envs=_int(f"{prefix}.num_envs", self.num_envs, 1, 1024),
-            gamma=None if self.gamma is None else _float(f"{prefix}.gamma", self.gamma, 0.0, 1.0),
-        )
-
-    def discount(self, scenario: ScenarioSpec) -> float:
-        # The belief carries no clock, so an undiscounted target would never settle.
-        return min(scenario.discount, 0.99) if self.gamma is None else self.gamma
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    scenario: ScenarioSpec
-    team: TeamSpec
-    episodes: int = 500
-    seed: int = 0
-    reward: str = "belief"  # training reward: each agent's belief reward, or the system reward
-    learner: LearnerParams = field(default_factory=LearnerParams)
-    preset: str = ""
-
-    def validate(self, prefix: str = "config") -> TrainConfig:
-        sc = self.scenario if isinstance(self.scenario, ScenarioSpec) else scenario_from_dict(
-            self.scenario, f"{prefix}.scenario")
-        tm = self.team if isinstance(self.team, TeamSpec) else team_from_dict(self.team, f"{prefix}.team")
-        lp = self.learner if isinstance(self.learner, LearnerParams) else _from_dict(
-            LearnerParams, self.learner, f"{prefix}.learner")
-        if self.reward not in REWARDS:
-            raise SpecError(f"{prefix}.reward", f"must be one of {', '.join(REWARDS)}, got {self.reward!r}")
-        return TrainConfig(
-            scenario=sc.validate(f"{prefix}.scenario"),
-            team=tm.validate(f"{prefix}.team"),
-            episodes=_int(f"{prefix}.episodes", self.episodes, 1, 1_000_000),
-            seed=_int(f"{prefix}.seed", self.seed, 0, 2**63 - 1),
-            reward=self.reward,
-            learner=lp.validate(f"{prefix}.learner"),
-            preset=str(self.preset),
-        )
-
-    @property
-    def rounds(self) -> int:
-        return math.ceil(self.episodes / self.learner.num_envs)
-
-    def to_dict(self) -> dict:
-        return to_dict(self)
-
-
-def config_from_dict(data: Any, prefix: str = "config") -> TrainConfig:
-    return _from_dict(TrainConfig, data, prefix).validate(prefix)
-
-
-def stack_key(c: TrainConfig) -> tuple:
-    """Runs can share one Trainer when everything but seed, team values and reward agrees."""
-    return (c.scenario, c.team.n, c.learner, c.rounds)
-
-
-def epsilon_at(lp: LearnerParams, episode: int, episodes: int) -> float:
-    span = max(1.0, lp.eps_fraction * episodes)
-    frac = min(1.0, episode / span)
-    return lp.eps_start + frac * (lp.eps_end - lp.eps_start)
-
-
-def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    """Sum over the last axis of gamma^t r_t."""
-    return (rewards * gamma ** np.arange(rewards.shape[-1])).sum(-1)
 
 
 # Layout: the env batch is run-major [B = K*E, n, ...]; the networks are [G = K*n, E, ...].
@@ -147,22 +55,49 @@ def from_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
     return x.reshape((K, n, E) + x.shape[2:]).swapaxes(1, 2).reshape((K * E, n) + x.shape[2:])
 
 
-def grouped_inputs(belief: np.ndarray, K: int, n: int) -> torch.Tensor:
-    """[G = K*n, E, p*D*L] float32 network inputs: every agent's own belief, grouped by network,
-    in one copy (the layout change and the float32 conversion together)."""
+def grouped_inputs(belief: np.ndarray, K: int, n: int, extra: np.ndarray | None = None) -> torch.Tensor:
+    """[G = K*n, E, F] float32 network inputs: every agent's own belief (then its extra inputs,
+    [B, n, F'], if any), grouped by network, in one copy (layout change and float32 together)."""
     B = belief.shape[0]
     E = B // K
-    x = belief.reshape(K, E, n, -1).transpose(0, 2, 1, 3)
+    flat = belief.reshape(B, n, -1)
+    if extra is not None:
+        flat = np.concatenate([flat, extra], axis=-1)
+    x = flat.reshape(K, E, n, -1).transpose(0, 2, 1, 3)
     out = np.empty(x.shape, dtype=np.float32)
     np.copyto(out, x, casting="same_kind")
     return torch.from_numpy(out.reshape(K * n, E, -1))
 
 
-def q_values(net: StackedMLP, belief: np.ndarray, K: int, n: int, inputs: torch.Tensor | None = None) -> np.ndarray:
-    """[B, n, p] Q-values of every agent's own network on its own belief."""
-    x = grouped_inputs(belief, K, n) if inputs is None else inputs
+def make_net(lp: LearnerParams, scenario: ScenarioSpec, n: int, groups: int,
+             generators: list[torch.Generator] | None = None) -> StackedMLP:
+    """Q-networks for `groups` agents; they remember which inputs they read (state_inputs)."""
+    net = StackedMLP(groups, [lp.input_dim(scenario, n), *lp.hidden, scenario.houses], generators)
+    net.inputs, net.horizon = lp.inputs, scenario.horizon
+    return net
+
+
+def state_inputs(state: env.EnvState, K: int, n: int, inputs: tuple[str, ...], horizon: int) -> torch.Tensor:
+    """The grouped inputs of every agent in `state`: its belief and the optional inputs it knows."""
+    houses = state.belief.shape[2]
+    extra = env.extra_inputs(state, houses, inputs, horizon) if inputs else None
+    return grouped_inputs(state.belief, K, n, extra)
+
+
+def q_values(net: StackedMLP, x: np.ndarray | env.EnvState, K: int, n: int,
+             inputs: torch.Tensor | None = None) -> np.ndarray:
+    """[B, n, p] Q-values of every agent's own network on its own inputs. `x` is the belief
+    [B, n, p, D, L], or the EnvState (needed when the network reads more than the belief)."""
+    if inputs is None:
+        extra = getattr(net, "inputs", ())
+        if isinstance(x, env.EnvState):
+            inputs = state_inputs(x, K, n, extra, getattr(net, "horizon", 1))
+        elif extra:
+            raise ValueError(f"q_values: this network also reads {list(extra)}: pass the EnvState, not the belief")
+        else:
+            inputs = grouped_inputs(x, K, n)
     with torch.no_grad():
-        q = net(x)
+        q = net(inputs)
     return from_groups(q.numpy(), K, n)
 
 
@@ -183,7 +118,8 @@ class Trainer:
         self.params = env.make_params(self.scenario, [c.team for c in configs], self.E)
         self.gamma = self.lp.discount(self.scenario)
         self.p = self.scenario.houses
-        self.obs_dim = self.scenario.houses * self.scenario.demands * self.scenario.levels
+        self.obs_dim = self.lp.input_dim(self.scenario, self.n)
+        self.finite = self.lp.horizon == "finite"
         theta = np.array([[np.nan if a.theta is None else a.theta for a in c.team.agents] for c in configs])
         self.theta = np.repeat(theta, self.E, axis=0)  # [B, n]
         self.use_system = np.repeat(np.array([c.reward == "system" for c in configs]), self.E)  # [B]
@@ -195,9 +131,8 @@ class Trainer:
         for c in configs:
             g = torch.Generator().manual_seed(c.seed)
             gens.extend([g] * self.n)  # agents of a run drawn in order from the run's generator
-        sizes = [self.obs_dim, *self.lp.hidden, self.p]
-        self.online = StackedMLP(self.G, sizes, gens)
-        self.target = StackedMLP(self.G, sizes)
+        self.online = make_net(self.lp, self.scenario, self.n, self.G, gens)
+        self.target = make_net(self.lp, self.scenario, self.n, self.G)
         self.target.load_state_dict(self.online.state_dict())
         # foreach: a few multi-tensor kernels per step instead of a loop of small ops. Not fused=True: the
         # fused CPU kernel vectorises across the stacked networks, so a run's update would depend on its
@@ -208,6 +143,7 @@ class Trainer:
         self.buf_next = torch.zeros(self.G, M, self.obs_dim)
         self.buf_act = torch.zeros(self.G, M, dtype=torch.long)
         self.buf_rew = torch.zeros(self.G, M)
+        self.buf_cont = torch.ones(self.G, M)  # 0 where the target must not bootstrap (the horizon)
         self.buf_ptr = 0
         self.buf_size = 0
         self._group_offset = torch.arange(self.G)[:, None] * M  # row of network g's memory in the flat buffers
@@ -216,8 +152,11 @@ class Trainer:
         self.env_steps = 0
         self.curves: list[list[dict]] = [[] for _ in configs]
 
-    def q_values(self, belief: np.ndarray, net: StackedMLP | None = None) -> np.ndarray:
-        return q_values(net or self.online, belief, self.K, self.n)
+    def q_values(self, x: np.ndarray | env.EnvState, net: StackedMLP | None = None) -> np.ndarray:
+        return q_values(net or self.online, x, self.K, self.n)
+
+    def inputs(self, state: env.EnvState) -> torch.Tensor:
+        return state_inputs(state, self.K, self.n, self.lp.inputs, self.scenario.horizon)
 
     @property
     def episodes_done(self) -> int:
@@ -239,15 +178,15 @@ class Trainer:
         B = self.params.batch
         belief_r = np.zeros((B, self.n, h))
         system_r = np.zeros((B, h))
-        x = grouped_inputs(state.belief, self.K, self.n)  # the networks' inputs, made once per step
+        x = self.inputs(state)  # the networks' inputs, made once per step
         for t in range(h):
             u = rng.uniform(rng.derive(state.keys, S_ACT, t), 0, (self.n, 3))
-            choice = decide(q_values(self.online, state.belief, self.K, self.n, x), self.theta, u[..., 0])
+            choice = decide(q_values(self.online, state, self.K, self.n, x), self.theta, u[..., 0])
             actions = epsilon_greedy(choice, eps, u[..., 1], u[..., 2], self.p)
             state, info = env.step(state, actions, self.params)
             reward = np.where(self.use_system[:, None], info.system_reward[:, None], info.belief_reward)
-            x_next = grouped_inputs(state.belief, self.K, self.n)
-            self.store_grouped(x, actions, reward, x_next)
+            x_next = self.inputs(state)
+            self.store_grouped(x, actions, reward, x_next, 0.0 if self.finite and t == h - 1 else 1.0)
             x = x_next
             self.env_steps += 1
             if self.buf_size >= self.lp.learning_starts and self.env_steps % self.lp.train_every == 0:
@@ -258,12 +197,13 @@ class Trainer:
         self.rounds_done += 1
         return new_rows
 
-    def store(self, obs, actions, reward, next_obs) -> None:
+    def store(self, obs, actions, reward, next_obs, cont: float = 1.0) -> None:
         self.store_grouped(grouped_inputs(obs, self.K, self.n), actions, reward,
-                           grouped_inputs(next_obs, self.K, self.n))
+                           grouped_inputs(next_obs, self.K, self.n), cont)
 
-    def store_grouped(self, x: torch.Tensor, actions, reward, x_next: torch.Tensor) -> None:
-        """Append E transitions to every network's memory (inputs already grouped, [G, E, obs])."""
+    def store_grouped(self, x: torch.Tensor, actions, reward, x_next: torch.Tensor, cont: float = 1.0) -> None:
+        """Append E transitions to every network's memory (inputs already grouped, [G, E, obs]);
+        cont 0 marks the horizon's last step (no bootstrap under a finite horizon)."""
         E, M = self.E, self.lp.buffer_size
         act = torch.from_numpy(to_groups(actions, self.K, self.n).astype(np.int64))
         rew = torch.from_numpy(to_groups(reward, self.K, self.n).astype(np.float32))
@@ -275,6 +215,7 @@ class Trainer:
             self.buf_next[:, sl] = x_next[:, src]
             self.buf_act[:, sl] = act[:, src]
             self.buf_rew[:, sl] = rew[:, src]
+            self.buf_cont[:, sl] = cont
             done += m
             start = (start + m) % M
         self.buf_ptr = (self.buf_ptr + E) % M
@@ -282,8 +223,12 @@ class Trainer:
 
     def update(self) -> None:
         """Algorithm 1 line 10 with Eq. 5: one minibatch step for every agent's own network."""
-        bs = self.lp.batch_size
-        u = rng.uniform(rng.derive(self.net_keys, self.updates), 0, (bs,))
+        bs, K, n = self.lp.batch_size, self.K, self.n
+        vdn = self.lp.mixer == "vdn"
+        # Independent: network g samples its own memory with its own key. VDN: a run's agents share
+        # the first agent's key, so they read the same joint transitions (the memories are in lockstep).
+        keys = np.repeat(self.net_keys[::n], n) if vdn else self.net_keys
+        u = rng.uniform(rng.derive(keys, self.updates), 0, (bs,))
         idx = torch.from_numpy(np.minimum((u * self.buf_size).astype(np.int64), self.buf_size - 1))
         flat = (idx + self._group_offset).view(-1)  # network g samples only its own memory
         shape = (self.G, bs)
@@ -291,10 +236,26 @@ class Trainer:
         nxt = self.buf_next.view(-1, self.obs_dim).index_select(0, flat).view(*shape, -1)
         act = self.buf_act.view(-1).index_select(0, flat).view(shape)
         rew = self.buf_rew.view(-1).index_select(0, flat).view(shape)
+        cont = self.buf_cont.view(-1).index_select(0, flat).view(shape)
         with torch.no_grad():
-            target = rew + self.gamma * self.target(nxt).max(-1).values
+            q_next = self.target(nxt)
+            if self.lp.target == "double":
+                best = self.online(nxt).argmax(-1, keepdim=True)
+                v_next = q_next.gather(-1, best).squeeze(-1)
+            else:
+                v_next = q_next.max(-1).values
+            v_next = cont * v_next
         q = self.online(obs).gather(-1, act[..., None]).squeeze(-1)
-        loss = ((q - target) ** 2).mean(dim=1).sum()  # sum over networks keeps their gradients apart
+        if vdn:  # Q_tot = sum_i Q_i against mean_i r_i + gamma sum_i max Q_i'
+            q = q.view(K, n, bs).sum(1)
+            target = rew.view(K, n, bs).mean(1) + self.gamma * v_next.view(K, n, bs).sum(1)
+        else:
+            target = rew + self.gamma * v_next
+        if self.lp.loss == "huber":
+            err = torch.nn.functional.smooth_l1_loss(q, target, reduction="none")
+        else:
+            err = (q - target) ** 2
+        loss = err.mean(dim=1).sum()  # sum over networks (runs, for VDN) keeps their gradients apart
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
@@ -345,6 +306,7 @@ class Trainer:
                 "next": self.buf_next[sl, : self.buf_size].clone(),
                 "act": self.buf_act[sl, : self.buf_size].clone(),
                 "rew": self.buf_rew[sl, : self.buf_size].clone(),
+                "cont": self.buf_cont[sl, : self.buf_size].clone(),
                 "ptr": self.buf_ptr,
                 "size": self.buf_size,
             },
@@ -379,45 +341,8 @@ class Trainer:
         size = b["size"]
         self.buf_obs[sl, :size], self.buf_next[sl, :size] = b["obs"], b["next"]
         self.buf_act[sl, :size], self.buf_rew[sl, :size] = b["act"], b["rew"]
+        if "cont" in b:  # checkpoints written before the finite horizon always bootstrapped
+            self.buf_cont[sl, :size] = b["cont"]
         self.buf_ptr, self.buf_size = b["ptr"], size
         self.rounds_done, self.updates, self.env_steps = c["rounds_done"], c["updates"], c["env_steps"]
         self.curves[k] = list(st["curve"])
-
-
-def rolling(values: list[float] | np.ndarray, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Trailing mean and std over the last `window` episodes (fewer at the start)."""
-    x = np.asarray(values, dtype=float)
-    mean, std = np.empty_like(x), np.empty_like(x)
-    c1 = np.concatenate([[0.0], np.cumsum(x)])
-    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
-    for_idx = np.arange(len(x))
-    lo = np.maximum(0, for_idx - window + 1)
-    cnt = for_idx - lo + 1
-    mean[:] = (c1[for_idx + 1] - c1[lo]) / cnt
-    var = (c2[for_idx + 1] - c2[lo]) / cnt - mean**2
-    std[:] = np.sqrt(np.maximum(var, 0.0))
-    return mean, std
-
-
-def curve_table(curve: list[dict], window: int = 20) -> list[dict]:
-    """Curve rows with rolling mean/std of the system score and belief reward, flat for CSV."""
-    if not curve:
-        return []
-    sm, ss = rolling([r["system_score"] for r in curve], window)
-    bm, bs = rolling([r["belief_reward"] for r in curve], window)
-    out = []
-    for i, r in enumerate(curve):
-        row = {"episode": r["episode"], "system_score": r["system_score"], "belief_reward": r["belief_reward"]}
-        for a, v in enumerate(r["agent_belief_rewards"]):
-            row[f"belief_reward_a{a}"] = v
-        row.update({
-            "epsilon": r["epsilon"],
-            "system_score_mean20": sm[i], "system_score_std20": ss[i],
-            "belief_reward_mean20": bm[i], "belief_reward_std20": bs[i],
-        })
-        out.append(row)
-    return out
-
-
-def replace_config(cfg: TrainConfig, **changes) -> TrainConfig:
-    return dataclasses.replace(cfg, **changes).validate()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from core import checkpoint, presets
+from core import checkpoint, env, presets, rng
 from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets
 from core.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at, rolling
 from core.specs import SpecError
@@ -126,3 +126,154 @@ def test_bad_train_config_names_the_field(field, value):
     with pytest.raises(SpecError) as e:
         dataclasses.replace(small_config(), **{field: value}).validate()
     assert field in str(e.value)
+
+
+# -- options of issue 12: extra inputs, finite horizon, Double DQN / Huber, VDN
+
+OPTIONS = {
+    "inputs+finite": dict(inputs=("heard", "clock"), horizon="finite"),
+    "double+huber": dict(target="double", loss="huber"),
+    "vdn": dict(mixer="vdn", inputs=("heard",)),
+}
+
+
+def option_config(seed, opts, team=None, reward="belief", episodes=16):
+    c = small_config(seed, team, episodes=episodes, reward=reward)
+    return dataclasses.replace(c, learner=dataclasses.replace(SMALL, **opts)).validate()
+
+
+@pytest.mark.parametrize("name", list(OPTIONS))
+def test_options_stacked_match_alone(name):
+    opts = OPTIONS[name]
+    configs = [option_config(0, opts, presets.fig4_team(1)), option_config(1, opts, presets.fig4_team(2, noisy=True)),
+               option_config(2, opts, presets.fig4_team(0), reward="system")]
+    stacked = train(configs)
+    for k, cfg in enumerate(configs):
+        alone = train([cfg])
+        assert stacked.curves[k] == alone.curves[0]
+        n = cfg.team.n
+        for ps, pa in zip(stacked.online.parameters(), alone.online.parameters(), strict=True):
+            torch.testing.assert_close(ps[k * n:(k + 1) * n], pa, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", list(OPTIONS))
+def test_options_resume_exactly_and_evaluate(tmp_path, name):
+    cfg = option_config(5, OPTIONS[name], episodes=32)
+    straight = train([cfg])
+    part = Trainer([cfg])
+    for _ in range(3):
+        part.run_round()
+    checkpoint.save(part, 0, tmp_path / "run")
+    resumed = checkpoint.resume([tmp_path / "run"])
+    while not resumed.finished:
+        resumed.run_round()
+    assert resumed.curves[0] == straight.curves[0]
+    for pr, ps in zip(resumed.online.parameters(), straight.online.parameters(), strict=True):
+        torch.testing.assert_close(pr, ps, rtol=0, atol=0)
+    for br, bs in ((resumed.buf_obs, straight.buf_obs), (resumed.buf_cont, straight.buf_cont)):
+        torch.testing.assert_close(br, bs, rtol=0, atol=0)
+    _, net = checkpoint.load_team(tmp_path / "run")  # the saved network knows its inputs
+    assert net.inputs == cfg.learner.inputs
+
+
+def test_extra_inputs_are_what_each_agent_received():
+    """heard: teammate j's one-hot house iff i received j's message; clock: one-hot step. Loop reference."""
+    sc = presets.DISASTER_RELIEF
+    team = presets.fig4_team(1)
+    params = env.make_params(sc, team, 6)
+    state = env.reset(rng.seed_keys(3, 6), params)
+    x0 = env.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
+    assert x0.shape == (6, 3, 2 * 3 + 30) and not x0[..., :6].any() and (x0[..., 6] == 1).all()
+    actions = np.random.default_rng(0).integers(0, 3, (6, 3))
+    state, info = env.step(state, actions, params)
+    x = env.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
+    for b in range(6):
+        for i in range(3):
+            ref = []
+            for j in range(3):
+                if j != i:
+                    ref.extend(np.eye(3)[actions[b, j]] * info.heard[b, i, j])
+            np.testing.assert_array_equal(x[b, i, :6], ref)
+            assert x[b, i, 6:].argmax() == 1 and x[b, i, 6:].sum() == 1
+    v = env.observation_vector(state, ("heard", "clock"), sc.horizon)
+    np.testing.assert_array_equal(v[..., :30], env.observation_vector(state.belief))
+    np.testing.assert_array_equal(v[..., 30:], x)
+    assert info.heard[..., ~np.eye(3, dtype=bool)].any() and not info.heard[..., ~np.eye(3, dtype=bool)].all()
+
+
+def test_finite_horizon_never_bootstraps_from_the_last_step():
+    cfg = option_config(8, OPTIONS["inputs+finite"], episodes=8)
+    tr = train([cfg])
+    h = cfg.scenario.horizon
+    obs, cont = tr.buf_obs[:, :tr.buf_size], tr.buf_cont[:, :tr.buf_size]
+    step = obs[..., -h:].argmax(-1)  # the clock of the state the transition left from
+    assert ((step == h - 1) == (cont == 0)).all() and (cont == 0).any()
+    assert tr.gamma == cfg.scenario.discount  # finite: the scenario's discount, uncapped
+    default = train([small_config(8, episodes=8)])
+    assert (default.buf_cont[:, :default.buf_size] == 1).all()
+
+
+def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
+    """The TD loss of one minibatch written out per run, agent and sample (no stacking tricks)."""
+    lp, n, total = tr.lp, tr.n, torch.zeros(())
+    for k in range(tr.K):
+        terms = {}
+        for i in range(n):
+            g = k * n + i
+            for s, j in enumerate(idx[g]):
+                q = tr.online(tr.buf_obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+                with torch.no_grad():
+                    qn = tr.target(tr.buf_next[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+                    a_next = (tr.online(tr.buf_next[None, None, g, j].expand(tr.G, 1, -1))[g, 0].argmax()
+                              if lp.target == "double" else qn.argmax())
+                    v = tr.buf_cont[g, j] * qn[a_next]
+                terms.setdefault(s, []).append((q[tr.buf_act[g, j]], tr.buf_rew[g, j], v))
+        bs = len(terms)
+        if lp.mixer == "vdn":
+            pairs = [(sum(t[0] for t in ts), sum(t[1] for t in ts) / n + tr.gamma * sum(t[2] for t in ts))
+                     for ts in terms.values()]
+        else:
+            pairs = [(t[0], t[1] + tr.gamma * t[2]) for ts in terms.values() for t in ts]
+        for q, y in pairs:
+            err = torch.nn.functional.smooth_l1_loss(q, y) if lp.loss == "huber" else (q - y) ** 2
+            total = total + err / bs
+    return total
+
+
+@pytest.mark.parametrize("opts", [{}, {"mixer": "vdn"}, {"target": "double", "loss": "huber"},
+                                  {"mixer": "vdn", "inputs": ("clock",), "horizon": "finite"}])
+def test_update_gradient_equals_loop_reference(opts):
+    configs = [option_config(s, opts, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
+    tr = train(configs)  # fills the memories; update() is then replayed with Adam's step switched off
+    u = rng.uniform(rng.derive(np.repeat(tr.net_keys[::tr.n], tr.n) if tr.lp.mixer == "vdn" else tr.net_keys,
+                               tr.updates), 0, (tr.lp.batch_size,))
+    idx = np.minimum((u * tr.buf_size).astype(np.int64), tr.buf_size - 1)
+    if tr.lp.mixer == "vdn":
+        assert (idx.reshape(tr.K, tr.n, -1) == idx.reshape(tr.K, tr.n, -1)[:, :1]).all()  # joint samples
+    tr.opt.step = lambda: None
+    tr.update()
+    got = [p.grad.clone() for p in tr.online.parameters()]
+    tr.online.zero_grad(set_to_none=True)
+    reference_loss(tr, idx).backward()
+    for g, p in zip(got, tr.online.parameters(), strict=True):
+        torch.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("field,value,name", [
+    ("inputs", ("bogus",), "learner.inputs[0]"), ("inputs", "heard", "learner.inputs"),
+    ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
+    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("mixer", "qmix", "learner.mixer")])
+def test_bad_learner_option_names_the_field(field, value, name):
+    with pytest.raises(SpecError) as e:
+        dataclasses.replace(SMALL, **{field: value}).validate()
+    assert e.value.field == name
+
+
+def test_inputs_are_canonical_and_a_belief_alone_is_refused():
+    lp = dataclasses.replace(SMALL, inputs=["clock", "heard", "clock"]).validate()
+    assert lp.inputs == ("heard", "clock")
+    tr = Trainer([option_config(0, {"inputs": ("heard",)}, episodes=4)])
+    state = env.reset(tr.episode_keys(0), tr.params)
+    with pytest.raises(ValueError, match="EnvState"):
+        tr.q_values(state.belief)
+    assert tr.q_values(state).shape == (4, 3, 3)
