@@ -371,7 +371,7 @@ def potential_child(houses: int, agents: int) -> dict:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # KiB on Linux
     return {"houses": houses, "agents": agents, "states": pb.states, "joint_actions": len(pb.joint),
             "leaves": len(pb.leaves[1]), "contractions_per_step": pb.contractions, "horizon": sc.horizon,
-            "seconds": sol.seconds, "peak_mib": peak / 1024, "value": sol.value()}
+            "seconds": sol.seconds, "cpu_seconds": sol.cpu_seconds, "peak_mib": peak / 1024, "value": sol.value()}
 
 
 def potential(sz: Sizes) -> dict:

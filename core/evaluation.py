@@ -187,7 +187,8 @@ def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, key
         starts = {name: {"value": sol.value(h), **_first(potential_stats.first_decision(sol, h))}
                   for name, h in (("random", False), ("heavy", True))}
         # the first decision's sharing exact over b⁰, not the trials' sample
-        info.update(value=sol.value(heavy), seconds=sol.seconds, cached=cached, starts=starts,
+        info.update(value=sol.value(heavy), seconds=sol.seconds, cpu_seconds=sol.cpu_seconds, cached=cached,
+                    starts=starts,
                     **{k: starts[start][k] for k in ("shared_first", "shared_first_by_level")})
     else:
         info.update(value=float(res.score.mean()), seconds=time.perf_counter() - t0, cached=False,

@@ -249,7 +249,8 @@ class Solution:
     problem: Problem
     V0: np.ndarray  # [S] value of every state at t = 0
     policy: np.ndarray | None  # [h, S] int16 joint action index (None for a policy evaluation)
-    seconds: float
+    seconds: float  # wall time
+    cpu_seconds: float = 0.0  # this process's CPU time (steadier than wall time on a shared machine)
 
     def value(self, heavy: bool | None = None) -> float:
         """Expected value from b⁰ (the scenario's start, or random / heavy)."""
@@ -275,7 +276,7 @@ def solve(problem: Problem) -> Solution:
 
 
 def _solve(problem: Problem) -> Solution:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     S, H = problem.states, problem.scenario.horizon
     _, rep, _ = problem.leaves
     # Argmax of Q - TIE * rank: exact ties go to the most preferred action, near-ties within TIE too.
@@ -294,7 +295,7 @@ def _solve(problem: Problem) -> Solution:
             np.maximum(best_p, Qp, out=best_p)
         V = best
         policy[t] = rep[chosen]
-    return Solution(problem, V, policy, time.perf_counter() - t0)
+    return Solution(problem, V, policy, time.perf_counter() - t0, time.process_time() - c0)
 
 
 def evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
@@ -305,7 +306,7 @@ def evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
 
 
 def _evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     S, H = problem.states, problem.scenario.horizon
     _, rep, leaf_of = problem.leaves
     if isinstance(policy, str):
@@ -328,7 +329,7 @@ def _evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
         for leaf, Q in problem.backup(W):
             new += weight[leaf] * Q if table is None else np.where(leaf_t == leaf, Q, 0.0)
         V = new
-    return Solution(problem, V, None, time.perf_counter() - t0)
+    return Solution(problem, V, None, time.perf_counter() - t0, time.process_time() - c0)
 
 
 class OptimalPolicy:

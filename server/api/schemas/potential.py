@@ -59,7 +59,8 @@ class PotentialPublic(BaseModel):
     value: float = Field(description="exact: the optimum's expected value from b0; heuristic: its mean score")
     states: int = Field(ge=1, description="joint states (L^D per house in the state, to the number of houses)")
     joint_actions: int = Field(ge=1)
-    seconds: float = Field(ge=0.0, description="exact: time to solve; heuristic: time to simulate")
+    seconds: float = Field(ge=0.0, description="wall time; exact: to solve; heuristic: to simulate")
+    cpu_seconds: float | None = Field(None, ge=0.0, description="exact only: CPU time of the solve")
     cached: bool = Field(description="the exact solution was already solved in this process")
     horizon: int = Field(ge=1)
     start: Literal["random", "heavy"]
