@@ -113,7 +113,8 @@ export const api = {
   deleteRun: (id) => request("DELETE", `/api/runs/${id}`),
   curve: (id, { after = null, window = null } = {}) => request("GET", `/api/runs/${id}/curve${qs({ after, window })}`),
   evaluation: (id, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ eval_id: evalId })}`),
-  compare: (ids, window = null) => request("GET", `/api/compare${qs({ runs: ids.join(","), window })}`),
+  /** Curves, groups of seeds and their statistics; group=false: one group per run. */
+  compare: (ids, window = null, group = true) => request("GET", `/api/compare${qs({ runs: ids.join(","), window, group: group ? null : "false" })}`),
 
   studies: () => request("GET", "/api/studies"),
   study: (jobId) => request("GET", `/api/studies/${jobId}`),
@@ -123,7 +124,8 @@ export const api = {
 export const csvUrl = {
   curve: (id, window = null) => `/api/runs/${id}/curve.csv${qs({ window })}`,
   evaluation: (id, evalId = null) => `/api/runs/${id}/evaluation.csv${qs({ eval_id: evalId })}`,
-  compare: (ids, window = null) => `/api/compare.csv${qs({ runs: ids.join(","), window })}`,
+  compare: (ids, window = null, group = true) => `/api/compare.csv${qs({ runs: ids.join(","), window, group: group ? null : "false" })}`,
+  compareSummary: (ids, group = true) => `/api/compare.csv${qs({ runs: ids.join(","), group: group ? null : "false", table: "summary" })}`,
   studySummary: (jobId) => `/api/studies/${jobId}/summary.csv`,
   studyClaims: (jobId) => `/api/studies/${jobId}/claims.csv`,
 };

@@ -41,14 +41,15 @@ export function fractionText(stats, digits = 0) {
   return f === null || f === undefined ? "—" : pct(f, digits);
 }
 
-/** One line on the potential: "Potential 10.57 — exact, 15,625 states, 1.2 s", or null without one. */
-export function potentialText(potential) {
+/** One line on the potential: "Potential 10.57 — exact, 15,625 states, 1.2 s" (without the word "Potential"
+ *  where a column says it), or null without one. */
+export function potentialText(potential, { prefix = true } = {}) {
   if (!potential || potential.value === null || potential.value === undefined) return null;
   const how = isHeuristic(potential) ? HEURISTIC : "exact";
   const bits = [how];
   if (Number.isFinite(potential.states)) bits.push(`${potential.states.toLocaleString("en")} states`);
   if (Number.isFinite(potential.seconds)) bits.push(`${num(potential.seconds, 1)} s`);
-  return `Potential ${num(potential.value, 3)} — ${bits.join(", ")}`;
+  return `${prefix ? "Potential " : ""}${num(potential.value, 3)} — ${bits.join(", ")}`;
 }
 
 export function potentialNote(potential, attrs = {}) {

@@ -40,7 +40,9 @@ export function baselinesTable(name, study) {
   const anyPotential = vs.some((v) => potentialText(potentialOf(v)));
   const heuristic = vs.some((v) => isHeuristic(potentialOf(v)));
   const mean = (s) => (s && s.mean !== undefined ? num(s.mean, 3) : "—");
-  return h("div", { class: "table-wrap" }, h("table", { class: "data", id: `baselines-${name}` },
+  return h("div", { class: "table-wrap baselines" }, h("h3", { class: "table-title" }, "Each variant beside its baselines",
+    withFraction ? h("span", { class: "faint small", style: { fontWeight: 400 } }, ` · of potential: ${FRACTION_HELP}`) : null),
+  h("table", { class: "data", id: `baselines-${name}` },
     h("caption", { class: "sr-only" }, `${study.figure}: each variant beside its baselines`),
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, study.x_label || "variant"), h("th", { scope: "col", class: "num" }, "Team"),
       withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
@@ -52,7 +54,7 @@ export function baselinesTable(name, study) {
       ...names.map((k) => h("td", { class: "num", dataset: { col: k }, title: policyName(k, potentialOf(v)) },
         mean((v.baselines || {})[k]))),
       anyPotential ? h("td", { class: `small ${isHeuristic(potentialOf(v)) ? "heuristic" : "muted"}` },
-        potentialText(potentialOf(v)) || "—") : null)))));
+        potentialText(potentialOf(v), { prefix: false }) || "—") : null)))));
 }
 
 export function mount(root, { params }) {

@@ -236,9 +236,9 @@ def test_csv_downloads_match_the_api(page, server, trained):
             assert (m is None and r[f"run{rid}_system_score_mean10"] == "") or math.isclose(
                 float(r[f"run{rid}_system_score_mean10"]), m, rel_tol=1e-12)
 
-    # a file made in the page from what the table shows: the single-run row equals the API's evaluation
+    # the summary table's file: the single-run row equals the API's evaluation
     with page.expect_download() as dl:
-        page.click("#card-summary .card-h button.csv")
+        page.click("#card-summary .card-h .csv")  # the server's summary table (compare.csv?table=summary)
     rows = read_csv(dl.value)
     assert len(rows) == 2
     single = trained[2]
@@ -368,12 +368,30 @@ def test_dark_theme_and_labelled_keyboard_controls(page, server, trained):
     expect(page.locator("#compare-selected")).to_have_text("Compare 1 run")
 
 
-def test_page_smoothing_is_the_servers_rolling_window(page, server, trained):
-    open_view(page, "#/runs", "#runs-table tbody tr")
-    pts = server.get(f"/api/runs/{trained[0]}/curve?window=7")["points"]
-    xs = [p["system_score"] for p in pts]
-    mean, sd = page.evaluate("""async (xs) => { const s = await import('/js/stats.js');
-                                return [s.rolling(xs, 7), s.rollingStd(xs, 7)]; }""", xs)
-    for p, m, d in zip(pts, mean, sd, strict=True):
-        assert math.isclose(m, p["system_score_mean"], rel_tol=1e-9, abs_tol=1e-12)
-        assert math.isclose(d, p["system_score_std"], rel_tol=1e-6, abs_tol=1e-9)
+def test_compare_draws_the_servers_statistics(page, server, trained):
+    """The page computes no statistic: its curves, bands, bars and summary are GET /api/compare's groups."""
+    ids = ",".join(map(str, trained))
+    open_view(page, f"#/compare?runs={ids}&smooth=7", "#bars-completion .main-svg")
+    api = server.get(f"/api/compare?runs={ids}&window=7")
+    groups = api["groups"]
+    assert [len(g["run_ids"]) for g in groups] == [2, 1]
+    traces = page.evaluate("document.querySelector('#curve-system_score').data.map(t => t.y)")
+    assert len(traces) == 4 * len(groups)
+    for j, g in enumerate(groups):
+        c = g["curves"]["system_score"]
+        raw, upper, lower, mean = traces[4 * j: 4 * j + 4]
+        assert raw == c["raw_mean"] and mean == c["mean"]
+        for u, lo, m, sd in zip(upper, lower, c["mean"], c["std"], strict=True):
+            assert (u is None and m is None) or (math.isclose(u, m + sd) and math.isclose(lo, m - sd))
+    bars = page.evaluate("document.querySelector('#bars-score').data[0]")
+    assert bars["y"] == [g["summary"]["score"]["mean"] for g in groups]
+    assert bars["error_y"]["array"] == pytest.approx([g["summary"]["score"]["ci95"][1] - g["summary"]["score"]["mean"]
+                                                      for g in groups])
+    rows = page.locator("#compare-summary tbody tr")
+    expect(rows).to_have_count(len(groups))
+    for j, g in enumerate(groups):
+        expect(rows.nth(j).locator("td").nth(3)).to_have_text(f"{g['summary']['score']['mean']:.3f}")
+    # ungrouped: one group per run, as the server groups them
+    page.uncheck("#group-seeds")
+    expect(rows).to_have_count(len(trained))
+    assert server.get(f"/api/compare?runs={ids}&group=false")["groups"][0]["run_ids"] == [trained[0]]
