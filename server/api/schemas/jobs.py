@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.presets import PRESETS
 from core.studies import STUDIES
@@ -22,6 +22,10 @@ StudyChoice = Literal[tuple(STUDIES)]
 
 class TrainSpec(Strict):
     """A preset and/or a config, plus the common overrides."""
+
+    # the rule of _source below, in the document too
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"anyOf": [{"required": ["preset"]},
+                                                                           {"required": ["config"]}]})
 
     preset: PresetChoice | None = Field(None, description="a preset name from GET /api/presets (teams)")
     config: ConfigIn | None = Field(None, description="a full TrainConfig, or overrides of the preset's")
@@ -61,6 +65,8 @@ class StudyConfig(TrainSpec):
 
 
 class StudyJobCreate(Strict):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"oneOf": [{"required": ["study"]},
+                                                                           {"required": ["configs"]}]})
     kind: Literal[JobKind.study]
     study: StudyChoice | None = Field(None, description="a study name from GET /api/presets (studies)")
     quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
