@@ -310,3 +310,23 @@ def test_keyboard_only_select_runs_and_compare(page, trained):
     expect(page.locator("#curve-system_score .modebar")).to_have_css("opacity", "1")
     page.keyboard.press("Tab")  # one Tab leaves the toolbar
     assert not page.evaluate("!!document.activeElement.closest('#curve-system_score .modebar')")
+
+
+def test_job_progress_is_announced_by_status_and_quarter_not_by_tick(page):
+    page.goto(f"{page.base}/#/runs")
+    page.wait_for_selector("main .view")
+    news = page.evaluate("""async () => {
+        const { progressNews } = await import('/js/jobs.js');
+        const seen = new Map();
+        const j = (id, status, progress) => ({ id, status, progress });
+        const steps = [
+          [j(1, 'running', 0.05), j(2, 'queued', 0)],   // the first look: nothing said
+          [j(1, 'running', 0.10), j(2, 'queued', 0)],   // a tick: nothing
+          [j(1, 'running', 0.30), j(2, 'running', 0)],  // 1 passes a quarter (watched), 2 starts
+          [j(1, 'running', 0.45), j(2, 'running', 0.3)],// 2 passes a quarter but is not watched
+          [j(1, 'running', 0.99), j(2, 'running', 0.4)],// 1 jumps to the last quarter: said once
+          [j(1, 'succeeded', 1.0), j(2, 'running', 0.5), j(3, 'queued', 0)],  // 1 ends; 3 appears: shown, not said
+        ];
+        return steps.map((s) => progressNews(s, seen, 1));
+    }""")
+    assert news == [[], [], ["Job 1: 25% done", "Job 2 running"], [], ["Job 1: 75% done"], ["Job 1 succeeded"]]
