@@ -34,6 +34,9 @@ class SpecError(ValueError):
         self.message = message
         super().__init__(f"{field_name}: {message}")
 
+    def __reduce__(self):  # pickles (to and from worker processes) with both arguments
+        return (type(self), (self.field, self.message))
+
 
 @dataclass(frozen=True)
 class Bound:

@@ -6,7 +6,7 @@ import math
 import time
 from datetime import UTC, datetime
 
-from core.learner import rolling
+from core.stats import rolling
 
 
 def iso(t: float | None) -> str | None:

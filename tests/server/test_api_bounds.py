@@ -79,6 +79,10 @@ def test_the_api_model_accepts_exactly_what_the_core_accepts(section, name, valu
     assert api_ok == core_ok, (section, name, value)
 
 
+def test_every_request_field_has_a_core_bound():
+    assert api_specs.UNBOUNDED == [], "give these a Bound in core (or a check trace_bounds can read)"
+
+
 def test_the_openapi_document_carries_the_table(client):
     doc = client.get("/openapi.json").json()["components"]["schemas"]
 
@@ -157,3 +161,11 @@ def test_bound_check_keeps_the_core_messages():
     with pytest.raises(SpecError, match=r"^s\.aux: must be an integer in 0\.\.2, got 3$"):
         BOUNDS["scenario"]["auxiliary"].check("s.aux", 3, hi=2)
     assert Bound("int", 0, 5, nullable=True).check("f", None) is None
+
+
+def test_spec_errors_pickle_with_their_field():
+    import pickle
+
+    e = pickle.loads(pickle.dumps(SpecError("config.episodes", "must be an integer in 1..5, got 9")))
+    assert (e.field, e.message, str(e)) == ("config.episodes", "must be an integer in 1..5, got 9",
+                                            "config.episodes: must be an integer in 1..5, got 9")

@@ -6,7 +6,6 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response
 
-from core.learner import curve_table
 from storage import RunBusy
 
 from ...csvout import csv_response
@@ -94,14 +93,16 @@ def get_curve_csv(storage: StorageDep, run_id: Id, window: Window = 20):
     run, pts = storage.run_with_curve(run_id)
     if run is None:
         raise ApiError(404, f"run {run_id} not found", "run_id")
-    rows = curve_table(pts, window)
     n = len(run["config"]["team"]["agents"])
+    stats = [f"{b}_{s}" for b in ("system_score", "belief_reward") for s in ("mean", "std")]
     cols = ["episode", "system_score", "belief_reward", *(f"belief_reward_a{i}" for i in range(n)), "epsilon",
-            f"system_score_mean{window}", f"system_score_std{window}", f"belief_reward_mean{window}",
-            f"belief_reward_std{window}"]
-    # curve_table's rolling columns are named for its default window of 20
-    rename = {f"{b}_{s}20": f"{b}_{s}{window}" for b in ("system_score", "belief_reward") for s in ("mean", "std")}
-    rows = [{rename.get(k, k): v for k, v in r.items()} for r in rows]
+            *(f"{c}{window}" for c in stats)]
+    rows = []
+    for p in curve_points(pts, window, None):  # the JSON curve's rolling statistics (core.stats), flat
+        row = {k: p[k] for k in ("episode", "system_score", "belief_reward", "epsilon")}
+        row.update({f"belief_reward_a{i}": v for i, v in enumerate(p["agent_belief_rewards"])})
+        row.update({f"{c}{window}": p[c] for c in stats})
+        rows.append(row)
     return csv_response(rows, f"htlab-run{run_id}-{run['label'] or 'run'}-curve.csv", cols)
 
 

@@ -25,6 +25,7 @@ from .bounds import BOUNDS, MAX_EPISODES
 from .common import Bool, FloatIn, IntIn, PresetName, Seed, Strict
 
 MAX_TRIALS = int(BOUNDS["evaluation"]["trials"].hi)
+UNBOUNDED: list[str] = []  # fields the core has no Bound for (tests/server/test_api_bounds.py wants none)
 __all__ = ["MAX_EPISODES", "MAX_TRIALS", "AgentIn", "CommIn", "ConfigIn", "EvaluationIn", "LearnerIn",
            "ObservationIn", "ScenarioIn", "TeamIn", "TransitionIn", "field_type"]
 
@@ -83,8 +84,9 @@ def spec_model(name: str, cls, section: str, *, nested: dict[str, Any] | None = 
         elif f.name in bounds:
             b = bounds[f.name]
             fields[f.name] = (field_type(b, _describe(section, f.name, b)), default)
-        else:
-            raise TypeError(f"{cls.__name__}.{f.name}: no bound in core to build the API field from")
+        else:  # the core checks it with its own code: any JSON here, the core's 422 after merging
+            UNBOUNDED.append(f"{section}.{f.name}")
+            fields[f.name] = (Annotated[Any, Field(description="checked by the core")], default)
     return create_model(name, __base__=Strict, __doc__=doc or cls.__doc__, **fields)
 
 
