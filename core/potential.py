@@ -10,22 +10,28 @@ core.evaluation.rollout, Σ_{t<h} γ^t R(levels after step t+1):
     Q_t(s, a)   = Σ_{s'} Π_h P_h(s'_h | s_h, nb_h(s), k_h(a)) W_{t+1}(s'),   V_t = max_a Q_t
 
 Batched, with no loop over states: houses transition independently given the
-current state, so Q is contracted one house axis at a time (`_contract`), fire
-then rescue, each by gathering the at most two next levels a row of the table
-allows. The neighbour bit nb_h (a line neighbour's current fire > 0) couples
-houses: house h's bit about house h+1 stays a pending axis of size 2 until
-house h+1's current level is indexed, then it is resolved by a gather. Joint
-actions enter only through the joint capabilities (k_fire, k_rescue) per house,
-so actions with equal capabilities everywhere are one leaf, and leaves sharing
-a prefix of houses share those contractions (a trie walked depth first).
+current state, so Q is contracted one house axis at a time (`_contract`): the
+house's next level is summed out by one [M, X M] matrix product (M = L^D levels
+of a house; the product of its fire and rescue rows, at most 2 x 2 nonzero next
+levels per row; dense products in torch beat the four sparse gathers 3-10x).
+The neighbour bit nb_h (a line neighbour's current fire > 0) couples houses:
+house h's bit about house h+1 stays a pending axis of size X = 2 until house
+h+1's current level is indexed, then the next product resolves it (only its
+column block x = "house h+1 burns" is nonzero). Joint actions enter only
+through the joint capabilities (k_fire, k_rescue) per house, so actions with
+equal capabilities everywhere are one leaf, and leaves sharing a prefix of
+houses share those contractions (a trie walked depth first). Float64.
 
-Budget (`MAX_STATES`, `MAX_WORK`): states S = (L^D)^q for the q houses in the
-state (regular ones, and auxiliary ones when active); work = S x contractions
-per step x horizon. It covers 3 houses with up to 4 agents and 4 houses with 3
-agents (L = 5, fire and rescue); docs/model.md and docs/performance.md give the
-measured times. Memory: the policy table (h x S int16) plus about q + 4 float64
-arrays of 2 S. Beyond the budget, core.potential_heuristic plans on the true
-state by look-ahead: labelled "heuristic", never a bound.
+Budget (`MAX_STATES`, `MAX_JOINT`, `MAX_WORK`): states S = (L^D)^q for the q
+houses in the state (regular ones, and auxiliary ones when active) at most
+400 000, joint actions p^n at most 4096, work = S x contractions per step x
+horizon at most 4e9. It covers 3 houses with up to 4 agents and 4 houses with
+3 agents (L = 5, fire and rescue). Memory: the policy table (h x S int16) and
+the float64 arrays of 2 S along one trie path: measured 11-15 MiB at 3 houses,
+130-175 MiB at 4 (docs/performance.md, with the times: 0.2-0.5 s of CPU for
+3 houses x 3 agents at h = 30, 9-25 s for 4 x 3). Beyond the budget,
+core.potential_heuristic plans on the true state by look-ahead: labelled
+"heuristic", never a bound.
 """
 
 from __future__ import annotations
