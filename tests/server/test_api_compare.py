@@ -167,3 +167,15 @@ def test_id_lists_accept_what_the_pattern_allows(client, runs):
         r = client.get("/api/compare", params={"runs": ok})
         assert r.status_code == 200, (ok, r.text)
         assert r.json()["groups"][0]["run_ids"] == [a]
+
+
+def test_parse_ids_reads_ascii_digits_only():
+    """The guard behind the pattern: `str.isdigit` takes '¹' and `int` does not (that was a 500)."""
+    from server.api.errors import ApiError
+    from server.api.routes.compare import parse_ids
+
+    assert parse_ids(" 3, 1,3,,") == [3, 1]
+    for bad in ("¹", "1,²", "١٢", "0", "1000000000001"):
+        with pytest.raises(ApiError) as e:
+            parse_ids(bad)
+        assert e.value.status == 422 and e.value.field == "runs"
