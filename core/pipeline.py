@@ -33,7 +33,6 @@ from .learner import LearnerParams, TrainConfig, Trainer, stack_key
 from .specs import ScenarioSpec, TeamSpec
 
 BRIEF = ("mean", "ci95", "std", "failure_rate", "completion_step_mean")  # a baseline's fields in a summary
-VOLATILE = ("seconds", "cached")  # fields of a potential that describe the process, not the team
 
 
 class Stopped(Exception):  # noqa: N818 - control flow, not an error
@@ -252,6 +251,12 @@ def run(plan: Plan, on_progress: ProgressFn | None = None, hooks: Hooks | None =
 
 
 # ---------------------------------------------------------------------------------------------- summary
+
+def _volatile(key: str) -> bool:
+    """Fields of a potential that describe the process that solved it (its timings, a cache), not the team."""
+    return key == "cached" or "seconds" in key
+
+
 def brief(r: TrialResults) -> dict:
     m = r.summary()
     return {k: m[k] for k in BRIEF}
@@ -272,7 +277,7 @@ def beside(results: dict[str, dict], labels: list[str], mean: float | None = Non
     out: dict = {"baselines": base}
     if rep.get("potential") is not None:
         # how long the solve took, and whether a cache had it, say nothing about the team
-        out["potential"] = {k: v for k, v in rep["potential"].items() if k not in VOLATILE}
+        out["potential"] = {k: v for k, v in rep["potential"].items() if not _volatile(k)}
         lo, hi = base.get("random", {}).get("mean"), base.get(OPTIMUM, {}).get("mean")
         if mean is not None and lo is not None and hi is not None and abs(hi - lo) > 1e-12:
             out["potential_fraction"] = (mean - lo) / (hi - lo)

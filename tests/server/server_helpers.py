@@ -1,5 +1,6 @@
 """Helpers of the server tests: `drain()` runs queued jobs in this process exactly as a
-worker process would; `wait_for()` polls with a generous timeout; CSV parsing."""
+worker process would; `wait_for()` polls with a generous timeout; CSV parsing; `RayApp` and
+`outcome()` for the Ray executor's tests (everything a job produced, to compare with local)."""
 
 from __future__ import annotations
 
@@ -15,11 +16,13 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 
+from server.api.app import create_app
 from server.executors.worker import Worker
 from server.settings import Settings
+from storage import FINAL, Storage
 
-__all__ = ["FAST", "Serve", "TestClient", "drain", "free_port", "num", "parse_csv", "pid_alive", "train_body",
-           "wait_for"]
+__all__ = ["FAST", "RayApp", "Serve", "TestClient", "drain", "free_port", "local_outcome", "num", "outcome",
+           "parse_csv", "pid_alive", "study_body", "train_body", "wait_for"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
 FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
@@ -147,3 +150,80 @@ class Serve:
 
     def __exit__(self, *exc):
         self.cleanup()
+
+
+# ---------------------------------------------------------------------------------------------- Ray
+class RayApp:
+    """The app with a ray executor on its own database, like `htlab serve --executor ray`."""
+
+    def __init__(self, tmp_path, name="ray", settings=None, **opts):
+        from server.executors.ray import RayExecutor
+
+        (tmp_path / name).mkdir(exist_ok=True)
+        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=1.0,
+                                 kill_grace=1.0, heartbeat_every=0.5, **(settings or {}))
+        self.storage = Storage(self.settings.db_path)
+        self.ex = RayExecutor(self.storage, self.settings, workers=1, **opts)
+        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
+
+    def __enter__(self):
+        self.client.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.client.__exit__(*exc)  # lifespan: executor.stop()
+        self.storage.close()
+
+    def submit(self, body) -> dict:
+        r = self.client.post("/api/jobs", json=body)
+        assert r.status_code == 201, r.text
+        return r.json()
+
+    def job(self, job_id) -> dict:
+        return self.client.get(f"/api/jobs/{job_id}").json()
+
+    def wait(self, job_id, timeout=60) -> dict:
+        return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
+
+
+def outcome(client, job: dict) -> dict:
+    """Everything a job produced, by run label: curve, evaluation (trials and summary), and the study."""
+    out = {}
+    for rid in job["run_ids"]:
+        run = client.get(f"/api/runs/{rid}").json()
+        ev = client.get(f"/api/runs/{rid}/evaluation")
+        out[run["label"]] = {"curve": client.get(f"/api/runs/{rid}/curve").json()["points"],
+                             "evaluation": ev.json()["trials"] if ev.status_code == 200 else None,
+                             "summary": {k: v for k, v in run["summary"].items() if k != "eval_id"},
+                             "status": run["status"], "episodes_done": run["episodes_done"]}
+    if job["kind"] == "study":
+        study = client.get(f"/api/studies/{job['id']}").json()["results"]
+        study["runs"] = [{k: v for k, v in r.items() if k != "run_id"} for r in study["runs"]]
+        for v in study["studies"][job["request"]["name"]]["variants"]:
+            # the potential's sharing statistics are sums whose last bit follows numpy's thread count (one in
+            # a Ray task): equal to 12 digits; its value, and every trial of every policy, bit for bit
+            v["potential"] = rounded(v["potential"])
+        out["study"] = study
+    return out
+
+
+def rounded(x):
+    if isinstance(x, float):
+        return float(f"{x:.12g}")
+    if isinstance(x, dict):
+        return {k: v if k == "value" else rounded(v) for k, v in x.items()}
+    return [rounded(v) for v in x] if isinstance(x, list) else x
+
+
+def local_outcome(client, settings, body) -> dict:
+    """The same job through the local executor's worker code (what `local` worker processes run)."""
+    job = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    return outcome(client, client.get(f"/api/jobs/{job['id']}").json())
+
+
+def study_body(episodes=24, seeds=(0, 1), presets=("fig4-nh1", "fig4-nh2"), checkpoint_every=8, trials=20,
+               **kw):
+    return {"kind": "study", "name": "pair", "evaluation": {"trials": trials}, "checkpoint_every": checkpoint_every,
+            "configs": [{"preset": p, "episodes": episodes, "num_envs": 8, "config": FAST, "seed": s, "label": p,
+                         **kw} for p in presets for s in seeds]}

@@ -1,22 +1,25 @@
 """The `ray` executor against a real local Ray instance (started once for the module): a study job gives the
 results the local executor gives for the same seeds; cancel reaches the tasks (flag, then ray.cancel); a lost
-worker's task is retried from its shipped checkpoint, visibly; shutdown checkpoints and requeues; `htlab serve
---executor ray --ray-address` end to end; `run_plan_on_ray` equals `core.studies.run`; and without the extra,
-`--executor ray` says how to install it."""
+worker's task is retried from its shipped checkpoint, visibly; the mailbox actor killed with messages in it
+restarts and loses none; a database that refuses a write requeues the job and the dispatcher backs off;
+shutdown checkpoints and requeues; `htlab serve --executor ray --ray-address` end to end; `run_plan_on_ray`
+equals `core.studies.run`; and without the extra, `--executor ray` says how to install it. (A node of a
+two-node cluster lost mid-task: test_ray_cluster.py.)"""
 
 from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 import pytest
-from server_helpers import FAST, TestClient, drain, free_port, train_body, wait_for
+from server_helpers import RayApp, drain, free_port, local_outcome, outcome, study_body, train_body, wait_for
 
-from server.api.app import create_app
 from server.settings import Settings
 from storage import FINAL, Storage
 
@@ -29,72 +32,10 @@ def ray_instance():
     ray = pytest.importorskip("ray")
     if ray.is_initialized():
         ray.shutdown()
-    ray.init(num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
+             log_to_driver=False)  # "local": never another test's instance on this machine
     yield ray
     ray.shutdown()
-
-
-class RayApp:
-    """The app with a ray executor on its own database, like `htlab serve --executor ray`."""
-
-    def __init__(self, tmp_path, name="ray", **opts):
-        from server.executors.ray import RayExecutor
-
-        (tmp_path / name).mkdir(exist_ok=True)
-        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=1.0,
-                                 kill_grace=1.0, heartbeat_every=0.5)
-        self.storage = Storage(self.settings.db_path)
-        self.ex = RayExecutor(self.storage, self.settings, workers=1, **opts)
-        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
-
-    def __enter__(self):
-        self.client.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        self.client.__exit__(*exc)  # lifespan: executor.stop()
-        self.storage.close()
-
-    def submit(self, body) -> dict:
-        r = self.client.post("/api/jobs", json=body)
-        assert r.status_code == 201, r.text
-        return r.json()
-
-    def job(self, job_id) -> dict:
-        return self.client.get(f"/api/jobs/{job_id}").json()
-
-    def wait(self, job_id, timeout=60) -> dict:
-        return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
-
-
-def outcome(client, job: dict) -> dict:
-    """Everything a job produced, by run label: curve, evaluation (trials and summary), and the study."""
-    out = {}
-    for rid in job["run_ids"]:
-        run = client.get(f"/api/runs/{rid}").json()
-        ev = client.get(f"/api/runs/{rid}/evaluation")
-        out[run["label"]] = {"curve": client.get(f"/api/runs/{rid}/curve").json()["points"],
-                             "evaluation": ev.json()["trials"] if ev.status_code == 200 else None,
-                             "summary": {k: v for k, v in run["summary"].items() if k != "eval_id"},
-                             "status": run["status"], "episodes_done": run["episodes_done"]}
-    if job["kind"] == "study":
-        study = client.get(f"/api/studies/{job['id']}").json()["results"]
-        study["runs"] = [{k: v for k, v in r.items() if k != "run_id"} for r in study["runs"]]
-        out["study"] = study
-    return out
-
-
-def local_outcome(client, settings, body) -> dict:
-    """The same job through the local executor's worker code (what `local` worker processes run)."""
-    job = client.post("/api/jobs", json=body).json()
-    assert drain(settings) == ["succeeded"]
-    return outcome(client, client.get(f"/api/jobs/{job['id']}").json())
-
-
-def study_body(episodes=24, seeds=(0, 1), presets=("fig4-nh1", "fig4-nh2"), checkpoint_every=8, trials=20):
-    return {"kind": "study", "name": "pair", "evaluation": {"trials": trials}, "checkpoint_every": checkpoint_every,
-            "configs": [{"preset": p, "episodes": episodes, "num_envs": 8, "config": FAST, "seed": s, "label": p}
-                        for p in presets for s in seeds]}
 
 
 def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client, settings):
@@ -103,6 +44,8 @@ def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client,
         s_job, t_job = app.submit(study), app.submit(train)
         s_done, t_done = app.wait(s_job["id"]), app.wait(t_job["id"])
         assert s_done["status"] == t_done["status"] == "succeeded", (s_done["error"], t_done["error"])
+        for v in app.client.get(f"/api/studies/{s_job['id']}").json()["results"]["studies"]["pair"]["variants"]:
+            assert {"random", "stay", "worst", "optimum"} <= set(v["baselines"]) and v["potential"]["value"]
         assert s_done["result"]["ray"]["task_runs"] == [2, 2] and s_done["result"]["ray"]["retries"] == []
         assert "2 ray tasks" in s_done["note"]
         assert [t["status"] for t in app.ex.tasks(s_job["id"])] == ["done"] * 2
@@ -191,9 +134,65 @@ def test_a_lost_worker_is_retried_from_its_checkpoint(ray_instance, tmp_path, cl
     assert got == local_outcome(client, settings, body)
 
 
+def test_the_mailbox_restarts_and_loses_no_message(ray_instance, tmp_path, client, settings, monkeypatch):
+    """The mailbox actor's process killed while it holds messages the driver has not taken: Ray restarts it
+    (empty), the tasks post again what was not acknowledged, and the job ends exactly as on local."""
+    from server.executors.ray import driver
+
+    body = study_body(episodes=96, presets=("fig4-nh1",), checkpoint_every=16, horizon=10)
+    hold = threading.Event()
+    real = driver.JobDriver._drain
+    monkeypatch.setattr(driver.JobDriver, "_drain", lambda self, timeout=0.05: None if hold.is_set()
+                        else real(self, timeout))
+    with RayApp(tmp_path, runs_per_task=1) as app:
+        job = app.submit(body)
+        running = wait_for(lambda: (j := app.job(job["id"]))["episodes_done"] > 0 and j, 60, 0.05, "training")
+        hold.set()  # the driver stops taking: messages pile up in the mailbox
+        key = f"{job['id']}:{running['attempts']}"
+        mailbox = app.ex.mailbox
+        wait_for(lambda: ray_instance.get(mailbox.pending.remote(key)) >= 4, 60, 0.05, "messages in the mailbox")
+        os.kill(ray_instance.get(mailbox.pid.remote()), signal.SIGKILL)
+        hold.clear()
+        done = app.wait(job["id"], 90)
+        assert done["status"] == "succeeded", done["error"]
+        assert done["result"]["ray"]["mailbox_restarts"] >= 1 and done["result"]["ray"]["retries"] == []
+        assert sum(t["resent"] for t in app.ex.tasks(job["id"])) >= 1  # what the dead instance held, posted again
+        got = outcome(app.client, done)
+    assert got == local_outcome(client, settings, body)
+
+
+def test_a_database_that_refuses_a_write_requeues_the_job_and_the_dispatcher_backs_off(
+        ray_instance, tmp_path, client, settings, monkeypatch):
+    """As with a local worker: the attempt is counted, the job resumes from its checkpoint, and the slot waits
+    (Backoff.delay) before it claims again."""
+    body = train_body(96, checkpoint_every=16, evaluation={"trials": 20}, horizon=10)
+    with RayApp(tmp_path, settings={"poll_interval": 0.1}) as app:
+        st, refused = app.storage, []
+        real = st.record_progress
+
+        def flaky(job_id, attempt, **kw):
+            if not refused and (st.get_run(st.get_job(job_id)["run_ids"][0])["checkpoint_episode"] or 0) >= 16:
+                refused.append(attempt)
+                raise sqlite3.OperationalError("database or disk is full")
+            return real(job_id, attempt, **kw)
+
+        monkeypatch.setattr(st, "record_progress", flaky)
+        delays = []
+        real_delay = app.ex.backoff.delay
+        monkeypatch.setattr(app.ex.backoff, "delay", lambda t: (delays.append(t), real_delay(t))[1])
+        job = app.submit(body)
+        done = app.wait(job["id"], 90)
+        assert done["status"] == "succeeded", done["error"]
+        assert refused == [1] and done["attempts"] == 2 and 1 in delays
+        assert ("storage unavailable: database or disk is full; requeued after attempt 1 of 3, resumes from its "
+                "last checkpoint") in done["note"]
+        got = outcome(app.client, done)
+    assert got == local_outcome(client, settings, body)
+
+
 def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, client, settings):
     # long enough that a loaded machine cannot finish it between "some training" and the stop
-    body = train_body(3200, checkpoint_every=400, evaluation={"trials": 20})
+    body = train_body(3200, checkpoint_every=400, evaluation={"trials": 20}, horizon=10)
     with RayApp(tmp_path) as app:
         job = app.submit(body)
         wait_for(lambda: app.job(job["id"])["episodes_done"] >= 40, 60, 0.05, "some training")

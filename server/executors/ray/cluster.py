@@ -25,7 +25,8 @@ def connect(address: str | None = None) -> bool:
         if address:
             ray.init(address=address, namespace="htlab")
         else:
-            ray.init(namespace="htlab", **LOCAL_INSTANCE)
+            # "local": a new instance even if another one on this machine left its address behind
+            ray.init(address="local", namespace="htlab", **LOCAL_INSTANCE)
     except Exception as e:
         where = f"the Ray cluster at {address}" if address else "a local Ray instance"
         raise RuntimeError(f"ray: cannot connect to {where}: {one_line(e)}") from None

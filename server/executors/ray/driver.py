@@ -54,10 +54,13 @@ class Share:
     escalated: int = 0  # 1: ray.cancel sent, 2: ray.cancel(force=True) sent
     last_error: str = ""
     ended: str = ""  # how it ended: returned | flag (stopped by the flag) | ray.cancel | error | lost
+    resent: int = 0  # times it posted its unacknowledged messages again to a restarted mailbox
+    leftovers: int = 0  # messages it returned because the driver had not acknowledged them at its end
 
     def public(self) -> dict:
         return {"index": self.index, "run_ids": self.run_ids, "status": self.status, "tries": self.tries + 1,
-                "ended": self.ended, "pid": self.pid, "host": self.host, "node": self.node}
+                "ended": self.ended, "pid": self.pid, "host": self.host, "node": self.node, "resent": self.resent,
+                "leftovers": self.leftovers}
 
 
 class JobDriver:
@@ -194,7 +197,7 @@ class JobDriver:
             kind, err = failure_kind(e), e
         else:
             self._deliver(self.inbox.accept((s.key, *m) for m in out["unacked"]))
-            s.status = out["status"]
+            s.status, s.resent, s.leftovers = out["status"], out["resent"], len(out["unacked"])
             s.ended = "returned" if s.status == "done" else "flag"
             return
         s.ended = "ray.cancel" if s.escalated else kind
