@@ -127,12 +127,13 @@ def trial_keys(cfg: EvalConfig, n_teams: int) -> np.ndarray:
     return np.tile(rng.seed_keys(cfg.seed, cfg.trials), n_teams)
 
 
-def learned_policy(q_fn: Callable[[np.ndarray], np.ndarray], theta: np.ndarray) -> Policy:
-    """Greedy for rational agents, Eq. 7 for noisy-rational ones; no exploration."""
+def learned_policy(q_fn: Callable[[env.EnvState], np.ndarray], theta: np.ndarray) -> Policy:
+    """Greedy for rational agents, Eq. 7 for noisy-rational ones; no exploration. `q_fn` gets the
+    whole EnvState: a network may read what its agent received besides its belief (learner inputs)."""
 
     def policy(state: env.EnvState, t: int) -> np.ndarray:
         u = rng.uniform(rng.derive(state.keys, S_EVAL, t), 0, (theta.shape[1],))
-        return decide(q_fn(state.belief), theta, u)
+        return decide(q_fn(state), theta, u)
 
     return policy
 

@@ -83,3 +83,21 @@ def test_ansi_frame_lists_every_house_and_agent():
     text = ansi_frame(r["steps"][4], 3, 2, 3)
     assert text.splitlines()[0].startswith("t=4")
     assert "house 2: fire=" in text and "agents: 2" in text
+
+
+def test_team_policy_with_a_network_that_reads_more_than_its_belief():
+    """A learner reading heard headers and the clock is evaluated and replayed on the whole EnvState."""
+    from core.evaluation import evaluate_nets
+    from core.learner import LearnerParams, TrainConfig, Trainer
+
+    p = get_preset("fig4-nh0")
+    lp = LearnerParams(hidden=(8,), learning_starts=16, batch_size=8, buffer_size=256, num_envs=2,
+                       inputs=("heard", "clock"), horizon="finite")
+    cfg = TrainConfig(scenario=p.scenario, team=p.team, learner=lp, episodes=4, seed=1).validate()
+    trainer = Trainer([cfg])
+    while trainer.episodes_done < cfg.episodes:
+        trainer.run_round()
+    batched = evaluate_nets(trainer.online, [p.team], p.scenario, CFG)[0]
+    for trial in (0, 5):
+        r = replay(setup(p.scenario, p.team, CFG, trial, "team", trainer.online))
+        assert r["score"] == pytest.approx(batched.score[trial], abs=1e-12)
