@@ -92,7 +92,7 @@ def run_plan_on_ray(plan: pipeline.Plan, progress=None, address: str | None = No
     total = plan.total_episodes
     job_key = f"reproduce-{plan.name}-{uuid.uuid4().hex[:8]}"
     mailbox = rx.new_mailbox()
-    inbox = rx.Inbox(mailbox, job_key)
+    inbox = rx.Inbox(mailbox, job_key, rx.epoch_of(mailbox))
     task = _task()
     refs: dict = {}
     tries = [0] * len(parts)

@@ -4,6 +4,7 @@ worker process would; `wait_for()` polls with a generous timeout; CSV parsing; `
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -21,7 +22,8 @@ from server.executors.worker import Worker
 from server.settings import Settings
 from storage import FINAL, Storage
 
-__all__ = ["FAST", "RayApp", "Serve", "TestClient", "drain", "free_port", "local_outcome", "num", "outcome",
+__all__ = ["FAST", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome", "num",
+           "outcome",
            "parse_csv", "pid_alive", "study_body", "train_body", "wait_for"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
@@ -186,6 +188,15 @@ class RayApp:
         return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
 
 
+def differences(a, b, path: str = "") -> list[str]:
+    """Where two JSON-like values differ (for assertion messages)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b), key=str) for d in differences(a.get(k), b.get(k), f"{path}.{k}")]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b, strict=True)) for d in differences(x, y, f"{path}[{i}]")]
+    return [] if a == b else [f"{path}: {str(a)[:120]} != {str(b)[:120]}"]
+
+
 def outcome(client, job: dict) -> dict:
     """Everything a job produced, by run label: curve, evaluation (trials and summary), and the study."""
     out = {}
@@ -200,19 +211,29 @@ def outcome(client, job: dict) -> dict:
         study = client.get(f"/api/studies/{job['id']}").json()["results"]
         study["runs"] = [{k: v for k, v in r.items() if k != "run_id"} for r in study["runs"]]
         for v in study["studies"][job["request"]["name"]]["variants"]:
-            # the potential's sharing statistics are sums whose last bit follows numpy's thread count (one in
-            # a Ray task): equal to 12 digits; its value, and every trial of every policy, bit for bit
-            v["potential"] = rounded(v["potential"])
+            # the potential's value and statistics (core.potential) are sums whose last bit follows the BLAS
+            # thread count (OMP_NUM_THREADS=1 in a Ray task): equal to 12 digits; every trial of every
+            # policy, the optimum's too, bit for bit
+            v["potential"] = near(v["potential"])
         out["study"] = study
     return out
 
 
-def rounded(x):
+class Near(float):
+    """A float equal to any float within 1e-12 of it (relative)."""
+
+    def __eq__(self, other):
+        return isinstance(other, float) and math.isclose(self, other, rel_tol=1e-12, abs_tol=1e-15)
+
+    __hash__ = float.__hash__
+
+
+def near(x):
     if isinstance(x, float):
-        return float(f"{x:.12g}")
+        return Near(x)
     if isinstance(x, dict):
-        return {k: v if k == "value" else rounded(v) for k, v in x.items()}
-    return [rounded(v) for v in x] if isinstance(x, list) else x
+        return {k: near(v) for k, v in x.items()}
+    return [near(v) for v in x] if isinstance(x, list) else x
 
 
 def local_outcome(client, settings, body) -> dict:

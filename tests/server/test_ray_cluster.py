@@ -6,7 +6,7 @@ on the local executor."""
 from __future__ import annotations
 
 import pytest
-from server_helpers import RayApp, local_outcome, outcome, study_body, wait_for
+from server_helpers import RayApp, differences, local_outcome, outcome, study_body, wait_for
 
 pytestmark = [pytest.mark.ray, pytest.mark.timeout(240)]
 MB = 1024**2
@@ -58,4 +58,4 @@ def test_a_lost_node_s_task_resumes_on_the_other_node_from_its_checkpoint(cluste
         assert {t["node"] for t in tasks} == {c.head_node.node_id}  # the retry ran where the other task did
         assert f"retry 1 of 2 from its checkpoint at episode {retries[0]['resumes_at']}" in done["note"]
         got = outcome(app.client, done)
-    assert got == local_outcome(client, settings, body)
+    assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]

@@ -18,7 +18,17 @@ import time
 
 import numpy as np
 import pytest
-from server_helpers import RayApp, drain, free_port, local_outcome, outcome, study_body, train_body, wait_for
+from server_helpers import (
+    RayApp,
+    differences,
+    drain,
+    free_port,
+    local_outcome,
+    outcome,
+    study_body,
+    train_body,
+    wait_for,
+)
 
 from server.settings import Settings
 from storage import FINAL, Storage
@@ -58,8 +68,8 @@ def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client,
         assert e_done["status"] == "succeeded" and e_done["result"]["eval_id"]
         e_trials = app.client.get(f"/api/runs/{t_done['run_id']}/evaluation").json()["trials"]
         assert app.client.get("/api/health").json()["executor"]["executor"] == "ray"
-    assert got_study == local_outcome(client, settings, study)
-    assert got_train == local_outcome(client, settings, train)
+    assert got_study == (ref := local_outcome(client, settings, study)), differences(got_study, ref)[:5]
+    assert got_train == (ref := local_outcome(client, settings, train)), differences(got_train, ref)[:5]
     ref_run = client.get("/api/jobs", params={"kind": "train"}).json()["items"][0]["run_id"]
     client.post("/api/jobs", json={"kind": "evaluate", "run_id": ref_run, "trials": 30})
     assert drain(settings) == ["succeeded"]
@@ -131,7 +141,7 @@ def test_a_lost_worker_is_retried_from_its_checkpoint(ray_instance, tmp_path, cl
         got = outcome(app.client, done)
     note = done["note"]
     assert "ray task 1/2 (run 1) lost" in note and "retry 1 of 2 from its checkpoint at episode" in note
-    assert got == local_outcome(client, settings, body)
+    assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
 def test_the_mailbox_restarts_and_loses_no_message(ray_instance, tmp_path, client, settings, monkeypatch):
@@ -145,10 +155,9 @@ def test_the_mailbox_restarts_and_loses_no_message(ray_instance, tmp_path, clien
     monkeypatch.setattr(driver.JobDriver, "_drain", lambda self, timeout=0.05: None if hold.is_set()
                         else real(self, timeout))
     with RayApp(tmp_path, runs_per_task=1) as app:
+        hold.set()  # the driver takes nothing: the tasks' first messages pile up in the mailbox
         job = app.submit(body)
-        running = wait_for(lambda: (j := app.job(job["id"]))["episodes_done"] > 0 and j, 60, 0.05, "training")
-        hold.set()  # the driver stops taking: messages pile up in the mailbox
-        key = f"{job['id']}:{running['attempts']}"
+        key = f"{job['id']}:1"  # its first attempt
         mailbox = app.ex.mailbox
         wait_for(lambda: ray_instance.get(mailbox.pending.remote(key)) >= 4, 60, 0.05, "messages in the mailbox")
         os.kill(ray_instance.get(mailbox.pid.remote()), signal.SIGKILL)
@@ -158,7 +167,7 @@ def test_the_mailbox_restarts_and_loses_no_message(ray_instance, tmp_path, clien
         assert done["result"]["ray"]["mailbox_restarts"] >= 1 and done["result"]["ray"]["retries"] == []
         assert sum(t["resent"] for t in app.ex.tasks(job["id"])) >= 1  # what the dead instance held, posted again
         got = outcome(app.client, done)
-    assert got == local_outcome(client, settings, body)
+    assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
 def test_a_database_that_refuses_a_write_requeues_the_job_and_the_dispatcher_backs_off(
@@ -187,7 +196,7 @@ def test_a_database_that_refuses_a_write_requeues_the_job_and_the_dispatcher_bac
         assert ("storage unavailable: database or disk is full; requeued after attempt 1 of 3, resumes from its "
                 "last checkpoint") in done["note"]
         got = outcome(app.client, done)
-    assert got == local_outcome(client, settings, body)
+    assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
 def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, client, settings):
@@ -207,7 +216,7 @@ def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, clie
         done = app.wait(job["id"], 60)
         assert done["status"] == "succeeded"
         got = outcome(app.client, done)
-    assert got == local_outcome(client, settings, body)
+    assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
 def test_htlab_serve_executor_ray_with_an_address(ray_instance, tmp_path):

@@ -44,9 +44,9 @@ import ray  # noqa: F401  (first: without Ray, importing this package fails here
 from .cluster import auto_runs_per_task, cluster_cpus, connect, runs_per_task_option
 from .driver import JobDriver, Share, TaskFailed
 from .executor import RayExecutor
-from .mailbox import Inbox, Mailbox, Poster, new_mailbox
+from .mailbox import Inbox, Mailbox, Poster, epoch_of, new_mailbox
 from .tasks import TaskContext, failure_kind, run_share, task_error
 
 __all__ = ["Inbox", "JobDriver", "Mailbox", "Poster", "RayExecutor", "Share", "TaskContext", "TaskFailed",
-           "auto_runs_per_task", "cluster_cpus", "connect", "failure_kind", "new_mailbox", "run_share",
+           "auto_runs_per_task", "cluster_cpus", "connect", "epoch_of", "failure_kind", "new_mailbox", "run_share",
            "runs_per_task_option", "task_error"]

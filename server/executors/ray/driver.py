@@ -72,7 +72,7 @@ class JobDriver:
         self.jid, self.attempt = int(job["id"]), int(job["attempts"])
         self.job_key = f"{self.jid}:{self.attempt}"
         self.ctx = StorageContext(self.storage, job, self.settings, Stopper(), code_version())
-        self.inbox = Inbox(ex.mailbox, self.job_key)
+        self.inbox = Inbox(ex.mailbox, self.job_key, ex.mailbox_epoch)
         self.retry = Backoff(self.settings.poll_interval, ex.stopping.is_set, f"ray {slot}")
         self.shares: list[Share] = []
         self.by_key: dict[str, Share] = {}
@@ -314,6 +314,7 @@ class JobDriver:
         self._deliver(self.inbox.take(timeout))  # the mailbox answers in milliseconds, unless it is restarting
         if self.inbox.restarts > self.restarts_seen:  # a new, empty mailbox: it needs our stop flag again
             self.restarts_seen = self.inbox.restarts
+            self.ex.mailbox_epoch = self.inbox.epoch  # what later jobs start from
             log.warning("ray: job %s: the mailbox restarted; tasks post again what it lost", self.jid)
             if self.stop_reason is not None:
                 self._flag()

@@ -19,7 +19,7 @@ from ..base import Executor
 from ..outcome import Backoff, one_line
 from .cluster import connect, runs_per_task_option
 from .driver import JobDriver
-from .mailbox import new_mailbox
+from .mailbox import epoch_of, new_mailbox
 
 log = logging.getLogger("htlab.executor.ray")
 
@@ -46,6 +46,7 @@ class RayExecutor(Executor):
         self._lock = threading.Lock()
         self._started = False
         self.mailbox = None
+        self.mailbox_epoch = ""  # the instance that answered at start (a restart gives another)
         self._owns_ray = connect(self.address)  # here, so a bad address is a one-line error of `htlab serve`
 
     # ------------------------------------------------------------------ lifecycle
@@ -55,6 +56,7 @@ class RayExecutor(Executor):
         self._started = True
         self.recover_orphans()
         self.mailbox = new_mailbox()
+        self.mailbox_epoch = epoch_of(self.mailbox)
         res = ray.cluster_resources()
         log.info("ray: %s, %s CPUs; %s run(s) per task", self.address or "local instance",
                  res.get("CPU", 0), self.runs_per_task or "auto")

@@ -6,9 +6,10 @@ stop flags, which every post returns.
 
 The actor may die (its worker process crashes or is killed) and is restarted by Ray (max_restarts=-1;
 calls in flight are retried, max_task_retries=-1), empty. Nothing is lost: every instance has its own
-`epoch`, a poster keeps each message until it is acknowledged and posts them all again when it sees a new
-epoch, the driver ignores the copies it already has and sets its flags again; a task that ends returns what
-is still unacknowledged. Only the death of the driver's node (where the server runs) ends it.
+`epoch`; when the driver's take comes back from a new one, it asks every task to post again what it has not
+delivered (a resend request, which post replies carry), and sets its stop flags again; a poster keeps each
+message until it is acknowledged; the driver ignores the copies it already has; a task that ends returns
+what is still unacknowledged. Only the death of the driver's node (where the server runs) ends it.
 """
 
 from __future__ import annotations
@@ -33,19 +34,24 @@ def _mailbox_class():
             self.epoch = os.urandom(8).hex()
             self.inbox: dict[str, list] = {}
             self.acked: dict[str, int] = {}  # task_key -> the driver delivered every seq up to this one
+            self.resend: dict[str, tuple[str, int]] = {}  # task_key -> (request id, post again from this seq)
             self.flags: dict[str, str] = {}
             self.closed: set[str] = set()
 
-        def post(self, job_key: str, task_key: str, messages: list) -> tuple[str | None, str, int]:
-            """Returns (the job's stop flag, this instance's epoch, the task's acknowledged seq)."""
+        def post(self, job_key: str, task_key: str, messages: list) -> tuple:
+            """Returns (the job's stop flag, the task's acknowledged seq, a resend request or None)."""
             if job_key in self.closed:
-                return "cancel", self.epoch, CLOSED  # the job is over: whatever still runs for it should stop
+                return "cancel", CLOSED, None  # the job is over: whatever still runs for it should stop
             self.inbox.setdefault(job_key, []).extend((task_key, *m) for m in messages)
-            return self.flags.get(job_key), self.epoch, self.acked.get(task_key, -1)
+            return self.flags.get(job_key), self.acked.get(task_key, -1), self.resend.get(task_key)
 
-        def take(self, job_key: str, acks: dict[str, int]) -> tuple[str, list]:
+        def take(self, job_key: str, acks: dict[str, int], resend: dict | None = None) -> tuple[str, list]:
             self.acked.update(acks)
+            self.resend.update(resend or {})
             return self.epoch, self.inbox.pop(job_key, [])
+
+        def get_epoch(self) -> str:
+            return self.epoch
 
         def flag(self, job_key: str, reason: str) -> None:
             if self.flags.get(job_key) != "cancel":  # cancel wins over shutdown
@@ -55,8 +61,9 @@ def _mailbox_class():
             self.inbox.pop(job_key, None)
             self.flags.pop(job_key, None)
             self.closed.add(job_key)
-            for k in [k for k in self.acked if k.startswith(job_key + ":")]:
-                del self.acked[k]
+            for d in (self.acked, self.resend):
+                for k in [k for k in d if k.startswith(job_key + ":")]:
+                    del d[k]
 
         def pending(self, job_key: str) -> int:
             return len(self.inbox.get(job_key, []))
@@ -86,17 +93,17 @@ def new_mailbox():
 class Poster:
     """A task's side. Posts are fire-and-forget (Ray runs one caller's actor calls in order): a task that
     blocked in `ray.get` would lend its CPU to the next task, which makes Ray start extra worker processes on
-    a small machine. Replies (stop flag, epoch, acknowledgement) are read from the posts that have completed,
-    at no wait. Messages stay in `unacked` until the driver has them."""
+    a small machine. Replies (stop flag, acknowledgement, resend request) are read from the posts that have
+    completed, at no wait. Messages stay in `unacked` until the driver has them."""
 
     def __init__(self, mailbox, job_key: str, task_key: str):
         self.mailbox, self.job_key, self.task_key = mailbox, job_key, task_key
         self.seq = 0
         self.unacked: dict[int, tuple[str, Any]] = {}
         self.acked = -1
-        self.epoch: str | None = None
         self.flag: str | None = None
-        self.resent = 0  # how often the mailbox restarted under us and everything unacknowledged went again
+        self.resent = 0  # resend requests honoured (the mailbox restarted and lost what it held)
+        self._requests: set[str] = set()
         self._pending: list = []
 
     def post(self, kind: str, payload: Any = None) -> str | None:
@@ -114,19 +121,22 @@ class Poster:
             return
         ready, _ = ray.wait(self._pending, num_returns=len(self._pending), timeout=timeout)
         done = set(ready)
-        restarted = False
-        for ref in [r for r in self._pending if r in done]:  # in the order they were posted
-            flag, epoch, acked = ray.get(ref)
+        start = None  # post again from this seq
+        for ref in [r for r in self._pending if r in done]:
+            flag, acked, request = ray.get(ref)
             self.flag = flag or self.flag
-            restarted |= self.epoch is not None and epoch != self.epoch
-            self.epoch = epoch
             self.acked = max(self.acked, acked)
+            if request is not None and request[0] not in self._requests:
+                self._requests.add(request[0])
+                start = request[1] if start is None else min(start, request[1])
         self._pending = [r for r in self._pending if r not in done]
         for seq in [s for s in self.unacked if s <= self.acked]:
             del self.unacked[seq]
-        if restarted and self.unacked:  # the new instance is empty: post everything it may have lost again
+        if start is not None:  # a new, empty instance: post again what it may have lost
             self.resent += 1
-            self._send([(s, *m) for s, m in sorted(self.unacked.items())])
+            again = [(s, *m) for s, m in sorted(self.unacked.items()) if s >= start]
+            if again:
+                self._send(again)
 
     def settle(self, timeout: float = 10.0) -> list:
         """At the task's end: wait (polling, never blocking in Ray) until the driver has every message, up to
@@ -141,16 +151,23 @@ class Poster:
             time.sleep(0.005)
 
 
+def epoch_of(mailbox) -> str:
+    """The mailbox instance's epoch (blocks: for drivers, never for tasks)."""
+    return ray.get(mailbox.get_epoch.remote())
+
+
 class Inbox:
     """The driver's side, for one job: takes what the tasks posted without ever blocking the driver (the
-    actor may be restarting), delivers each task's messages once and in order, and acknowledges them."""
+    actor may be restarting), delivers each task's messages once and in order, and acknowledges them.
+    `epoch`: the instance the tasks started posting to; a take answered by another asks them to resend."""
 
-    def __init__(self, mailbox, job_key: str):
+    def __init__(self, mailbox, job_key: str, epoch: str):
         self.mailbox, self.job_key = mailbox, job_key
         self.next: dict[str, int] = {}  # task key -> the next seq to deliver
         self.held: dict[str, dict[int, tuple]] = {}  # arrived ahead of a gap
-        self.epoch: str | None = None
+        self.epoch = epoch
         self.restarts = 0
+        self._resend: dict[str, tuple[str, int]] | None = None  # to send with the next take
         self._ref = None
 
     def track(self, task_key: str) -> None:
@@ -164,14 +181,16 @@ class Inbox:
         """[(task_key, kind, payload)] newly delivered; [] while the mailbox does not answer."""
         if self._ref is None:
             acks = {k: n - 1 for k, n in self.next.items() if n}
-            self._ref = self.mailbox.take.remote(self.job_key, acks)
+            self._ref = self.mailbox.take.remote(self.job_key, acks, self._resend)
+            self._resend = None
         if not ray.wait([self._ref], timeout=timeout)[0]:
             return []
         ref, self._ref = self._ref, None
         epoch, messages = ray.get(ref)
-        if self.epoch is not None and epoch != self.epoch:
+        if epoch != self.epoch:  # a new instance: what the old one held is gone; the tasks still have it
             self.restarts += 1
-        self.epoch = epoch
+            self.epoch = epoch
+            self._resend = {k: (epoch, n) for k, n in self.next.items()}
         return self.accept(messages)
 
     def accept(self, messages) -> list[tuple[str, str, Any]]:
