@@ -83,7 +83,9 @@ def rolling(values, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
     ok = np.isfinite(x)
     if not ok.any():
         return np.full(len(x), math.nan), np.full(len(x), math.nan)
-    shift = float(x[ok].mean())  # centred sums: no cancellation in the variance for large values
+    # Sums centred on the first value: no cancellation in the variance for large values, and each output
+    # depends on the values up to it only (a page of a curve gets the same numbers as the whole curve).
+    shift = float(x[ok][0])
     v = np.where(ok, x - shift, 0.0)
     c0 = np.concatenate([[0], np.cumsum(ok)])
     c1 = np.concatenate([[0.0], np.cumsum(v)])
@@ -93,7 +95,10 @@ def rolling(values, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
     cnt = c0[hi] - c0[lo]
     with np.errstate(invalid="ignore", divide="ignore"):
         mu = (c1[hi] - c1[lo]) / cnt
-        var = (c2[hi] - c2[lo]) / cnt - mu * mu
+        sq = (c2[hi] - c2[lo]) / cnt
+        var = sq - mu * mu
+    # below the rounding of the sums a variance is 0 (a constant window after a far-off first value)
+    var = np.where(var > 64 * np.finfo(float).eps * sq, var, 0.0)
     mean = np.where(cnt > 0, mu + shift, math.nan)
     std = np.where(cnt > 0, np.sqrt(np.maximum(var, 0.0)), math.nan)
     return mean, std

@@ -154,3 +154,12 @@ def test_json_summaries():
     f = stats.proportion_summary([True, False])
     assert f["rate"] == 0.5 and f["ci95"] == pytest.approx(list(wilson_reference(1, 2)))
     assert stats.proportion_summary([]) == {"rate": None, "ci95": None, "n": 0}
+
+
+def test_rolling_of_a_prefix_is_the_prefix_of_rolling():
+    """A page of a curve (the points up to some episode) gets exactly the whole curve's numbers."""
+    x = np.random.default_rng(3).normal(5.0, 2.0, 200)
+    m, s = stats.rolling(x, 20)
+    for k in (1, 7, 23, 150):
+        mk, sk = stats.rolling(x[:k], 20)
+        assert np.array_equal(mk, m[:k]) and np.array_equal(sk, s[:k])
