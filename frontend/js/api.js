@@ -113,6 +113,8 @@ export const api = {
   deleteRun: (id) => request("DELETE", `/api/runs/${id}`),
   curve: (id, { after = null, window = null } = {}) => request("GET", `/api/runs/${id}/curve${qs({ after, window })}`),
   evaluation: (id, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ eval_id: evalId })}`),
+  /** One evaluation trial step by step under one policy (the replay view). */
+  episode: (id, { trial, policy, evalId = null }) => request("GET", `/api/runs/${id}/episode${qs({ trial, policy, eval_id: evalId })}`),
   /** Curves, groups of seeds and their statistics; group=false: one group per run. */
   compare: (ids, window = null, group = true) => request("GET", `/api/compare${qs({ runs: ids.join(","), window, group: group ? null : "false" })}`),
 

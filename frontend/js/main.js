@@ -4,6 +4,7 @@ import * as compare from "./compare.js";
 import * as composer from "./composer.js";
 import * as jobs from "./jobs.js";
 import * as model from "./model.js";
+import * as replay from "./replay.js";
 import * as run from "./run.js";
 import * as runs from "./runs.js";
 import { parseHash } from "./state/url.js";
@@ -17,6 +18,7 @@ const VIEWS = {
   jobs: { mod: jobs, title: "Jobs", nav: "jobs" },
   runs: { mod: runs, title: "Runs", nav: "runs" },
   run: { mod: run, title: "Run", nav: "runs" },
+  replay: { mod: replay, title: "Replay", nav: "runs" },
   compare: { mod: compare, title: "Compare", nav: "compare" },
   studies: { mod: studies, title: "Studies", nav: "studies" },
   model: { mod: model, title: "Model", nav: "model" },

@@ -9,6 +9,7 @@ import { announce, card, emptyState, fill, h, icon, nextId, statusPill, toast } 
 import { BASELINE_COLORS, FRACTION_HELP, fractionText, hasFraction, policyName, policyRows, potentialNote } from "./evaluation.js";
 import { ci, num, pct, stamp } from "./format.js";
 import { liveCurve } from "./livecurve.js";
+import { replayOnClick, replayPicker } from "./replay/entry.js";
 import { scenarioText, teamText } from "./runs.js";
 import { go } from "./state/url.js";
 
@@ -139,8 +140,8 @@ export function mount(root, { arg }) {
     const potential = ev.summary.potential || null;
     // baselines light behind, the team strong on top
     const groups = [...Object.entries(ev.baseline_trials).map(([k, v]) => ({ name: `${policyName(k, potential)} (baseline)`,
-      values: v.map((t) => t.score), color: BASELINE_COLORS[k] || "#999", opacity: 0.35 })),
-    { name: "team", values: ev.trials.map((t) => t.score), color: color(0), opacity: 0.8 }];
+      values: v.map((t) => t.score), color: BASELINE_COLORS[k] || "#999", opacity: 0.35, policy: k, rows: v })),
+    { name: "team", values: ev.trials.map((t) => t.score), color: color(0), opacity: 0.8, policy: "team", rows: ev.trials }];
     const s = ev.summary.team;
     const policies = policyRows(ev.summary);
     const withFraction = hasFraction(policies.map(([, v]) => v));
@@ -158,7 +159,7 @@ export function mount(root, { arg }) {
       rows: policies.map(([k, v]) => ({ policy: k, ...v, ci95_low: v.ci95[0], ci95_high: v.ci95[1] })),
     }), "Summary CSV", "Download the evaluation summary as CSV");
     const trialsCsv = csvLink(csvUrl.evaluation(id, ev.eval_id), "Trials CSV", "Download every evaluation trial as CSV");
-    const chartEl = chartBox("Histogram of evaluation scores, team against the baselines", { id: "eval-hist", data: trialsCsv });
+    const chartEl = chartBox("Histogram of evaluation scores, team against the baselines (click a bar to replay a trial in it)", { id: "eval-hist", data: trialsCsv });
     fill(evalBody,
       h("div", { class: "card-b", style: { paddingBottom: 0 } }, h("div", { class: "small muted" },
         `${p.trials} trials, seed ${p.seed}, horizon ${p.horizon}${p.heavy ? ", heavy start" : ""}${p.sudden_event ? `, sudden event at ${p.sudden_event}` : ""}`
@@ -171,12 +172,14 @@ export function mount(root, { arg }) {
           h("th", { scope: "col", class: "num" }, "95% CI"),
           withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
           h("th", { scope: "col", class: "num" }, "Failure"), h("th", { scope: "col", class: "num" }, "Completion step"))),
-        h("tbody", {}, rows))));
+        h("tbody", {}, rows))),
+      replayPicker(id, ev));
     fill(evalActions, summaryCsv, trialsCsv);
     await plot(chartEl, histogramTraces(groups), {
       barmode: "overlay", xaxis: { title: { text: "discounted system score" } }, yaxis: { title: { text: "trials" } },
       uirevision: `eval-${ev.eval_id}`,
     });
+    replayOnClick(chartEl, id, groups); // a bar opens the replay of a trial in its bin
   }
 
   function paintEvalForm() {
