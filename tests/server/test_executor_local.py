@@ -1,5 +1,6 @@
 """The local executor's supervisor, with stand-in worker processes: recovery on start-up, a dead worker's
-job requeued and the worker respawned, a cancel the worker ignores escalated to SIGTERM then SIGKILL."""
+job requeued and the worker respawned, a cancel the worker ignores escalated to SIGTERM then SIGKILL; the
+executor registry; the job-outcome state machine every executor ends its jobs with."""
 
 from __future__ import annotations
 
@@ -109,3 +110,62 @@ def test_create_executor(tmp_path):
     assert isinstance(create_executor("local", st, s), Executor)
     with pytest.raises(ValueError, match="must be one of local, ray"):
         create_executor("slurm", st, s)
+
+
+def test_executors_come_from_the_registry_and_base_imports_none_of_them():
+    import subprocess as sp
+
+    code = ("import sys, server.executors as ex; import server.executors.base;"
+            "print(sorted(ex.EXECUTORS), [m for m in ('server.executors.local', 'server.executors.ray') "
+            "if m in sys.modules])")
+    out = sp.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "['local', 'ray'] []"  # nothing imported until asked for
+
+
+@pytest.mark.parametrize("raised, outcome, status", [
+    (None, "succeeded", "succeeded"),
+    ("cancelled", "cancelled", "cancelled"),
+    ("interrupted", "requeued", "queued"),
+    ("storage", "requeued", "queued"),
+    ("storage-last", "failed", "failed"),
+    ("bug", "failed", "failed"),
+    ("lost", "lost", "running"),
+])
+def test_the_job_outcome_state_machine(tmp_path, raised, outcome, status):
+    """server/executors/outcome.py, which the local worker and the Ray driver both end their jobs with."""
+    import sqlite3
+
+    from server.executors.outcome import Backoff, run_job
+    from server.jobs import Cancelled, Interrupted
+    from storage import JobLost
+
+    st = Storage(tmp_path / "h.sqlite")
+    try:
+        st.create_job("train", {}, max_attempts=1 if raised == "storage-last" else 3)
+        job = st.claim_job("w", 1)
+
+        def body():
+            errors = {"cancelled": Cancelled("x"), "interrupted": Interrupted("x"), "bug": ValueError("out of\nmilk"),
+                      "storage": sqlite3.OperationalError("database or disk is full"),
+                      "storage-last": sqlite3.OperationalError("database or disk is full"), "lost": JobLost("x")}
+            if raised:
+                raise errors[raised]
+            return {"answer": 42}
+
+        retry = Backoff(0.01, lambda: False, "w")
+        assert run_job(st, job, body, retry, interrupted_note="stopped; resumes", max_attempts=3) == outcome
+        got = st.get_job(job["id"])
+        assert got["status"] == status
+        assert retry.failed == (raised in ("storage", "storage-last"))  # the caller then backs off
+        if raised is None:
+            assert got["result"]["answer"] == 42
+        if raised == "interrupted":
+            assert got["attempts"] == 0 and got["note"] == "stopped; resumes"  # no attempt used
+        if raised == "storage":
+            assert got["attempts"] == 1 and "storage unavailable: database or disk is full; requeued" in got["note"]
+        if raised == "storage-last":
+            assert got["error"] == "storage unavailable: database or disk is full; gave up after 1 attempts"
+        if raised == "bug":
+            assert got["error"] == "ValueError: out of milk"
+    finally:
+        st.close()
