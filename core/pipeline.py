@@ -48,6 +48,7 @@ class Hooks:
 
     on_round: Callable[[Trainer, list[list[dict]]], None] | None = None  # after a round: new curve rows per run
     check_stop: Callable[[], None] | None = None  # before each round; raises (e.g. Stopped) to stop
+    resume: Callable[[list[TrainConfig]], Trainer | None] | None = None  # a Trainer from checkpoints, or None
     checkpoint: Callable[[Trainer], None] | None = None  # save every run of the trainer
     checkpoint_every: int = 0  # episodes between checkpoints; 0: only at the end (and on a keeping stop)
     guard: Callable[[], contextlib.AbstractContextManager] = contextlib.nullcontext  # around long calls
@@ -165,6 +166,13 @@ def split(plan: Plan, runs_per_piece: Callable[[Group], int] | int) -> list[Grou
 
 
 # ---------------------------------------------------------------------------------------------- pieces
+def start(configs: list[TrainConfig], hooks: Hooks | None = None) -> tuple[Trainer, int | None]:
+    """The group's Trainer, resumed by `hooks.resume` when it can (then with the episode its checkpoints
+    were saved at), else fresh (None)."""
+    trainer = hooks.resume(configs) if hooks and hooks.resume else None
+    return (Trainer(configs), None) if trainer is None else (trainer, trainer.episodes_done)
+
+
 def train(trainer: Trainer, hooks: Hooks | None = None, saved_at: int | None = None) -> Trainer:
     """Run `trainer` (fresh, or resumed from a checkpoint saved at episode `saved_at`) to its end.
     Checkpoints go through `hooks.checkpoint`: every `checkpoint_every` episodes, on a stop that keeps
@@ -216,10 +224,11 @@ def evaluate(net, configs: list[TrainConfig], ec: EvalConfig, *, with_baselines:
     return out
 
 
-def run_group(g: Group, hooks: Hooks | None = None, baselines: tuple[str, ...] | None = None,
-              trainer: Trainer | None = None) -> dict[str, dict]:
-    """Train a group stacked and evaluate it: {label: {"curve", "trials", ["baselines", "report"]}}."""
-    trainer = train(trainer or Trainer(g.configs), hooks)
+def run_group(g: Group, hooks: Hooks | None = None, baselines: tuple[str, ...] | None = None) -> dict[str, dict]:
+    """Train a group stacked (from its checkpoints, with a resume hook) and evaluate it:
+    {label: {"curve", "trials", ["baselines", "report"]}}."""
+    trainer, saved_at = start(g.configs, hooks)
+    train(trainer, hooks, saved_at)
     out = {label: {"curve": trainer.curves[k]} for k, label in enumerate(g.labels)}
     if g.eval is not None:
         for k, r in evaluate(trainer.online, g.configs, g.eval, with_baselines=g.with_baselines,

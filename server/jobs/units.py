@@ -95,15 +95,6 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     """Train the runs stacked, from their checkpoints if any; curve points after every round."""
     configs = [config_from_dict(ctx.run(rid)["config"]) for rid in run_ids]
     dirs = [ctx.run_dir(rid) for rid in run_ids]
-    trainer = resume(dirs, configs)
-    saved_at = None if trainer is None else trainer.episodes_done
-    if trainer is None:
-        ctx.files.delete_all(run_ids)  # no stale checkpoint stays beside a fresh curve
-        trainer = Trainer(configs)
-    start = trainer.episodes_done
-    progress.done += sum(min(start, c.episodes) for c in configs)
-    ctx.start_runs({rid: min(start, c.episodes) for rid, c in zip(run_ids, configs, strict=True)})
-    progress.report("training")
 
     def on_round(tr: Trainer, rows: list[list[dict]]) -> None:
         progress.done += sum(len(r) for r in rows)
@@ -113,8 +104,16 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     def save(tr: Trainer) -> None:
         ctx.checkpointed(run_ids, _save_all(ctx, tr, run_ids, dirs))
 
-    pipeline.train(trainer, pipeline.Hooks(on_round=on_round, check_stop=ctx.check_stop, checkpoint=save,
-                                           checkpoint_every=ctx.checkpoint_every), saved_at=saved_at)
+    hooks = pipeline.Hooks(on_round=on_round, check_stop=ctx.check_stop, resume=lambda cs: resume(dirs, cs),
+                           checkpoint=save, checkpoint_every=ctx.checkpoint_every)
+    trainer, saved_at = pipeline.start(configs, hooks)
+    if saved_at is None:
+        ctx.files.delete_all(run_ids)  # a fresh start: no stale checkpoint stays beside the new curve
+    start = trainer.episodes_done
+    progress.done += sum(min(start, c.episodes) for c in configs)
+    ctx.start_runs({rid: min(start, c.episodes) for rid, c in zip(run_ids, configs, strict=True)})
+    progress.report("training")
+    pipeline.train(trainer, hooks, saved_at)
     ctx.finish_runs({rid: train_summary(trainer.curves[k]) for k, rid in enumerate(run_ids)})
     return trainer, configs
 

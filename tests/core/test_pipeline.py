@@ -145,6 +145,15 @@ def test_a_resumed_trainer_continues_exactly():
     for a, b in zip(again.online.parameters(), ref.online.parameters(), strict=True):
         assert np.array_equal(a.detach().numpy(), b.detach().numpy())
 
+    def from_checkpoint(configs):
+        t = Trainer(configs)
+        t.load_run_state(0, states[0])
+        return t
+
+    group = pipeline.make_plan("one", [c], EV).groups[0]  # the resume hook, through run_group
+    same_results(pipeline.run_group(group, pipeline.Hooks(resume=from_checkpoint)), pipeline.run_group(group))
+    assert pipeline.start([c], pipeline.Hooks(resume=lambda cs: None))[1] is None  # nothing to resume: fresh
+
 
 def test_evaluate_runs_the_baselines_where_asked_and_reports_each_run():
     cs = [cfg(seed=s, episodes=8) for s in range(3)]

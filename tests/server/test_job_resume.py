@@ -59,7 +59,13 @@ def test_crash_mid_training_resumes_from_the_last_checkpoint(client, settings, s
     assert drain(settings) == ["succeeded"]
     assert resumed == client.get(f"/api/runs/{ref_job['run_id']}/curve").json()["points"]
     ev, ref_ev = (client.get(f"/api/runs/{r}/evaluation").json() for r in (job["run_id"], ref_job["run_id"]))
-    assert ev["trials"] == ref_ev["trials"] and ev["summary"] == ref_ev["summary"]
+    assert ev["trials"] == ref_ev["trials"] and _steady(ev["summary"]) == _steady(ref_ev["summary"])
+
+
+def _steady(summary: dict) -> dict:
+    """An evaluation's summary without how long its potential took to solve, or whether it was cached."""
+    pot = {k: v for k, v in summary.get("potential", {}).items() if k != "cached" and "seconds" not in k}
+    return {**summary, "potential": pot}
 
 
 def test_shutdown_checkpoints_and_requeues_without_using_an_attempt(client, settings, storage, monkeypatch):
