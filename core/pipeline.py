@@ -8,8 +8,9 @@ none of that is known here.
 * A `Plan` is runs (`Item`: a label, the variant it is a seed of, a TrainConfig) in `Group`s that share
   one `Trainer` (core.learner.stack_key) and one evaluation protocol. `make_plan` takes any list of
   configs; `grid` lays out teams x scenarios x seeds; core.studies builds the paper's studies with it.
-* `train` runs a Trainer to the end with the hooks: progress after every round, a stop check before
-  each, checkpoints every `checkpoint_every` episodes and at the end.
+* `start` resumes a group's Trainer from its checkpoints (the `resume` hook) or starts it fresh; `train`
+  runs it to the end with the hooks: progress after every round, a stop check before each, checkpoints
+  every `checkpoint_every` episodes, on a stop that keeps its progress, and at the end.
 * `evaluate` runs the trained teams on the protocol's trials (one batched call) and, where asked, the
   baselines on the same trials; `core.evaluation.report` makes the summary (whatever it includes,
   e.g. the team's potential, is passed on as is).
