@@ -182,6 +182,8 @@ export function mount(root, { arg, params }) {
     } catch (e) {
       if (seq !== st.seq) return;
       if (e instanceof ApiError && e.field === "trial") showTrialError(e.detail.replace(/^trial: /, ""));
+      body.hidden = true; // not the last episode's picture under this trial and policy
+      st.ep = null;
       fill(msg, h("p", { class: "notice err", role: "alert" }, e.message));
       return;
     }
@@ -266,6 +268,10 @@ export function mount(root, { arg, params }) {
       return;
     }
     if (!root.isConnected) return;
+    if (st.trial > st.trials - 1) { // a link to a trial this evaluation does not have
+      showTrialError(`must be an integer in 0..${st.trials - 1}`);
+      return;
+    }
     await load();
   })();
 

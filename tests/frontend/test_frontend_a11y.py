@@ -21,7 +21,7 @@ expect = pytest.importorskip("playwright.sync_api").expect
 REPO = Path(__file__).resolve().parents[2]
 AXE = Path(os.environ.get("HTLAB_AXE") or REPO / "node_modules" / "axe-core" / "axe.min.js")
 THEMES = ["light", "dark"]
-VIEWS = ["compose", "jobs", "runs", "run", "compare", "studies", "model"]
+VIEWS = ["compose", "jobs", "runs", "run", "replay", "compare", "studies", "model"]
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +80,9 @@ def open_view(page, view: str, trained: list[int], study: int):
         page.goto(f"{base}/#/run/{trained[2]}")
         page.wait_for_selector("#eval-hist .main-svg", timeout=30000)
         charts_drawn(page, 2)
+    elif view == "replay":  # a step with messages heard and beliefs formed (no plotly chart on this view)
+        page.goto(f"{base}/#/replay/{trained[0]}?trial=2&policy=team&t=3")
+        page.wait_for_selector('[data-view="replay"][data-t="3"] .rp-agent-card table.rp-belief', timeout=30000)
     elif view == "compare":
         page.goto(f"{base}/#/compare?runs={trained[0]},{trained[2]}")
         page.wait_for_selector("#bars-completion .main-svg", timeout=30000)

@@ -19,13 +19,31 @@ export function replayOnClick(chartEl, runId, groups) {
   chartEl.on("plotly_click", (data) => {
     const pt = data && data.points && data.points[0];
     if (!pt) return;
-    const g = groups[pt.curveNumber];
-    const idx = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
-    const rows = idx.map((i) => g && g.rows[i]).filter(Boolean);
+    const hit = topBar(chartEl, pt, data.event) || { curve: pt.curveNumber, idx: pt.pointNumbers || [pt.pointNumber] };
+    const g = groups[hit.curve];
+    const rows = (hit.idx || []).map((i) => g && g.rows[i]).filter(Boolean);
     if (!rows.length) return;
     const trial = Math.min(...rows.map((r) => r.trial));
     go("replay", runId, { trial, policy: g.policy });
   });
+}
+
+/** The bar the user sees under the pointer: plotly's "closest" point of overlaid histograms may be a bar drawn
+ *  below another, so take the last-drawn visible trace whose bar at the clicked bin (found by its centre: each
+ *  trace's bins are numbered from its own first) reaches the pointer's height. Null when plotly's internals
+ *  are not there to ask. */
+function topBar(gd, pt, event) {
+  const ya = gd._fullLayout && gd._fullLayout.yaxis;
+  const own = gd.calcdata && gd.calcdata[pt.curveNumber] && gd.calcdata[pt.curveNumber][pt.binNumber];
+  if (!ya || !own || !event) return null;
+  const half = (gd._fullData[pt.curveNumber].xbins || {}).size / 2 || 1e-9;
+  const count = ya.p2c(event.clientY - gd.getBoundingClientRect().top - ya._offset);
+  for (let c = gd.calcdata.length - 1; c >= 0; c--) {
+    if (gd._fullData[c].visible !== true) continue;
+    const cd = (gd.calcdata[c] || []).find((d) => Math.abs(d.p - own.p) < half);
+    if (cd && cd.s > 0 && cd.s >= count) return { curve: c, idx: cd.pts };
+  }
+  return null;
 }
 
 /** Rows of the team's notable trials: best, median and worst score, and the first failure. */
