@@ -262,6 +262,7 @@ export function mount(root, { arg, params }) {
       fill(trialLabel, `Trial (0–${st.trials - 1})`);
     } catch (e) {
       if (!root.isConnected) return;
+      controls.hidden = true; // nothing to play
       fill(msg, e.status === 404 && e.field !== "eval_id"
         ? emptyState(`Run #${id} not found`, "It may have been deleted.")
         : h("p", { class: "notice err", role: "alert" }, e.message));
