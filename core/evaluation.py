@@ -165,10 +165,33 @@ def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) 
     return out
 
 
+_OPTIMUM_RUNS: dict[tuple, OptimumResults] = {}  # in-process: a study's variants often share capabilities
+_OPTIMUM_RUNS_MAX = 64
+
+
+def _optimum_key(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams) -> tuple:
+    # The optimum reads the true state, whose law depends on the capabilities alone: theta, b_th, u and w
+    # change the agents' beliefs and choices, never a centralised full-information policy's trials.
+    return (params.scenario, tuple(a.capabilities for a in team.agents), cfg, params.aux_active, params.sudden_event)
+
+
 def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray,
                      deadline: int) -> OptimumResults:
     """The potential on the evaluation's trials: the exact policy if it fits, else the heuristic
-    (core.potential.optimum_policy; the exact solution is cached in-process per env)."""
+    (core.potential.optimum_policy; the exact solution is cached in-process per env, and the trials
+    of the heuristic, the slow one, per capabilities and protocol)."""
+    key = _optimum_key(team, cfg, params)
+    if key in _OPTIMUM_RUNS:
+        return _OPTIMUM_RUNS[key]
+    res = _evaluate_optimum(cfg, params, keys, deadline)
+    if res.potential["method"] == "heuristic":
+        if len(_OPTIMUM_RUNS) >= _OPTIMUM_RUNS_MAX:
+            _OPTIMUM_RUNS.pop(next(iter(_OPTIMUM_RUNS)))
+        _OPTIMUM_RUNS[key] = res
+    return res
+
+
+def _evaluate_optimum(cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray, deadline: int) -> OptimumResults:
     from .potential_heuristic import WINDOW
 
     sc, t0 = params.scenario, time.perf_counter()

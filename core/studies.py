@@ -12,19 +12,16 @@ claim's note says.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import pipeline
+from . import pipeline, stats
 from .evaluation import EvalConfig, TrialResults, mean_ci
 from .learner import LearnerParams, TrainConfig, rolling
 from .presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from .specs import ScenarioSpec, TeamSpec
-
-T_CRIT = {2: 12.71, 3: 4.30, 4: 3.18, 5: 2.78, 6: 2.57, 7: 2.45, 8: 2.36, 9: 2.31, 10: 2.26}
 
 
 @dataclass(frozen=True)
@@ -86,7 +83,7 @@ class StudyPlan(pipeline.Plan):
 
 
 FULL = {"episodes": 3000, "seeds": 5}
-BASELINES_SHOWN = ("stay", "random")
+BASELINES_SHOWN = ("stay", "random", "optimum")  # optimum: the potential
 QUICK = {"episodes": 800, "seeds": 2}
 U_LEVELS = {"low": 0.01, "medium": 0.1, "high": 1.0}
 FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
@@ -258,9 +255,9 @@ def seed_ci(per_seed: list[float], pooled: np.ndarray) -> tuple[float, float, fl
     """Mean with a 95% CI across seeds (t-interval) when there are >= 3, else across pooled trials."""
     m = float(np.mean(pooled))
     if len(per_seed) >= 3:
-        s = float(np.std(per_seed, ddof=1))
-        half = T_CRIT.get(len(per_seed), 1.96) * s / math.sqrt(len(per_seed))
-        return m, m - half, m + half, "seeds"
+        ci = stats.t_interval(per_seed)
+        # the seed means' mean is the pooled mean (equal trials per seed); its interval spans the seed spread
+        return m, m - (ci.mean - ci.lo), m + (ci.hi - ci.mean), "seeds"
     _, _, lo, hi = mean_ci(pooled)
     return m, lo, hi, "trials"
 
@@ -271,6 +268,9 @@ def variant_stats(trials: list[TrialResults]) -> dict:
     failed = np.concatenate([t.failed for t in trials])
     m, lo, hi, basis = seed_ci([float(t.score.mean()) for t in trials], score)
     fr, flo, fhi, _ = seed_ci([float(t.failed.mean()) for t in trials], failed.astype(float))
+    if len(trials) < 3:  # pooled trials: a proportion's interval is Wilson's, never a normal one
+        w = stats.proportion(failed)
+        flo, fhi = w.lo, w.hi
     done = comp >= 0
     cm = float(comp[done].mean()) if done.any() else None
     cs = float(comp[done].std(ddof=1)) if done.sum() > 1 else None

@@ -67,7 +67,7 @@ def sweep_figure(study: dict, metric: str = "mean") -> go.Figure:
     fig = go.Figure(go.Bar(x=xs, y=y, error_y={"type": "data", "array": hi, "arrayminus": lo},
                            marker_color=PALETTE[0], name=f"learned team: {label}"))
     key = "failure_rate" if metric == "failure_rate" else "mean"
-    for i, b in enumerate(("stay", "random")):
+    for i, b in enumerate(("stay", "random", "optimum")):
         ys = [v.get("baselines", {}).get(b, {}).get(key) for v in study["variants"]]
         if any(y is not None for y in ys):
             fig.add_trace(go.Scatter(x=xs, y=ys, mode="markers", name=f"baseline: {b}",
@@ -143,15 +143,20 @@ def markdown(results: dict) -> str:
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
                   f"trials per run; protocol {json.dumps(s['protocol'])}.", "",
                   f"| {s['x_label']} | mean score | 95% CI | std | failure rate | first completion step "
-                  "| stay: score / failure | random: score / failure |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| of potential | stay: score / failure | random: score / failure | optimum: score / failure |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for v in s["variants"]:
             b = v.get("baselines", {})
             base = " | ".join(f"{_fmt(b[k]['mean'])} / {_fmt(b[k]['failure_rate'])}" if k in b else "-"
-                              for k in ("stay", "random"))
+                              for k in ("stay", "random", "optimum"))
             lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
                          f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} "
-                         f"| {base} |")
+                         f"| {_fmt(v.get('potential_fraction'))} | {base} |")
+        pots = {(v.get("potential") or {}).get("method") for v in s["variants"]} - {None}
+        if pots:
+            lines += ["", "*of potential*: the fraction of the way from random to the optimum on the same trials; "
+                      "the optimum is " + (" / ".join(sorted(pots))) + " (a heuristic is a full-information "
+                      "policy, never a bound)."]
     return "\n".join(lines) + "\n"
 
 

@@ -19,7 +19,12 @@ def test_tiny_study_end_to_end(name):
         assert sum(v["histogram"]["counts"]) == 16
         assert len(v["curve"]["system_score"]["mean"]) == 8
         assert v["ci95"][0] <= v["mean"] <= v["ci95"][1]
-        assert set(v["baselines"]) == {"stay", "random"}
+        assert set(v["baselines"]) == {"stay", "random", "optimum"}
+        # the potential beside every variant; no learned team or baseline beats it beyond noise
+        assert v["potential"]["method"] in ("exact", "heuristic")
+        opt = v["baselines"]["optimum"]
+        if v["potential"]["method"] == "exact":
+            assert max(v["mean"], v["baselines"]["stay"]["mean"]) <= opt["ci95"][1] + 1e-9
     ids = [c["id"] for c in out["claims"]]
     assert ids == ([CLAIMS[name]] if CLAIMS[name] else [])
     for c in out["claims"]:

@@ -37,8 +37,11 @@ def test_a_named_study_job_summarises_as_reproduce_does(client, settings):
     _beside_every_variant(g["variants"])
     for gv, rv in zip(g["variants"], r["variants"], strict=True):
         # reproduce shows stay and random (the job's evaluations hold every baseline): the same numbers
-        _same({k: {f: x for f, x in gv["baselines"][k].items() if f != "potential_fraction"}
-               for k in studies.BASELINES_SHOWN}, {k: rv["baselines"][k] for k in studies.BASELINES_SHOWN})
+        def shown(v):
+            return {k: {f: x for f, x in v["baselines"][k].items() if f != "potential_fraction"}
+                    for k in studies.BASELINES_SHOWN}
+
+        _same(shown(gv), shown(rv))
         strip = ("baselines", "potential", "potential_fraction")
         _same({k: v for k, v in gv.items() if k not in strip}, {k: v for k, v in rv.items() if k not in strip})
 
