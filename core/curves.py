@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import stats
+
 
 def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """Sum over the last axis of gamma^t r_t."""
@@ -11,18 +13,9 @@ def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def rolling(values: list[float] | np.ndarray, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Trailing mean and std over the last `window` episodes (fewer at the start)."""
-    x = np.asarray(values, dtype=float)
-    mean, std = np.empty_like(x), np.empty_like(x)
-    c1 = np.concatenate([[0.0], np.cumsum(x)])
-    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
-    for_idx = np.arange(len(x))
-    lo = np.maximum(0, for_idx - window + 1)
-    cnt = for_idx - lo + 1
-    mean[:] = (c1[for_idx + 1] - c1[lo]) / cnt
-    var = (c2[for_idx + 1] - c2[lo]) / cnt - mean**2
-    std[:] = np.sqrt(np.maximum(var, 0.0))
-    return mean, std
+    """Trailing mean and std over the last `window` episodes (fewer at the start): core.stats.rolling,
+    the one definition the API, the CSVs and the studies share."""
+    return stats.rolling(values, window)
 
 
 def curve_table(curve: list[dict], window: int = 20) -> list[dict]:
