@@ -122,7 +122,9 @@ class Trainer:
         self.finite = self.lp.horizon == "finite"
         theta = np.array([[np.nan if a.theta is None else a.theta for a in c.team.agents] for c in configs])
         self.theta = np.repeat(theta, self.E, axis=0)  # [B, n]
-        self.use_system = np.repeat(np.array([c.reward == "system" for c in configs]), self.E)  # [B]
+        self.use_system = np.repeat(np.array([c.reward != "belief" for c in configs]), self.E)  # [B]
+        # "completion": the system reward with system_w = 0 (1 on full completion, else 0; system_w <= 1)
+        self.on_completion = np.repeat(np.array([c.reward == "completion" for c in configs]), self.E)  # [B]
         # Per-network key for replay sampling: network g = (run k, agent i).
         self.net_keys = np.array([
             rng.derive(rng.seed_keys(c.seed, 1)[0], S_REPLAY, i) for c in configs for i in range(self.n)
@@ -184,7 +186,8 @@ class Trainer:
             choice = decide(q_values(self.online, state, self.K, self.n, x), self.theta, u[..., 0])
             actions = epsilon_greedy(choice, eps, u[..., 1], u[..., 2], self.p)
             state, info = env.step(state, actions, self.params)
-            reward = np.where(self.use_system[:, None], info.system_reward[:, None], info.belief_reward)
+            sys_r = np.where(self.on_completion, (info.system_reward >= 1.0).astype(float), info.system_reward)
+            reward = np.where(self.use_system[:, None], sys_r[:, None], info.belief_reward)
             x_next = self.inputs(state)
             self.store_grouped(x, actions, reward, x_next, 0.0 if self.finite and t == h - 1 else 1.0)
             x = x_next

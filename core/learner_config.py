@@ -23,7 +23,7 @@ from .specs import (
     to_dict,
 )
 
-REWARDS = ("belief", "system")
+REWARDS = ("belief", "system", "completion")  # completion: the system reward with system_w = 0
 TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's Q_target(b', argmax Q_online)
 LOSSES = ("mse", "huber")
 HORIZONS = ("infinite", "finite")

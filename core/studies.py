@@ -7,7 +7,10 @@ them through the pipeline; `summarize` turns per-run results into per-variant
 statistics and the study's claims, which are data on each study (`Claim`).
 Values carry 95% confidence intervals: across seeds when there are at least 3
 (seed-to-seed spread is the larger noise), else across trials, which the
-claim's note says.
+claim's note says. Every claim's `verdict` is three-valued: `agrees` or
+`contradicts` when the deciding comparison is separated beyond those CIs, else
+`inconclusive` (a claim of several parts: contradicts if any part does, agrees
+if all do); `agrees` (bool) is kept beside it: the point estimates' answer.
 """
 
 from __future__ import annotations
@@ -29,16 +32,18 @@ class Variant:
     label: str
     x: float | str  # the value on the study's x axis
     team: TeamSpec
-    reward: str = "belief"
+    reward: str = "belief"  # training reward: belief | system | completion (system reward, system_w = 0)
+    same_as: str | None = None  # the same team as that variant: trained once, shown twice with a note
 
 
-Check = Callable[[dict[str, dict], dict[str, list[list[dict]]]], tuple[dict, bool, str]]
+Check = Callable[[dict[str, dict], dict[str, list[list[dict]]]], tuple[dict, bool, str, str]]
+VERDICTS = ("agrees", "contradicts", "inconclusive")
 
 
 @dataclass(frozen=True)
 class Claim:
-    """A claim of the paper a study tests. `check(stats, curves)` -> (values, agrees, note): `stats` per
-    variant (variant_stats), `curves` per variant (one training curve per seed)."""
+    """A claim of the paper a study tests. `check(stats, curves)` -> (values, agrees, verdict, note):
+    `stats` per variant (variant_stats), `curves` per variant (one training curve per seed)."""
 
     id: str
     statement: str
@@ -46,11 +51,11 @@ class Claim:
     check: Check
 
     def evaluate(self, stats: dict[str, dict], curves: dict[str, list[list[dict]]]) -> dict:
-        values, agrees, note = self.check(stats, curves)
+        values, agrees, verdict, note = self.check(stats, curves)
         basis = next(iter(stats.values()))["ci_basis"]
         ci_note = "" if basis == "seeds" else " CIs cover trial noise only (fewer than 3 seeds)."
         return {"id": self.id, "statement": self.statement, "metric": self.metric, "values": values,
-                "agrees": bool(agrees), "note": note + ci_note}
+                "agrees": bool(agrees), "verdict": verdict, "note": note + ci_note}
 
 
 @dataclass(frozen=True)
@@ -85,14 +90,16 @@ class StudyPlan(pipeline.Plan):
 FULL = {"episodes": 3000, "seeds": 5}
 BASELINES_SHOWN = ("stay", "random", "optimum")  # optimum: the potential
 QUICK = {"episodes": 800, "seeds": 2}
-U_LEVELS = {"low": 0.01, "medium": 0.1, "high": 1.0}
+U_LEVELS = {"none": 0.0, "low": 0.01, "medium": 0.1, "high": 1.0}  # none: past experience only
 FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 FIG5B_NOISY = 2  # agents made noisy in Fig. 5b (the middle of Fig. 5a's sweep)
 FIG6_BTH = (0.1, 0.3, 0.5, 0.7, 0.9, 0.99)
 
 
 def _fig4(noisy: bool) -> tuple[Variant, ...]:
-    return tuple(Variant(f"nh{n}", n, fig4_team(n, noisy)) for n in range(4))
+    # all rational, n_h = 0 and n_h = 3 are the same team (FIG4_CAPS): trained once
+    return tuple(Variant(f"nh{n}", n, fig4_team(n, noisy), same_as="nh0" if n == 3 and not noisy else None)
+                 for n in range(4))
 
 
 def _noisy_team(n_noisy: int, theta: float, n: int = 4) -> TeamSpec:
@@ -103,61 +110,134 @@ def _noisy_team(n_noisy: int, theta: float, n: int = 4) -> TeamSpec:
 
 # ---------------------------------------------------------------- claims, declared on each study below
 
+def separated(a: list[float] | None, b: list[float] | None) -> bool:
+    """Two 95% intervals that do not overlap (a missing interval decides nothing)."""
+    if a is None or b is None or not all(np.isfinite(a + b)):
+        return False
+    return a[0] > b[1] or b[0] > a[1]
+
+
+def verdict(agrees: bool, decided: bool) -> str:
+    return ("agrees" if agrees else "contradicts") if decided else "inconclusive"
+
+
+def all_of(verdicts: list[str]) -> str:
+    """A claim of several parts: contradicts if any part does, agrees if all do, else inconclusive."""
+    if "contradicts" in verdicts:
+        return "contradicts"
+    return "agrees" if all(v == "agrees" for v in verdicts) else "inconclusive"
+
+
+def best_within(stats: dict[str, dict], inside, among=None, key: str = "mean") -> tuple[bool, str, str]:
+    """Is the best of `inside` better than the best of the rest of `among` (default all)? The deciding
+    comparison is those two; -> (agrees, verdict, note). Failure rates: lower is better."""
+    among = [k for k in (among or stats)]
+    ci = "ci95" if key == "mean" else "failure_ci95"
+    sign = 1.0 if key == "mean" else -1.0
+    order = sorted(among, key=lambda k: sign * stats[k][key], reverse=True)
+    a = next(k for k in order if k in inside)
+    b = next(k for k in order if k not in inside)
+    agrees = order[0] in inside
+    decided = separated(stats[a][ci], stats[b][ci])
+    how = "clearly" if decided else "but their 95% CIs overlap"
+    return agrees, verdict(agrees, decided), f"{order[0]} ahead of {b if agrees else a}, {how}"
+
+
 def best_is(target: str) -> Check:
     def check(stats, curves):
-        best, how = _best(stats)
-        return _scores(stats), best == target, f"best: {best}, {how}."
+        ok, v, how = best_within(stats, {target})
+        return _scores(stats), ok, v, f"best of {target} vs the rest: {how}."
     return check
 
 
+ONSET_WINDOW = 20  # episodes of the rolling mean
+ONSET_EXPLORE = 20  # the first episodes (epsilon ~ 1: the random policy) give the random level
+
+
+def onset_threshold(curves: dict[str, list[list[dict]]], key: str = "belief_reward") -> tuple[float, float, float]:
+    """(threshold, random level, best level). Random level: the highest team's seed-mean `key` over its first
+    ONSET_EXPLORE episodes (exploration, epsilon ~ 1); best level: the highest seed-mean rolling `key` of any
+    team. The threshold is halfway between: clearly above what the random policy gets."""
+    rand = max(float(np.mean([np.mean([r[key] for r in c[:ONSET_EXPLORE]]) for c in cs])) for cs in curves.values())
+    best = max(float(np.max(np.mean([rolling([r[key] for r in c], ONSET_WINDOW)[0] for c in cs], axis=0)))
+               for cs in curves.values())
+    return rand + 0.5 * max(best - rand, 0.0), rand, best
+
+
+def onsets(curves: dict[str, list[list[dict]]], threshold: float, key: str = "belief_reward") -> dict[str, dict]:
+    """Per team: each seed's onset episode (never reached: the curve's length, censored), their mean and
+    95% t-interval across seeds (None below 3 seeds)."""
+    out = {}
+    for k, cs in curves.items():
+        per = [onset_episode(c, threshold, key, ONSET_WINDOW) for c in cs]
+        per = [len(c) if o is None else o for o, c in zip(per, cs, strict=True)]
+        ci = stats.t_interval(per)
+        out[k] = {"mean": float(np.mean(per)), "ci95": [ci.lo, ci.hi] if len(per) >= 3 else None, "per_seed": per}
+    return out
+
+
+def later_onset(on: dict[str, dict], late: tuple[str, ...], early: tuple[str, ...]) -> tuple[bool, str]:
+    """Every `late` team's mean onset after every `early` team's; decided on the earliest late team against
+    the latest early team."""
+    a = min(late, key=lambda k: on[k]["mean"])
+    b = max(early, key=lambda k: on[k]["mean"])
+    agrees = on[a]["mean"] > on[b]["mean"]
+    return agrees, verdict(agrees, separated(on[a]["ci95"], on[b]["ci95"]))
+
+
 def best_and_later_onset(target: str, late: tuple[str, ...], early: tuple[str, ...]) -> Check:
-    """`target` best, and the `late` teams' mean onset after every `early` team's."""
+    """`target` best, and the `late` teams start getting (belief) reward after every `early` team."""
     def check(stats, curves):
-        best, how = _best(stats)
-        top = max(rolling([r["system_score"] for r in c], 20)[0].max() for cs in curves.values() for c in cs)
-        thr = 0.5 * top
-        onset = {k: [onset_episode(c, thr) for c in cs] for k, cs in curves.items()}
-        horizon_ep = max(len(c) for cs in curves.values() for c in cs)
-        mean_on = {k: float(np.mean([o if o is not None else horizon_ep for o in v])) for k, v in onset.items()}
-        later = min(mean_on[k] for k in late) > max(mean_on[k] for k in early)
-        return ({"score": _scores(stats), "onset_episode": mean_on}, best == target and later,
-                f"best: {best}, {how}; homogeneous teams {'do' if later else 'do not'} start later "
-                f"(onset threshold {thr:.3f}).")
+        ok_best, v_best, how = best_within(stats, {target})
+        thr, rand, top = onset_threshold(curves)
+        on = onsets(curves, thr)
+        ok_late, v_late = later_onset(on, late, early)
+        if top <= rand:  # no team learned above the random level: there is no onset to compare
+            v_late = "inconclusive"
+        return ({"score": _scores(stats), "onset_episode": {k: o["mean"] for k, o in on.items()},
+                 "onset_ci95": {k: o["ci95"] for k, o in on.items()}, "onset_threshold": thr,
+                 "random_level": rand},
+                ok_best and ok_late, all_of([v_best, v_late]),
+                f"best: {how}; homogeneous teams {'do' if ok_late else 'do not'} start later ({v_late}; "
+                f"belief-reward onset threshold {thr:.3f}, halfway from the random level {rand:.3f} to the best "
+                f"{top:.3f}).")
     return check
 
 
 def interior_best(stats, curves):
-    """The best variant is neither the first nor the last of the sweep."""
-    best, how = _best(stats)
+    """The best variant is neither the first nor the last of the sweep (best interior vs best end)."""
     ends = {list(stats)[0], list(stats)[-1]}
-    return _scores(stats), best not in ends, f"best: {best}, {how}."
+    ok, v, how = best_within(stats, set(stats) - ends)
+    return _scores(stats), ok, v, f"interior vs ends: {how}."
 
 
 def high_threshold_best(high: tuple[str, str], reference: str, prefix: str = "bth") -> Check:
-    """One of `high` best, better than `reference`, and the score std falling with the threshold."""
+    """One of `high` best, better than `reference`, and the score std (per seed, then averaged) falling
+    with the threshold (decided by Spearman's p < 0.05)."""
     def check(stats, curves):
-        best, how = _best(stats)
-        bth = {k: v for k, v in stats.items() if k != reference}
-        hi_best = best in high
-        top_hi = max(stats[high[0]]["mean"], stats[high[1]]["mean"])
-        beats_full = top_hi > stats[reference]["mean"]
-        xs = [float(k[len(prefix):]) for k in bth]
-        stds = [v["std"] for v in bth.values()]
-        rho = float(np.corrcoef(np.argsort(np.argsort(xs)), np.argsort(np.argsort(stds)))[0, 1])
-        return ({"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()}, "spearman_bth_std": rho},
-                hi_best and beats_full and rho < 0,
-                f"best: {best} ({how}); 0.9/0.99 {'beat' if beats_full else 'do not beat'} '{reference}'; "
-                f"Spearman(b_th, std) = {rho:.2f}.")
+        ok_hi, v_hi, how_hi = best_within(stats, set(high))
+        ok_ref, v_ref, how_ref = best_within(stats, set(high), among=[*high, reference])
+        bth = [k for k in stats if k != reference]
+        rho, pval = _spearman([float(k[len(prefix):]) for k in bth], [stats[k]["std"] for k in bth])
+        ok_sd = bool(rho < 0)
+        v_sd = verdict(ok_sd, bool(np.isfinite(pval) and pval < 0.05))
+        return ({"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()},
+                 "std_ci95": {k: v["std_ci95"] for k, v in stats.items()},
+                 "spearman_bth_std": rho, "spearman_p": pval},
+                ok_hi and ok_ref and ok_sd, all_of([v_hi, v_ref, v_sd]),
+                f"high b_th vs the rest: {how_hi} ({v_hi}); vs '{reference}': {how_ref} ({v_ref}); "
+                f"Spearman(b_th, per-seed std) = {rho:.2f}, p = {pval:.2g} ({v_sd}).")
     return check
+
+
+def _spearman(x, y) -> tuple[float, float]:
+    return stats.rank_correlation(x, y)
 
 
 def lowest_failure(target: str) -> Check:
     def check(stats, curves):
-        order = sorted(stats, key=lambda k: stats[k]["failure_rate"])
-        best = order[0]
-        sep = stats[best]["failure_ci95"][1] < stats[order[1]]["failure_ci95"][0]
-        return (_scores(stats, "failure_rate"), best == target,
-                f"lowest: {best}, {'clearly' if sep else 'but its CI overlaps ' + order[1]}.")
+        ok, v, how = best_within(stats, {target}, key="failure_rate")
+        return _scores(stats, "failure_rate"), ok, v, f"lowest failure, {target} vs the rest: {how}."
     return check
 
 
@@ -165,12 +245,15 @@ SCORE = "mean discounted system score over evaluation trials"
 AUX_SCORE = "mean discounted system score, auxiliary tasks active"
 C1 = Claim("C1", "Fig. 4a: the heterogeneous team n_h = 1 has the best mean score.", SCORE, best_is("nh1"))
 C2 = Claim("C2", "Fig. 4b: n_h = 1 is still best, and the homogeneous teams (n_h = 0, 3) start getting reward later "
-           "in training.", "mean score; onset = first episode whose 20-episode rolling system score reaches half "
-           "the best rolling score of any team", best_and_later_onset("nh1", ("nh0", "nh3"), ("nh1", "nh2")))
+           "in training.", "mean score; onset = first episode whose 20-episode rolling belief reward reaches the "
+           "threshold halfway from the random level (the highest team's mean over its first 20 episodes, epsilon ~ 1) "
+           "to the best seed-mean rolling belief reward of any team",
+           best_and_later_onset("nh1", ("nh0", "nh3"), ("nh1", "nh2")))
 C3 = Claim("C3", "Fig. 5a: an interior number of noisy agents gives the best score.", AUX_SCORE, interior_best)
 C4 = Claim("C4", "Fig. 5b: an interior theta gives the best score.", AUX_SCORE, interior_best)
 C5 = Claim("C5", "Fig. 6: b_th 0.9 / 0.99 give the best score, better than training on the system reward, and "
-           "larger b_th gives a smaller score std.", "mean and std of the discounted score, heavy initial demands",
+           "larger b_th gives a smaller score std.", "mean and std (per seed, then averaged) of the discounted score, "
+           "heavy initial demands; 'full' trains on the system reward on full completion (system_w = 0)",
            high_threshold_best(("bth0.9", "bth0.99"), "full"))
 C6 = Claim("C6", "Fig. 8: a medium uniform prior u gives the lowest failure rate under a sudden event.",
            "failure rate (not all demands 0 by step 30; all fires to max at step 10)", lowest_failure("medium"))
@@ -197,7 +280,7 @@ def _specs() -> dict[str, StudySpec]:
         StudySpec("fig6", "Belief reward threshold b_th against the system reward", "Fig. 6", "b_th",
                   DISASTER_RELIEF,
                   tuple(Variant(f"bth{b:g}", b, uniform_team(3, b_th=b)) for b in FIG6_BTH)
-                  + (Variant("full", "full", uniform_team(3), reward="system"),),
+                  + (Variant("full", "full", uniform_team(3), reward="completion"),),
                   heavy, (C5,)),
         StudySpec("fig7", "Uniform prior u: training curves, belief reward beside system reward", "Fig. 7", "u",
                   DISASTER_RELIEF, fig78, sudden),  # no claim of its own: the curves of Fig. 7
@@ -223,6 +306,8 @@ def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: i
     lp = learner or LearnerParams()
     configs, labels, variants = [], [], []
     for v in spec.variants:
+        if v.same_as:  # shown from the variant it equals
+            continue
         for s in range(seeds):
             configs.append(TrainConfig(spec.scenario, v.team, episodes=episodes, seed=s, reward=v.reward,
                                        learner=lp, preset=f"{name}:{v.label}").validate())
@@ -277,8 +362,9 @@ def variant_stats(trials: list[TrialResults]) -> dict:
     per_seed_std = [float(t.score.std(ddof=1)) for t in trials]
     sd, sdlo, sdhi, _ = seed_ci(per_seed_std, np.array(per_seed_std))
     return {
-        "mean": m, "ci95": [lo, hi], "ci_basis": basis, "std": float(score.std(ddof=1)),
-        "std_ci95": [sdlo, sdhi] if len(trials) >= 3 else None,
+        # std: the trial spread within a seed, averaged over seeds (pooling would count seed spread as noise)
+        "mean": m, "ci95": [lo, hi], "ci_basis": basis, "std": sd, "std_per_seed": per_seed_std,
+        "std_pooled": float(score.std(ddof=1)), "std_ci95": [sdlo, sdhi] if len(trials) >= 3 else None,
         "failure_rate": fr, "failure_ci95": [max(0.0, flo), min(1.0, fhi)],
         "completion_step_mean": cm, "completion_step_std": cs, "completed": float(done.mean()),
         "seeds": len(trials), "trials": int(len(score)),
@@ -305,13 +391,6 @@ def onset_episode(curve: list[dict], threshold: float, key: str = "system_score"
     return int(hit[0]) if len(hit) else None
 
 
-def _best(stats: dict[str, dict]) -> tuple[str, str]:
-    order = sorted(stats, key=lambda k: stats[k]["mean"], reverse=True)
-    best, second = order[0], order[1]
-    sep = stats[best]["ci95"][0] > stats[second]["ci95"][1]
-    return best, ("clearly" if sep else "but its 95% CI overlaps the runner-up " + second)
-
-
 def _scores(stats: dict[str, dict], key: str = "mean") -> dict:
     return {k: {"mean": v[key], "ci95": v["ci95" if key == "mean" else "failure_ci95"]} for k, v in stats.items()}
 
@@ -325,6 +404,11 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
     lo, hi = float(all_scores.min()), float(all_scores.max()) + 1e-9
     variants = []
     for v in spec.variants:
+        if v.same_as:
+            src = next(x for x in variants if x["label"] == v.same_as)
+            variants.append({**src, "label": v.label, "x": v.x, "team": _team_brief(v.team), "same_as": v.same_as,
+                             "note": f"the same team as {v.same_as}: trained once, shown at both x"})
+            continue
         labs = by_variant[v.label]
         pooled = np.concatenate([results[lab]["trials"].score for lab in labs])
         variants.append({

@@ -124,8 +124,15 @@ def _fmt(x, digits=3):
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str]]:
-    return [(c["id"], c["statement"], "yes" if c["agrees"] else "no", c["note"]) for c in claims]
+def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str, str]]:
+    """(id, statement, verdict, point estimates agree, note); a results.json from before the three-valued
+    verdict shows its yes/no as the verdict."""
+    return [(c["id"], c["statement"], c.get("verdict") or ("agrees" if c["agrees"] else "contradicts"),
+             "yes" if c["agrees"] else "no", c["note"]) for c in claims]
+
+
+VERDICT_NOTE = ("*verdict*: agrees / contradicts when the deciding comparison's 95% CIs are separated, else "
+                "inconclusive; *estimates*: whether the point estimates alone agree.")
 
 
 def markdown(results: dict) -> str:
@@ -134,10 +141,11 @@ def markdown(results: dict) -> str:
         "# htlab reproduction report", "",
         f"Mode: {'quick' if meta['quick'] else 'full'}; code {meta['code_version']}; "
         f"{meta['elapsed_s']:.0f} s on {meta['machine']}.", "",
-        "## Claims", "", "| id | paper's claim | agrees | our measurement |", "|---|---|---|---|",
+        "## Claims", "", "| id | paper's claim | verdict | estimates | our measurement |", "|---|---|---|---|---|",
     ]
-    for cid, st, ok, note in claim_rows(results["claims"]):
-        lines.append(f"| {cid} | {st} | {ok} | {note} |")
+    for cid, st, verdict, ok, note in claim_rows(results["claims"]):
+        lines.append(f"| {cid} | {st} | **{verdict}** | {ok} | {note} |")
+    lines += ["", VERDICT_NOTE]
     for name, s in results["studies"].items():
         lines += ["", f"## {s['figure']} ({name}): {s['title']}", "",
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
@@ -152,6 +160,9 @@ def markdown(results: dict) -> str:
             lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
                          f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} "
                          f"| {_fmt(v.get('potential_fraction'))} | {base} |")
+        same = [v for v in s["variants"] if v.get("same_as")]
+        if same:
+            lines += [""] + [f"*{s['x_label']} = {v['x']}*: {v['note']}." for v in same]
         pots = {(v.get("potential") or {}).get("method") for v in s["variants"]} - {None}
         if pots:
             lines += ["", "*of potential*: the fraction of the way from random to the optimum on the same trials; "
@@ -162,16 +173,20 @@ def markdown(results: dict) -> str:
 
 def html_report(results: dict) -> str:
     parts = []
+    cls = {"agrees": "ok", "contradicts": "no", "inconclusive": "mid"}
     rows = "".join(
-        f"<tr><td>{html.escape(c)}</td><td>{html.escape(s)}</td><td class='{ 'ok' if ok == 'yes' else 'no'}'>"
-        f"{ok}</td><td>{html.escape(n)}</td></tr>" for c, s, ok, n in claim_rows(results["claims"]))
-    parts.append(f"<h2>Claims</h2><table><tr><th>id</th><th>paper's claim</th><th>agrees</th>"
-                 f"<th>our measurement</th></tr>{rows}</table>")
+        f"<tr><td>{html.escape(c)}</td><td>{html.escape(s)}</td><td class='{cls.get(vd, 'mid')}'>"
+        f"{html.escape(vd)}</td><td>{ok}</td><td>{html.escape(n)}</td></tr>"
+        for c, s, vd, ok, n in claim_rows(results["claims"]))
+    parts.append(f"<h2>Claims</h2><table><tr><th>id</th><th>paper's claim</th><th>verdict</th><th>estimates</th>"
+                 f"<th>our measurement</th></tr>{rows}</table><p>{html.escape(VERDICT_NOTE.replace('*', ''))}</p>")
     first = True
     for name, s in results["studies"].items():
         parts.append(f"<h2>{html.escape(s['figure'])} ({name}): {html.escape(s['title'])}</h2>"
                      f"<p>{s['episodes']} episodes x {s['seeds']} seeds per variant; {s['trials']} trials per run."
                      f"</p>")
+        parts += [f"<p>{html.escape(s['x_label'])} = {html.escape(str(v['x']))}: {html.escape(v['note'])}.</p>"
+                  for v in s["variants"] if v.get("same_as")]
         for fig in figures_for(name, s):
             fig.update_layout(template="plotly_white", height=420, margin={"t": 60})
             parts.append(fig.to_html(full_html=False, include_plotlyjs=False, default_width="100%"))
@@ -182,7 +197,8 @@ def html_report(results: dict) -> str:
 <title>htlab reproduction report</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
 table{{border-collapse:collapse;width:100%}}td,th{{border:1px solid #ccc;padding:6px;vertical-align:top;
-text-align:left}}.ok{{color:#1a7f37;font-weight:600}}.no{{color:#b42318;font-weight:600}}</style>
+text-align:left}}.ok{{color:#1a7f37;font-weight:600}}.no{{color:#b42318;font-weight:600}}
+.mid{{color:#8a5a00;font-weight:600}}</style>
 <script>{get_plotlyjs()}</script></head><body>
 <h1>htlab reproduction report</h1>
 <p>Mode: {'quick' if meta['quick'] else 'full'}; code {html.escape(meta['code_version'])};

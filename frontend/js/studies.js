@@ -49,7 +49,8 @@ export function baselinesTable(name, study) {
       ...names.map((k) => h("th", { scope: "col", class: "num" }, heuristic ? policyName(k, { method: "heuristic" }) : k)),
       anyPotential ? h("th", { scope: "col" }, "Potential") : null)),
     h("tbody", {}, vs.map((v) => h("tr", { dataset: { variant: v.label } },
-      h("th", { scope: "row" }, String(v.label)), h("td", { class: "num" }, mean(v)),
+      h("th", { scope: "row" }, String(v.label), v.same_as ? h("div", { class: "small faint" }, v.note) : null),
+      h("td", { class: "num" }, mean(v)),
       withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
       ...names.map((k) => h("td", { class: "num", dataset: { col: k }, title: policyName(k, potentialOf(v)) },
         mean((v.baselines || {})[k]))),
@@ -341,17 +342,29 @@ export function mount(root, { params }) {
       body: [h("div", { class: "card-b grid three", style: { gap: "8px" } }, els), baselinesTable(name, study)] });
   }
 
+  // Three-valued verdict: agrees / contradicts when the deciding comparison's 95% CIs are separated, else
+  // inconclusive (the theme's warn colours). Results from before the verdict fall back to the yes/no.
+  function verdictBadge(c) {
+    const v = c.verdict || (c.agrees ? "agrees" : "contradicts");
+    const cls = { agrees: "yes", contradicts: "no" }[v];
+    const style = cls ? {} : { background: "var(--warn-soft)", color: "var(--warn)" };
+    const why = { agrees: "the deciding comparison agrees beyond its 95% CIs",
+      contradicts: "the deciding comparison contradicts the claim beyond its 95% CIs",
+      inconclusive: "the deciding comparison's 95% CIs overlap" }[v] || "";
+    return h("span", { class: `pill plain ${cls || ""} verdict`, style, title: why, "data-verdict": v }, v);
+  }
+
   function claimsCard(jobId, claims) {
     return card("Claims of the paper", { id: "claims", sub: "each claim beside our measured result",
       actions: csvLink(csvUrl.studyClaims(jobId), "CSV", "Download the claims table as CSV"),
       body: claims.length ? h("div", { class: "table-wrap" }, h("table", { class: "data top", id: "claims-table" },
         h("caption", { class: "sr-only" }, "Claims of the paper and our measured results"),
-        h("thead", {}, h("tr", {}, ...["Claim", "Statement", "Measured", "Agrees", "Note"].map((t) => h("th", { scope: "col" }, t)))),
+        h("thead", {}, h("tr", {}, ...["Claim", "Statement", "Measured", "Verdict", "Note"].map((t) => h("th", { scope: "col" }, t)))),
         h("tbody", {}, claims.map((c) => h("tr", {},
           h("th", { scope: "row" }, h("strong", {}, c.id)),
           h("td", {}, c.statement, h("div", { class: "small faint" }, c.metric)),
           h("td", { class: "small mono", style: { whiteSpace: "pre" } }, valueLines(c.values).map((l) => (typeof l === "string" ? h("div", {}, l) : l))),
-          h("td", {}, h("span", { class: `pill plain ${c.agrees ? "yes" : "no"}` }, c.agrees ? "agrees" : "differs")),
+          h("td", {}, verdictBadge(c), h("div", { class: "small faint" }, `estimates ${c.agrees ? "agree" : "differ"}`)),
           h("td", { class: "claim-note" }, c.note || "")))))) : emptyState("No claims", "This study states none."),
     });
   }
