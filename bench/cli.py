@@ -1,4 +1,4 @@
-"""`htlab bench [--quick] [--json]`: htlab's speed, measured side by side in one run.
+"""`htlab bench [--quick] [--json] [--html FILE]`: htlab's speed, measured side by side in one run.
 
 Prints the thread counts and the machine with the figures. `--json` prints exactly one
 JSON object (see bench.suite for what each figure is)."""
@@ -16,6 +16,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("bench", help="measure rollout, training, evaluation and sweep speed side by side")
     p.add_argument("--quick", action="store_true", help="a reduced run (under 2 minutes on 2 cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--html", metavar="FILE",
+                   help="also write a self-contained HTML page of the curves (stacking, scaling, potential)")
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="threads: torch's for every learner (htlab's and the baseline's), and the batched "
                         "rollout split over N Python threads (default 1: every figure on one core)")
@@ -60,6 +62,19 @@ def table(r: dict) -> str:
         f"sweep: {sw['teams']} teams x {sw['episodes']} episodes: stacked {sw['stacked_s']:.2f} s, "
         f"separate {sw['separate_s']:.2f} s (ratio {_fmt_ratio(sw['ratio'])}); "
         f"stacked = {sw['stacked_vs_one']:.2f}x one team alone",
+        "",
+        "stacking curve (one training round, 8 episodes per team, every network updating):",
+        *(f"  {p['teams']:>3} teams  {p['round_s']:.3f} s  per team {1000 * p['per_team_s']:.1f} ms  "
+          f"= {_fmt_ratio(p['vs_one'])} one team  memory {p['peak_rss_mib']:,.0f} MiB peak RSS, "
+          f"{p['allocated_mib']:,.0f} MiB allocated" for p in r["stacking"]["points"]),
+        "",
+        "scaling (houses x agents): rollout agent-steps/s, training transitions/s of one team",
+        *(f"  {c['houses']:>2} houses x {c['agents']} agents  rollout {_fmt_rate(c['rollout'])}  "
+          f"training {_fmt_rate(c['training'])}" for c in r["scaling"]["cells"]),
+        "",
+        "potential (exact optimum), wall / CPU seconds:",
+        *(f"  {k}  {v['seconds']:.2f} / {v['cpu_seconds']:.2f} s  ({v['states']:,} states, "
+          f"{v['peak_mib']:.0f} MiB)" for k, v in r["potential"].items()),
     ]
     return "\n".join(rows)
 
@@ -73,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     size = args.size or ("quick" if args.quick else "full")
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
     result = suite.run(size, progress, threads=max(1, args.threads))
+    if args.html:
+        from .page import write
+
+        write(result, args.html)
     if args.json:
         print(json.dumps(result))
     else:

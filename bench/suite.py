@@ -111,13 +111,14 @@ def _median_time(fn: Callable[[], object], reps: int) -> float:
 
 # ---------------------------------------------------------------- rollout
 
-def rollout_batched(B: int, reps: int, threads: int = 1) -> float:
+def rollout_batched(B: int, reps: int, threads: int = 1, scenario=None, team=None) -> float:
     """Agent-steps/s: B full episodes (reset + horizon steps) with random actions, median of reps.
     With threads > 1 the batch is split into that many batches stepped in as many Python threads
     (numpy and torch release the GIL in their array work); torch itself runs one thread each."""
-    h, n, p = SCENARIO.horizon, TEAM.n, SCENARIO.houses
+    scenario, team = scenario or SCENARIO, team or TEAM
+    h, n, p = scenario.horizon, team.n, scenario.houses
     parts = [B // threads + (1 if i < B % threads else 0) for i in range(threads)]
-    params = [env.make_params(SCENARIO, TEAM, b) for b in parts]
+    params = [env.make_params(scenario, team, b) for b in parts]
     actions = [np.random.default_rng(i).integers(0, p, (h, b, n)) for i, b in enumerate(parts)]
     episode = [0]
 
@@ -404,5 +405,9 @@ def run(size: str = "full", progress: Callable[[str], None] | None = None, threa
     out["sweep"] = sweep(sz)
     say("potential")
     out["potential"] = potential(sz)
+    from . import curves  # imports this module
+
+    say("stacking curve and scaling table")
+    out.update(curves.run(size))
     out["machine"] = {**machine(), "bench_size": size}
     return out

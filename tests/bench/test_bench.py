@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import math
 
+from plotly.offline import get_plotlyjs
+
 from bench.cli import table
 from server.cli import main
 
@@ -20,12 +22,13 @@ def positive(x) -> bool:
     return isinstance(x, int | float) and math.isfinite(x) and x > 0
 
 
-def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys):
-    assert main(["bench", "--size", "tiny", "--json"]) == 0
+def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_path):
+    page = tmp_path / "bench.html"
+    assert main(["bench", "--size", "tiny", "--json", "--html", str(page)]) == 0
     out = capsys.readouterr().out
     result = json.loads(out)  # exactly one JSON document: json.loads rejects anything after it
     assert isinstance(result, dict)
-    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential"}
+    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "stacking", "scaling"}
     for size in result["potential"].values():  # the exact optimum's time and memory by scenario size
         assert positive(size["seconds"]) and size["peak_mib"] >= 0 and size["states"] >= 1
     for section, keys in SHAPE.items():
@@ -43,10 +46,30 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys):
     assert math.isclose(sw["ratio"], sw["separate_s"] / sw["stacked_s"])
     ro = result["rollout"]
     assert math.isclose(ro["ratio_reference"], ro["batched"] / ro["reference"])
+    # The stacking curve: one point per team count, each with its time, per-team cost and memory.
+    points = result["stacking"]["points"]
+    assert [p["teams"] for p in points] == [1, 2]  # the tiny sizes
+    for p in points:
+        assert positive(p["round_s"]) and p["networks"] == 4 * p["teams"]
+        assert math.isclose(p["per_team_s"], p["round_s"] / p["teams"])
+        assert p["peak_rss_mib"] >= 0 and positive(p["allocated_mib"])
+    assert points[0]["vs_one"] == 1.0 and math.isclose(points[1]["vs_one"], points[1]["round_s"] / points[0]["round_s"])
+    assert points[1]["allocated_mib"] > points[0]["allocated_mib"]  # twice the networks, twice the replay
+    sc = result["scaling"]
+    assert [(c["houses"], c["agents"]) for c in sc["cells"]] == [(h, n) for h in sc["houses"] for n in sc["agents"]]
+    for c in sc["cells"]:
+        assert positive(c["rollout"]) and positive(c["training"]), c
+    # The HTML page: self-contained (plotly.js inlined, nothing loaded from elsewhere), one chart per curve.
+    doc = page.read_text(encoding="utf-8")
+    js = get_plotlyjs()
+    assert doc.startswith("<!doctype html>") and f"<script>{js}</script>" in doc
+    rest = doc.replace(js, "")  # plotly.js itself names its CDN; the page around it must load nothing
+    assert rest.count("Plotly.newPlot") == 6
+    assert "<script src" not in rest and "cdn.plot.ly" not in rest and "https://" not in rest
     m = result["machine"]
     assert m["cpu_count"] and m["torch_threads"] >= 1 and "blas_threads" in m
     # The human-readable table is made from the same object and names threads and machine.
     text = table(result)
     assert "threads: torch" in text and "CPUs" in text
-    for word in ("rollout", "training", "evaluation", "sweep", "ratio"):
+    for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential"):
         assert word in text
