@@ -78,11 +78,12 @@ def run(args: argparse.Namespace) -> int:
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "machine": machine(), "executor": args.executor, "studies": names}
     write_report(results, args.out)
-    agree = sum(c["agrees"] for c in results["claims"])
-    print(f"{agree}/{len(results['claims'])} claims agree; report in {args.out}/report.html "
+    verdicts = [c.get("verdict", "agrees" if c["agrees"] else "contradicts") for c in results["claims"]]
+    print(f"{verdicts.count('agrees')}/{len(verdicts)} claims agree, {verdicts.count('inconclusive')} "
+          f"inconclusive; report in {args.out}/report.html "
           f"({results['meta']['elapsed_s']:.0f} s)", file=sys.stdout)
     for c in results["claims"]:
-        print(f"  {c['id']}: {'agrees' if c['agrees'] else 'disagrees'} - {c['note']}")
+        print(f"  {c['id']}: {c.get('verdict', 'agrees' if c['agrees'] else 'contradicts')} - {c['note']}")
     return 0
 
 

@@ -297,7 +297,7 @@ def test_named_study_quick_and_small(client, settings):
     assert r.status_code == 201, r.text
     job = r.json()
     labels = [client.get(f"/api/runs/{i}").json()["label"] for i in job["run_ids"]]
-    assert labels == ["nh0/s0", "nh1/s0", "nh2/s0", "nh3/s0"]
+    assert labels == ["nh0/s0", "nh1/s0", "nh2/s0"]  # n_h = 3 is n_h = 0's team (all rational): trained once
     assert drain(settings) == ["succeeded"]
     st = client.get(f"/api/studies/{job['id']}").json()
     res = st["results"]

@@ -32,6 +32,7 @@ def test_a_named_study_job_summarises_as_reproduce_does(client, settings):
     plan = studies.plan("fig4a", True, **kw)
     ref = studies.summarize("fig4a", plan, studies.run(plan))
     _same(got["claims"], ref["claims"])
+    assert got["claims"] and all(c["verdict"] in studies.VERDICTS for c in got["claims"])
     g, r = got["studies"]["fig4a"], ref["studies"]["fig4a"]
     _same({k: v for k, v in g.items() if k != "variants"}, {k: v for k, v in r.items() if k != "variants"})
     _beside_every_variant(g["variants"])
@@ -58,3 +59,18 @@ def test_a_custom_study_shows_the_baselines_and_potential_beside_every_variant(c
     ev = client.get(f"/api/runs/{job['run_ids'][0]}/evaluation").json()  # the lowest seed's evaluation
     assert variants[0]["baselines"]["stay"]["mean"] == ev["summary"]["baselines"]["stay"]["mean"]
     assert variants[0]["potential"]["value"] == ev["summary"]["potential"]["value"]
+
+
+def test_the_report_shows_the_three_valued_verdict_and_the_same_team_note():
+    from server.report import html_report, markdown
+
+    claims = [{"id": f"C{i}", "statement": "s", "agrees": a, "verdict": v, "note": "n"}
+              for i, (a, v) in enumerate([(True, "agrees"), (True, "inconclusive"), (False, "contradicts")], 1)]
+    claims.append({"id": "C9", "statement": "old", "agrees": False, "note": "n"})  # a results.json from before
+    res = {"meta": {"quick": True, "code_version": "x", "elapsed_s": 1.0, "machine": "m"}, "claims": claims,
+           "studies": {}}
+    md = markdown(res)
+    assert "| C1 | s | **agrees** | yes |" in md and "| C2 | s | **inconclusive** | yes |" in md
+    assert "| C3 | s | **contradicts** | no |" in md and "| C9 | old | **contradicts** | no |" in md
+    page = html_report(res)
+    assert "<td class='mid'>inconclusive</td>" in page and "<td class='ok'>agrees</td>" in page

@@ -81,9 +81,11 @@ def study_summary_csv(storage: StorageDep, job_id: Id):
 
 @router.get("/{job_id}/claims.csv", responses=ERRORS, response_class=Response)
 def study_claims_csv(storage: StorageDep, job_id: Id):
-    """One row per claim of the paper: id, statement, metric, whether our result agrees, and a note."""
+    """One row per claim of the paper: id, statement, metric, the three-valued verdict, whether
+    the point estimates agree, and a note."""
     _, st = _results(storage, job_id)
     rows = [{"id": c.get("id"), "statement": c.get("statement"), "metric": c.get("metric"),
-             "agrees": c.get("agrees"), "note": c.get("note")} for c in st["results"].get("claims", [])]
+             "verdict": c.get("verdict"), "agrees": c.get("agrees"), "note": c.get("note")}
+            for c in st["results"].get("claims", [])]
     return csv_response(rows, f"htlab-study-{st['name']}-job{job_id}-claims.csv",
-                        ["id", "statement", "metric", "agrees", "note"])
+                        ["id", "statement", "metric", "verdict", "agrees", "note"])
