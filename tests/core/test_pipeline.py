@@ -81,12 +81,13 @@ def test_pieces_of_a_plan_give_the_numbers_of_the_whole():
     whole = pipeline.run(p)
     for n in (1, 3):
         parts = pipeline.split(p, n)
-        assert [len(g) for g in parts] == ([1] * 8 if n == 1 else [3, 3, 2])
+        # fig4a trains n_h = 0, 1, 2 (n_h = 3 is n_h = 0's team, shown as a copy): 3 variants x 2 seeds
+        assert [len(g) for g in parts] == ([1] * 6 if n == 1 else [3, 3])
         got: dict = {}
         for g in parts:
             got.update(pipeline.run_group(g, baselines=p.baselines))
         same_results({lab: got[lab] for lab in whole}, whole)
-    assert {lab for lab, r in whole.items() if "baselines" in r} == {f"nh{k}/s0" for k in range(4)}
+    assert {lab for lab, r in whole.items() if "baselines" in r} == {f"nh{k}/s0" for k in range(3)}
     assert set(whole["nh0/s0"]["baselines"]) == set(studies.BASELINES_SHOWN)
 
 
@@ -211,7 +212,8 @@ def test_claims_are_the_data_declared_on_each_study():
     stats = {v.label: {"mean": m, "ci95": [m - 0.1, m + 0.1], "ci_basis": "seeds"}
              for v, m in zip(p.spec.variants, (1.0, 2.0, 1.5, 1.0), strict=True)}
     c1 = p.spec.claims[0].evaluate(stats, {})
-    assert c1["agrees"] and c1["note"] == "best: nh1, clearly." and c1["values"]["nh1"]["mean"] == 2.0
+    assert c1["agrees"] and c1["verdict"] == "agrees" and c1["values"]["nh1"]["mean"] == 2.0
+    assert c1["note"].startswith("best of nh1 vs the rest: nh1 ahead of nh2, clearly")
     mine = studies.Claim("X1", "nh0 is best", "mean", studies.best_is("nh0"))
     spec = replace(p.spec, claims=(mine,))
     res = {lab: {"curve": [{"episode": 0, "system_score": 0.0, "belief_reward": 0.0, "agent_belief_rewards": [0.0],

@@ -25,7 +25,7 @@ BAD = [
     ({**T, "episodes": "many"}, "episodes", ["integer"]),
     ({**T, "seed": -1}, "seed", ["0.."]),
     ({**T, "horizon": 501}, "horizon", ["1..500"]),
-    ({**T, "reward": "money"}, "reward", ["'belief' or 'system'"]),
+    ({**T, "reward": "money"}, "reward", ["'belief', 'system' or 'completion'"]),
     ({**T, "num_envs": 5000}, "num_envs", ["1..1024"]),
     ({**T, "tags": ["a b"]}, "tags[0]", ["must match"]),
     ({**T, "tags": ["x"] * 17}, "tags", ["at most 16"]),

@@ -24,6 +24,7 @@ from server_helpers import (
     drain,
     free_port,
     local_outcome,
+    near,
     outcome,
     study_body,
     train_body,
@@ -96,7 +97,10 @@ def test_run_plan_on_ray_equals_studies_run(ray_instance):
             assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
             for name, b in r.get("baselines", {}).items():
                 assert np.array_equal(g["baselines"][name].score, b.score)
-        assert studies.summarize("fig4a", plan, got) == studies.summarize("fig4a", plan, ref)
+        summary = studies.summarize("fig4a", plan, got)
+        for v in summary["studies"]["fig4a"]["variants"]:  # the potential's sums follow the BLAS thread count
+            v["potential"] = near(v["potential"])
+        assert summary == studies.summarize("fig4a", plan, ref)
 
 
 def test_cancel_reaches_the_ray_tasks(ray_instance, tmp_path):
