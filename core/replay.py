@@ -16,7 +16,7 @@ import numpy as np
 
 from . import env, rng
 from .evaluation import EvalConfig, Policy, baseline_policy, eval_params, learned_policy, trial_keys
-from .specs import ScenarioSpec, SpecError, TeamSpec
+from .specs import ScenarioSpec, SpecError, TeamSpec, _choice, _int
 from .tables import CORRUPTED, INTACT
 
 OUTCOMES = {INTACT: "intact", CORRUPTED: "corrupted"}
@@ -38,10 +38,8 @@ def setup(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig, trial: int, p
           net=None) -> ReplaySetup:
     """`policy` is one of REPLAY_POLICIES; `net` (a StackedMLP of this one team) is needed for "team"."""
     cfg = cfg.validate(scenario)
-    if not isinstance(trial, int) or isinstance(trial, bool) or not 0 <= trial < cfg.trials:
-        raise SpecError("trial", f"must be an integer in 0..{cfg.trials - 1}, got {trial!r}")
-    if policy not in REPLAY_POLICIES:
-        raise SpecError("policy", f"must be one of {', '.join(REPLAY_POLICIES)}, got {policy!r}")
+    trial = _int("trial", trial, 0, cfg.trials - 1)
+    policy = _choice("policy", policy, REPLAY_POLICIES)
     one = EvalConfig(**{**cfg.__dict__, "trials": 1})
     params = eval_params(scenario, [team], one)
     keys = trial_keys(cfg, 1)[trial: trial + 1]

@@ -15,10 +15,12 @@ from core.evaluation import EvalConfig
 from core.learner import config_from_dict
 from core.specs import SpecError
 
+from ...jobs.units import eval_from_dict
 from ..deps import SettingsDep, StorageDep
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.episodes import EpisodePublic
+from .runs import get_or_404
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
@@ -32,9 +34,7 @@ def _protocol(storage, run_id: int, eval_id: int | None) -> EvalConfig:
         if eval_id is not None:
             raise ApiError(404, f"eval_id: evaluation {eval_id} of run {run_id} not found", "eval_id")
         raise ApiError(409, f"run {run_id} has no evaluation yet: evaluate it first", "run_id")
-    proto = dict(ev["protocol"])
-    proto["baselines"] = tuple(proto.get("baselines", ()))
-    return EvalConfig(**proto)
+    return eval_from_dict(ev["protocol"])
 
 
 @router.get("/{run_id}/episode", response_model=EpisodePublic, responses=ERRORS)
@@ -45,10 +45,7 @@ def episode(storage: StorageDep, settings: SettingsDep, run_id: Id,
     from core import checkpoint
     from core.replay import replay, setup
 
-    run = storage.get_run(run_id)
-    if run is None:
-        raise ApiError(404, f"run {run_id} not found", "run_id")
-    cfg = config_from_dict(run["config"])
+    cfg = config_from_dict(get_or_404(storage, run_id)["config"])
     ec = _protocol(storage, run_id, eval_id)
     net = None
     if policy == "team":
