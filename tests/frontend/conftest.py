@@ -32,6 +32,16 @@ def trained(server):
     return [j["run_id"] for j in done]
 
 
+@pytest.fixture(scope="session")
+def fig4a_study(server):
+    """A finished tiny Fig. 4a study job (its id): the views that need a study open it by id."""
+    job = server.post("/api/jobs", {"kind": "study", "study": "fig4a", "quick": True, "episodes": 20, "seeds": 1,
+                                    "trials": 30})
+    done = server.wait_job(job["id"], timeout=240)
+    assert done["status"] == "succeeded", done
+    return done["id"]
+
+
 def poll_js(page, expression, *, arg=None, timeout=None, polling=None):
     """page.wait_for_function, polled with page.evaluate: wait_for_function evals its predicate inside the page,
     which the server's Content-Security-Policy (no 'unsafe-eval') refuses; evaluate goes through the debugger."""

@@ -140,3 +140,12 @@ def shot(page, name: str, at: str | None = None):
         page.evaluate("window.scrollTo(0, 0)")
     page.wait_for_timeout(350)  # let transitions and Plotly's resize settle
     page.screenshot(path=str(SCREENSHOTS / f"{name}.png"))
+
+
+def tab_to(page, predicate_js: str, limit: int = 400) -> None:
+    """Press Tab until the focused element satisfies `predicate_js` (a function of the element)."""
+    for _ in range(limit):
+        page.keyboard.press("Tab")
+        if page.evaluate(f"(({predicate_js}))(document.activeElement)"):
+            return
+    raise AssertionError(f"Tab never reached {predicate_js}")

@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 
 import pytest
-from dash_helpers import shot
+from dash_helpers import shot, tab_to
 
 pytestmark = pytest.mark.browser
 expect = pytest.importorskip("playwright.sync_api").expect
@@ -33,14 +33,9 @@ def axe_source() -> str:
     return AXE.read_text()
 
 
-@pytest.fixture(scope="module")
-def study(server):
-    """A finished tiny Fig. 4a study job."""
-    job = server.post("/api/jobs", {"kind": "study", "study": "fig4a", "quick": True, "episodes": 20, "seeds": 1,
-                                    "trials": 30})
-    done = server.wait_job(job["id"], timeout=240)
-    assert done["status"] == "succeeded", done
-    return done["id"]
+@pytest.fixture
+def study(fig4a_study):
+    return fig4a_study
 
 
 @pytest.fixture
@@ -204,15 +199,6 @@ def test_view_has_no_serious_axe_violation_and_readable_chart_text(themed_page, 
         hover_first_point(page)
         low = page.evaluate(CHART_TEXT)
         assert not low, f"{view}, {theme} theme: hover text below 4.5:1:\n" + "\n".join(low)
-
-
-def tab_to(page, predicate_js: str, limit: int = 400) -> None:
-    """Press Tab until the focused element satisfies `predicate_js` (a function of the element)."""
-    for _ in range(limit):
-        page.keyboard.press("Tab")
-        if page.evaluate(f"(({predicate_js}))(document.activeElement)"):
-            return
-    raise AssertionError(f"Tab never reached {predicate_js}")
 
 
 def focused(page) -> str:

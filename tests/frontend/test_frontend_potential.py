@@ -99,13 +99,9 @@ def test_compare_draws_old_summaries_without_the_potential(page, trained):
     expect(page.locator("#compare-summary thead")).not_to_contain_text("Of potential")
 
 
-@pytest.fixture(scope="module")
-def study_job(server):
-    job = server.post("/api/jobs", {"kind": "study", "study": "fig4a", "quick": True, "episodes": 20, "seeds": 1,
-                                    "trials": 30})
-    done = server.wait_job(job["id"], timeout=240)
-    assert done["status"] == "succeeded", done
-    return done["id"]
+@pytest.fixture
+def study_job(fig4a_study):
+    return fig4a_study
 
 
 def test_studies_show_each_variant_beside_its_baselines_and_potential(page, server, study_job):

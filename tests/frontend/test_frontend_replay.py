@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 
 import pytest
-from dash_helpers import shot
+from dash_helpers import shot, tab_to
 
 pytestmark = pytest.mark.browser
 expect = pytest.importorskip("playwright.sync_api").expect
@@ -26,14 +26,6 @@ def episode(server, run_id: int, trial: int, policy: str) -> dict:
 
 def at_step(page, t: int):
     expect(page.locator('[data-view="replay"]')).to_have_attribute("data-t", str(t))
-
-
-def tab_to(page, predicate_js: str, limit: int = 300):
-    for _ in range(limit):
-        page.keyboard.press("Tab")
-        if page.evaluate(f"(({predicate_js}))(document.activeElement)"):
-            return
-    raise AssertionError(f"Tab never reached {predicate_js}")
 
 
 def shown_step(page) -> dict:
@@ -103,10 +95,10 @@ def test_replay_from_the_trials_control_play_step_scrub_switch_and_reload(page, 
     expect(page.locator("#replay-trials tbody tr")).to_have_count(4 if any(t["failed"] for t in ev["trials"]) else 3)
 
     # by keyboard: the trial number, the policy left at team, then the "Replay trial 5" link
-    tab_to(page, "el => el.closest && !!el.closest('#replay-picker') && el.type === 'number'")
+    tab_to(page, "el => el.closest && !!el.closest('#replay-picker') && el.type === 'number'", limit=300)
     page.keyboard.press("Control+a")
     page.keyboard.type("5")
-    tab_to(page, "el => el.id === 'replay-trial'")
+    tab_to(page, "el => el.id === 'replay-trial'", limit=300)
     expect(page.locator("#replay-trial")).to_have_text("Replay trial 5")
     page.keyboard.press("Enter")
     page.wait_for_url(re.compile(rf"#/replay/{rid}\?trial=5&policy=team&t=0$"))
