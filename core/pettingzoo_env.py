@@ -47,7 +47,7 @@ class HTParallelEnv(ParallelEnv):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode: must be None or 'ansi', got {render_mode!r}")
         self.render_mode = render_mode
-        self._last: dict | None = None  # the last step, as core.replay records it, for render()
+        self._last_reward: float | None = None  # the last step's system reward, for render()
         s = self.scenario
         dim = s.houses * s.demands * s.levels
         self._obs_space = spaces.Box(0.0, 1.0, shape=(dim,), dtype=np.float32)
@@ -79,8 +79,7 @@ class HTParallelEnv(ParallelEnv):
         keys = rng.seed_keys(self._seed, np.array([self._episode]))
         self._state = E.reset(keys, self.params)
         self.agents = list(self.possible_agents)
-        self._last = {"t": 0, "levels": self._state.levels[0].tolist(), "positions": None, "rewards": None,
-                      "beliefs": self._state.belief[0], "complete": False}
+        self._last_reward = None
         info = self._info(None)
         return self._observations(), {a: dict(info) for a in self.agents}
 
@@ -93,9 +92,7 @@ class HTParallelEnv(ParallelEnv):
         act = np.array([[int(actions[a]) for a in self.possible_agents]], dtype=np.int64)
         self._state, info = E.step(self._state, act, self.params)
         system = float(info.system_reward[0])
-        self._last = {"t": self._state.t, "levels": self._state.levels[0].tolist(), "positions": act[0].tolist(),
-                      "rewards": {"system": system}, "beliefs": self._state.belief[0],
-                      "complete": bool(self._state.completion[0] >= 0)}
+        self._last_reward = system
         if self.reward_mode == "system":
             rewards = {a: system for a in self.agents}
         else:
@@ -122,10 +119,15 @@ class HTParallelEnv(ParallelEnv):
         (the replay view's picture, core.replay.ansi_frame)."""
         if self.render_mode is None:
             return None
-        if self._last is None:
+        st = self._state
+        if st is None:
             raise RuntimeError("render: call reset() first")
+        frame = {"t": st.t, "levels": st.levels[0].tolist(), "beliefs": st.belief[0],
+                 "positions": None if st.actions is None else st.actions[0].tolist(),
+                 "rewards": None if self._last_reward is None else {"system": self._last_reward},
+                 "complete": bool(st.completion[0] >= 0)}
         s = self.scenario
-        return ansi_frame(self._last, s.houses, s.demands, self.team.n)
+        return ansi_frame(frame, s.houses, s.demands, self.team.n)
 
     def close(self):
         pass
