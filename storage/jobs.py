@@ -25,6 +25,8 @@ class JobKind(StrEnum):
     train = "train"
     evaluate = "evaluate"
     study = "study"
+    sweep = "sweep"  # one or two fields varied over values x seeds (core.sweep)
+    search = "search"  # a design search over team compositions (core.search)
 
 
 STATUSES = tuple(s.value for s in JobStatus)

@@ -105,7 +105,29 @@ CREATE TABLE studies (
 );
 """
 
-MIGRATIONS: list[str] = [V1]
+
+def v2_explorations(c: sqlite3.Connection) -> None:
+    """Job kinds `sweep` and `search` (their summaries go to `studies`, keyed by job id like a study's).
+
+    Only the CHECK of `jobs.kind` widens. Rebuilding `jobs` would cascade-delete every run, evaluation and
+    study that references it (DROP TABLE runs an implicit DELETE with foreign keys on, and a transaction
+    cannot turn them off), so the table's SQL is edited in place: SQLite's documented procedure for
+    loosening a CHECK, which changes nothing on disk (https://sqlite.org/lang_altertable.html, section 7).
+    """
+    old = "CHECK (kind IN ('train', 'evaluate', 'study'))"
+    new = "CHECK (kind IN ('train', 'evaluate', 'study', 'sweep', 'search'))"
+    (sql,) = c.execute("SELECT sql FROM sqlite_schema WHERE type = 'table' AND name = 'jobs'").fetchone()
+    if old not in sql:
+        raise StorageError("jobs table has an unexpected kind constraint; cannot migrate to version 2")
+    version = int(c.execute("PRAGMA schema_version").fetchone()[0])
+    c.execute("PRAGMA writable_schema=ON")
+    c.execute("UPDATE sqlite_schema SET sql = ? WHERE type = 'table' AND name = 'jobs'", (sql.replace(old, new),))
+    c.execute(f"PRAGMA schema_version={version + 1}")  # every connection re-reads the schema
+    c.execute("PRAGMA writable_schema=OFF")
+
+
+# a step is an SQL script or a function of the connection (inside the migrating transaction)
+MIGRATIONS: list = [V1, v2_explorations]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -116,8 +138,12 @@ def migrate(c: sqlite3.Connection) -> int:
         raise StorageError(f"database schema version {version} is newer than this htlab ({SCHEMA_VERSION}); "
                            "upgrade htlab")
     for v in range(version, SCHEMA_VERSION):
-        for stmt in _statements(MIGRATIONS[v]):
-            c.execute(stmt)
+        step = MIGRATIONS[v]
+        if callable(step):
+            step(c)
+        else:
+            for stmt in _statements(step):
+                c.execute(stmt)
         c.execute(f"PRAGMA user_version={v + 1}")
     return SCHEMA_VERSION
 

@@ -110,3 +110,38 @@ def test_concurrent_writers_never_see_database_locked(tmp_path):
     s = Storage(path)
     assert s.list_jobs()[1] == 240
     assert s.integrity_check() == "ok"
+
+
+def test_v2_widens_job_kinds_keeping_every_row(tmp_path, monkeypatch):
+    """A version-1 database (kinds train/evaluate/study) with a job, a run and a study migrates to
+    accept sweep and search jobs; nothing referencing `jobs` is lost (a table rebuild would cascade)."""
+    from storage import migrations
+
+    path = tmp_path / "v1.sqlite"
+    monkeypatch.setattr(migrations, "MIGRATIONS", MIGRATIONS[:1])
+    monkeypatch.setattr(migrations, "SCHEMA_VERSION", 1)
+    s = Storage(path)
+    job = s.create_job("study", {"study": "fig4a"})
+    with s.db.write() as c:
+        now = 1.0
+        c.execute("INSERT INTO runs (job_id, label, config, seed, code_version, status, episodes_total, created_at, "
+                  "updated_at) VALUES (?, 'r', '{}', 0, 'x', 'queued', 1, ?, ?)",
+                  (job["id"], now, now))
+        c.execute("INSERT INTO studies (job_id, name, quick, results, created_at) VALUES (?, 'fig4a', 1, '{}', ?)",
+                  (job["id"], now))
+    with pytest.raises(sqlite3.IntegrityError):
+        s.create_job("sweep", {})
+    s.close()
+    monkeypatch.undo()
+    s = Storage(path)
+    assert s.schema_version() == SCHEMA_VERSION >= 2
+    for kind in ("sweep", "search"):
+        assert s.get_job(s.create_job(kind, {"k": kind})["id"])["kind"] == kind
+    with pytest.raises(sqlite3.IntegrityError):
+        s.create_job("nonsense", {})
+    assert s.get_job(job["id"])["request"] == {"study": "fig4a"}
+    assert s.get_study(job["id"])["name"] == "fig4a"
+    with s.db.read() as c:
+        assert c.execute("SELECT COUNT(*) FROM runs WHERE job_id = ?", (job["id"],)).fetchone()[0] == 1
+    assert s.db.integrity_check() == "ok"
+    s.close()

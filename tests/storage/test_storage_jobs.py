@@ -184,14 +184,17 @@ def test_check_writable(st, tmp_path):
     assert st.schema_version() == SCHEMA_VERSION
 
 
-def test_the_status_and_kind_enums_are_the_schema_checks():
-    """The schema's CHECK constraints list exactly the enums' values (a new status needs a migration)."""
+def test_the_status_and_kind_enums_are_the_schema_checks(tmp_path):
+    """The migrated schema's CHECK constraints list exactly the enums' values (a new status needs a migration)."""
     import re
 
     from storage import KINDS, STATUSES, JobKind, JobStatus
-    from storage.migrations import V1
 
-    checks = re.findall(r"CHECK \((\w+) IN \(([^)]*)\)\)", V1)
+    s = Storage(tmp_path / "h.sqlite")
+    with s.db.read() as c:
+        sql = "\n".join(r[0] for r in c.execute("SELECT sql FROM sqlite_schema WHERE type = 'table'"))
+    s.close()
+    checks = re.findall(r"CHECK \((kind|status) IN \(([^)]*)\)\)", sql)
     assert checks, "no CHECK constraint found"
     for col, values in checks:
         listed = tuple(v.strip().strip("'") for v in values.split(","))
