@@ -1,0 +1,471 @@
+"""Sweeps: one or two fields varied over listed values, every point x seed trained stacked and evaluated.
+
+A sweep spec is plain data (the API body, `htlab sweep`'s flags):
+
+    {"preset": "fig4-nh1" | "team": {...}, "scenario": {...}, "config": {...overrides},
+     "vary": [{"field": "theta", "agents": [0] | "all", "values": [0.5, 1, 2, 5]}, ...],
+     "seeds": 3, "seed": 0, "episodes": 500, "trials": 500, "reward": ..., "num_envs": ..., "name": ...}
+
+`parse` checks it (every value against the field's Bound in core.specs' tables, whose checks are
+core/bounds.py's; a bad value raises SpecError naming `vary[i].values[j]` and the range), and gives a
+`SweepSpec`. One vary entry is a line of points; two make a grid (their product). Agent fields
+(capabilities, theta, b_th, u, w) apply to the listed agents or all; scenario fields (horizon,
+comm.channel, observation.base_accuracy, ...) to the scenario; `episodes` to training.
+
+`plan(spec)` is a core.pipeline plan (make_plan: points x seeds, stacked where stack_key allows,
+evaluated beside the baselines and the potential as every plan is); its `summary(results)` gives
+per point the score, failure rate, completion step and potential fraction with 95% intervals
+across seeds (core.stats), the baselines and the potential beside it, an across-seed band of the
+learning curve, and the points laid out as a grid for heatmaps. `chart_rows` flattens a summary
+into the rows of each chart's CSV.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from . import pipeline, stats
+from .bounds import Bound, SpecError, _int
+from .configs import build_config
+from .evaluation import EvalConfig
+from .learner import TrainConfig
+from .specs import (
+    AGENT_BOUNDS,
+    AGENTS_MAX,
+    COMM_BOUNDS,
+    OBSERVATION_BOUNDS,
+    SCENARIO_BOUNDS,
+    TRANSITION_BOUNDS,
+    to_dict,
+)
+
+# The sweep's own ranges (the API schema reads them from here).
+MAX_DIMS = 2  # one field, or two for a grid
+MAX_VALUES = 16  # values per field
+MAX_POINTS = 64  # points of a grid
+MAX_SEEDS = 10  # as a study's seeds per variant
+DEFAULT_SEEDS = 2
+DEFAULT_TRIALS = 500
+CURVE_POINTS = 150  # a learning curve's band is downsampled to at most this many episodes
+CURVE_WINDOW = 20  # trailing window of the curve's rolling mean (core.stats.rolling)
+SWEEP_BOUNDS = {
+    "vary": Bound("list", min_items=1, max_items=MAX_DIMS),
+    "values": Bound("list", min_items=1, max_items=MAX_VALUES),
+    "seeds": Bound("int", 1, MAX_SEEDS),
+    "agents": Bound("list", min_items=1, max_items=AGENTS_MAX, item=Bound("int", 0, AGENTS_MAX - 1)),
+}
+
+AGENT_FIELDS: dict[str, Bound] = {k: b for k, b in AGENT_BOUNDS.items() if k != "name"}
+# scenario fields by their dotted path in ScenarioSpec; `rescue` (a switch of the demands) and `name` are not varied
+SCENARIO_FIELDS: dict[str, Bound] = {
+    **{k: b for k, b in SCENARIO_BOUNDS.items() if k not in ("name", "rescue")},
+    **{f"transition.{k}": b for k, b in TRANSITION_BOUNDS.items()},
+    **{f"observation.{k}": b for k, b in OBSERVATION_BOUNDS.items()},
+    **{f"comm.{k}": b for k, b in COMM_BOUNDS.items()},
+}
+CONFIG_FIELDS: dict[str, Bound] = {"episodes": Bound("int", 1, 1_000_000)}  # TrainConfig's own check
+FIELDS: dict[str, Bound] = {**AGENT_FIELDS, **SCENARIO_FIELDS, **CONFIG_FIELDS}
+SPEC_KEYS = ("preset", "config", "team", "scenario", "learner", "reward", "episodes", "seed", "num_envs", "seeds",
+             "trials", "vary", "name")
+
+
+def canonical(name: Any) -> str | None:
+    """The field a name means ("scenario.horizon" and "horizon" are one field), or None."""
+    if not isinstance(name, str):
+        return None
+    name = name.removeprefix("scenario.") if name.removeprefix("scenario.") in SCENARIO_FIELDS else name
+    return name if name in FIELDS else None
+
+
+def value_text(field: str, v: Any) -> str:
+    if v is None:
+        return "rational" if field == "theta" else "off"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+@dataclass(frozen=True)
+class Vary:
+    field: str
+    values: tuple
+    agents: tuple[int, ...] | None = None  # agent fields: these agents (None: all); other fields: None
+
+    @property
+    def is_agent(self) -> bool:
+        return self.field in AGENT_FIELDS
+
+    @property
+    def label(self) -> str:
+        """The field as the charts name it: theta[0] (agent 0's theta), theta (every agent's), horizon."""
+        return f"{self.field}[{','.join(map(str, self.agents))}]" if self.is_agent and self.agents else self.field
+
+    def to_dict(self) -> dict:
+        return {"field": self.field, "agents": list(self.agents) if self.agents else ("all" if self.is_agent else None),
+                "values": list(self.values)}
+
+
+@dataclass(frozen=True)
+class Point:
+    index: tuple[int, ...]  # position in the grid: (i,) or (i, j)
+    values: tuple  # one per vary entry
+    label: str
+    config: TrainConfig  # of the first seed
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    base: TrainConfig  # seed = the first seed
+    vary: tuple[Vary, ...]
+    seeds: int = DEFAULT_SEEDS
+    trials: int = DEFAULT_TRIALS
+    name: str = "sweep"
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v.values) for v in self.vary)
+
+    def points(self) -> list[Point]:
+        out = []
+        for index in itertools.product(*(range(n) for n in self.shape)):
+            vals = tuple(v.values[i] for v, i in zip(self.vary, index, strict=True))
+            cfg = self.base
+            for v, x in zip(self.vary, vals, strict=True):
+                cfg = apply(cfg, v, x)
+            label = ", ".join(f"{v.label}={value_text(v.field, x)}" for v, x in zip(self.vary, vals, strict=True))
+            out.append(Point(index, vals, label, cfg))
+        return out
+
+    @property
+    def runs(self) -> int:
+        return math.prod(self.shape) * self.seeds
+
+    def to_dict(self) -> dict:
+        """What parse() reads back to the same spec (a job stores it in its plan)."""
+        return {"config": self.base.to_dict(), "vary": [v.to_dict() for v in self.vary], "seeds": self.seeds,
+                "trials": self.trials, "name": self.name}
+
+
+def apply(cfg: TrainConfig, v: Vary, x: Any) -> TrainConfig:
+    """`cfg` with the field of `v` set to x (not validated)."""
+    if v.is_agent:
+        chosen = set(range(cfg.team.n)) if v.agents is None else set(v.agents)
+        agents = tuple(replace(a, **{v.field: x}) if i in chosen else a for i, a in enumerate(cfg.team.agents))
+        return replace(cfg, team=replace(cfg.team, agents=agents))
+    if v.field in CONFIG_FIELDS:
+        return replace(cfg, **{v.field: x})
+    head, _, sub = v.field.partition(".")
+    sc = cfg.scenario
+    if sub:  # a nested parameter block (transition, observation, comm)
+        return replace(cfg, scenario=replace(sc, **{head: replace(getattr(sc, head), **{sub: x})}))
+    return replace(cfg, scenario=replace(sc, **{head: x}))
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+def parse(spec: Any) -> SweepSpec:
+    """A checked SweepSpec from plain data; a bad field raises SpecError naming it."""
+    if not isinstance(spec, dict):
+        raise SpecError("sweep", "must be an object")
+    unknown = sorted(str(k) for k in spec if k not in SPEC_KEYS)
+    if unknown:
+        raise SpecError(unknown[0], f"unknown field; allowed: {', '.join(SPEC_KEYS)}")
+    base = _base(spec)
+    vary_in = spec.get("vary")
+    lo, hi = SWEEP_BOUNDS["vary"].pair()
+    if not isinstance(vary_in, list) or not lo <= len(vary_in) <= hi:
+        raise SpecError("vary", f"must list {lo}..{hi} fields to vary (two make a grid)")
+    vary = tuple(_vary(d, i, base) for i, d in enumerate(vary_in))
+    if len(vary) == 2 and vary[0].field == vary[1].field and _overlap(vary[0], vary[1]):
+        raise SpecError("vary[1].field", f"varies {vary[1].field} of the same agents as vary[0]")
+    points = math.prod(len(v.values) for v in vary)
+    if points > MAX_POINTS:
+        raise SpecError("vary", f"the grid has {points} points; at most {MAX_POINTS}")
+    seeds = SWEEP_BOUNDS["seeds"].check("seeds", spec.get("seeds", DEFAULT_SEEDS))
+    trials = _int("trials", spec.get("trials", DEFAULT_TRIALS), 1, 100_000)
+    name = spec.get("name") or "sweep"
+    if not isinstance(name, str) or len(name) > 64:
+        raise SpecError("name", "must be a string of at most 64 characters")
+    out = SweepSpec(base, vary, seeds, trials, name)
+    for p in out.points():  # cross-field rules (auxiliary < houses, sudden_event <= horizon, ...)
+        try:
+            p.config.validate()
+            EvalConfig(trials=trials).validate(p.config.scenario)
+        except SpecError as e:
+            raise SpecError("vary", f"point {p.label}: {e.field}: {e.message}") from None
+    return out
+
+
+def _base(spec: dict) -> TrainConfig:
+    config = dict(spec.get("config") or {})
+    if not isinstance(spec.get("config", {}), dict):
+        raise SpecError("config", "must be an object")
+    for key in ("team", "scenario", "learner", "reward"):
+        if spec.get(key) is not None:
+            config[key] = spec[key]
+    preset = spec.get("preset")
+    if preset is None and not ("team" in config and "scenario" in config):
+        raise SpecError("preset", "give a preset name, or a team and a scenario")
+    return build_config(preset, config or None, episodes=spec.get("episodes"), seed=spec.get("seed"),
+                        num_envs=spec.get("num_envs"))
+
+
+def _vary(d: Any, i: int, base: TrainConfig) -> Vary:
+    at = f"vary[{i}]"
+    if not isinstance(d, dict):
+        raise SpecError(at, "must be an object with field, values and (agent fields) agents")
+    extra = sorted(str(k) for k in d if k not in ("field", "agents", "values"))
+    if extra:
+        raise SpecError(f"{at}.{extra[0]}", "unknown field; allowed: field, agents, values")
+    field = canonical(d.get("field"))
+    if field is None:
+        raise SpecError(f"{at}.field", f"unknown field {d.get('field')!r}; allowed: {', '.join(FIELDS)}")
+    bound = FIELDS[field]
+    agents = _agents(d.get("agents"), f"{at}.agents", field, base.team.n)
+    values = d.get("values")
+    lo, hi = SWEEP_BOUNDS["values"].pair()
+    if not isinstance(values, list | tuple) or not lo <= len(values) <= hi:
+        raise SpecError(f"{at}.values", f"must list {lo}..{hi} values of {field}")
+    out: list = []
+    for j, x in enumerate(values):
+        try:
+            x = bound.check(f"{at}.values[{j}]", x)
+        except SpecError as e:
+            raise SpecError(e.field, f"{field} {e.message}") from None
+        if x in out:
+            raise SpecError(f"{at}.values[{j}]", f"{field} value {value_text(field, x)} is listed twice")
+        out.append(x)
+    v = Vary(field, tuple(out), agents)
+    for j, x in enumerate(out):  # one value at a time against the base: a cross-field rule names its value
+        try:
+            apply(base, v, x).validate()
+        except SpecError as e:
+            raise SpecError(f"{at}.values[{j}]", f"{field}={value_text(field, x)}: {e.field}: {e.message}") from None
+    return v
+
+
+def _agents(a: Any, at: str, field: str, n: int) -> tuple[int, ...] | None:
+    if field not in AGENT_FIELDS:
+        if a is not None:
+            raise SpecError(at, f"only agent fields take agents; {field} is not one")
+        return None
+    if a is None or a == "all":
+        return None
+    if not isinstance(a, list | tuple) or not a:
+        raise SpecError(at, f"must be \"all\" or a list of agent indices in 0..{n - 1}")
+    out = []
+    for j, k in enumerate(a):
+        try:
+            k = _int(f"{at}[{j}]", k, 0, n - 1)
+        except SpecError as e:
+            raise SpecError(e.field, f"{e.message} (the team has {n} agents)") from None
+        if k in out:
+            raise SpecError(f"{at}[{j}]", f"agent {k} is listed twice")
+        out.append(k)
+    return tuple(sorted(out))
+
+
+def _overlap(a: Vary, b: Vary) -> bool:
+    return a.agents is None or b.agents is None or bool(set(a.agents) & set(b.agents))
+
+
+# ---------------------------------------------------------------------------------------------- the plan
+@dataclass(frozen=True)
+class SweepPlan(pipeline.Plan):
+    spec: SweepSpec | None = None
+    points: tuple[Point, ...] = ()
+
+    def summary(self, results: dict[str, dict]) -> dict:
+        return summarize(self, results)
+
+
+def run_label(p: Point, seed: int) -> str:
+    return f"{p.label}/s{seed}"
+
+
+def plan(spec: SweepSpec) -> SweepPlan:
+    """Every point x seed (seeds base.seed .. base.seed + seeds - 1, the same for every point), one plan."""
+    points = spec.points()
+    configs, labels, variants = [], [], []
+    for p in points:
+        for k in range(spec.seeds):
+            s = spec.base.seed + k
+            configs.append(replace(p.config, seed=s))
+            labels.append(run_label(p, s))
+            variants.append(p.label)
+    base = pipeline.make_plan(spec.name, configs, EvalConfig(trials=spec.trials), labels=labels, variants=variants)
+    return SweepPlan(base.name, base.groups, base.baselines, base.order, spec=spec, points=tuple(points))
+
+
+# ---------------------------------------------------------------------------------------------- summary
+def _opt(x: float | None) -> float:
+    return math.nan if x is None else float(x)
+
+
+def curve_band(curves: list[list[dict]], key: str = "system_score") -> dict:
+    """Each seed's trailing mean (core.stats.rolling), then per episode the mean, sample std and count
+    across seeds (core.stats.across_seeds), at <= CURVE_POINTS episodes."""
+    if not curves or not any(curves):
+        return {"episode": [], "mean": [], "std": [], "n": []}
+    length = max(len(c) for c in curves)
+    rolled = np.full((len(curves), length), math.nan)
+    for k, c in enumerate(curves):
+        if c:
+            rolled[k, :len(c)] = stats.rolling([r[key] for r in c], CURVE_WINDOW)[0]
+    mean, std, n = stats.across_seeds(rolled)
+    idx = np.unique(np.linspace(0, length - 1, min(CURVE_POINTS, length)).round().astype(int))
+    longest = max(curves, key=len)
+    return {"episode": [int(longest[i]["episode"]) for i in idx], "mean": [stats._num(mean[i]) for i in idx],
+            "std": [stats._num(std[i]) for i in idx], "n": [int(n[i]) for i in idx]}
+
+
+def _rate(per_seed: list[float]) -> dict:
+    """A rate's mean across seeds with its t-interval, clipped to [0, 1] (where a rate lives)."""
+    s = stats.mean_summary(per_seed)
+    if s["ci95"]:
+        s["ci95"] = [max(0.0, s["ci95"][0]), min(1.0, s["ci95"][1])]
+    return s
+
+
+def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
+    """A point's statistics across its seeds: per seed the trials' mean (score, failure rate, completion
+    step of the completed trials, potential fraction), then a t-interval across seeds; the failure rate
+    also pooled over every trial (Wilson)."""
+    trials = [results[lab]["trials"] for lab in labels]
+    reports = [(results[lab].get("report") or {}).get("team") or {} for lab in labels]
+    comp = [float(t.completion_step[t.completion_step >= 0].mean()) if (t.completion_step >= 0).any() else math.nan
+            for t in trials]
+    out = {
+        "score": stats.mean_summary([float(t.score.mean()) for t in trials]),
+        "failure_rate": _rate([float(t.failed.mean()) for t in trials]),
+        "failure_pooled": stats.proportion_summary(np.concatenate([t.failed for t in trials])),
+        "completion_step": stats.mean_summary(comp),
+        "completed": _rate([float((t.completion_step >= 0).mean()) for t in trials]),
+        "potential_fraction": stats.mean_summary([_opt(r.get("potential_fraction")) for r in reports]),
+        "seed_scores": [float(t.score.mean()) for t in trials],
+        "trials": int(sum(len(t.score) for t in trials)),
+    }
+    for key in COMPLETION_KEYS:  # the completion-only score, where core.evaluation's summaries give it
+        vals = [r.get(key) for r in reports]
+        if any(v is not None for v in vals):
+            out["completion_score"] = stats.mean_summary([_opt(v) for v in vals])
+            break
+    return out
+
+
+# Names the evaluation summary may give the completion-only score (system_w = 0) under; read when present.
+COMPLETION_KEYS = ("completion_score", "completion_only", "completion_only_mean")
+
+
+def summarize(p: SweepPlan, results: dict[str, dict]) -> dict:
+    spec = p.spec
+    by_variant = p.by_variant()
+    points = []
+    for pt in p.points:
+        labels = by_variant[pt.label]
+        st = point_stats(results, labels)
+        near = pipeline.beside(results, labels, st["score"]["mean"])
+        # beside() gives the fraction of the seeds' mean score; the across-seed interval is point_stats'
+        near["potential_fraction_of_mean"] = near.pop("potential_fraction", None)
+        curves = [results[lab]["curve"] for lab in labels]
+        points.append({
+            "index": list(pt.index), "label": pt.label, "values": list(pt.values), "runs": labels, "seeds": len(labels),
+            **st, **near,
+            "curve": {"system_score": curve_band(curves, "system_score"),
+                      "belief_reward": curve_band(curves, "belief_reward")},
+        })
+    axes = [{"field": v.field, "label": v.label, "agents": list(v.agents) if v.agents else None,
+             "values": list(v.values), "labels": [value_text(v.field, x) for x in v.values]} for v in spec.vary]
+    return {
+        "name": spec.name, "vary": axes, "shape": list(spec.shape), "seeds": spec.seeds,
+        "seed_list": [spec.base.seed + k for k in range(spec.seeds)], "episodes": spec.base.episodes,
+        "trials": spec.trials, "runs_total": spec.runs, "base": _brief(spec.base), "points": points,
+        "grid": grid(spec, points),
+    }
+
+
+def _brief(cfg: TrainConfig) -> dict:
+    return {"preset": cfg.preset, "team": to_dict(cfg.team), "scenario": cfg.scenario.name or "custom",
+            "reward": cfg.reward, "episodes": cfg.episodes}
+
+
+GRID_METRICS = {"score": ("score", "mean"), "failure_rate": ("failure_rate", "mean"),
+                "completion_step": ("completion_step", "mean"), "potential_fraction": ("potential_fraction", "mean")}
+
+
+def grid(spec: SweepSpec, points: list[dict]) -> dict | None:
+    """A two-field sweep as heatmaps: z[metric][j][i] for x = the first field's i-th value, y = the second's j-th."""
+    if len(spec.vary) != 2:
+        return None
+    nx, ny = spec.shape
+    z = {m: [[None] * nx for _ in range(ny)] for m in GRID_METRICS}
+    for pt in points:
+        i, j = pt["index"]
+        for m, (a, b) in GRID_METRICS.items():
+            z[m][j][i] = pt[a][b]
+    return {"x": [value_text(spec.vary[0].field, x) for x in spec.vary[0].values],
+            "y": [value_text(spec.vary[1].field, x) for x in spec.vary[1].values],
+            "x_label": spec.vary[0].label, "y_label": spec.vary[1].label, "z": z}
+
+
+# ---------------------------------------------------------------------------------------------- CSV rows
+CHARTS = ("score", "failure", "completion", "curves", "points")
+
+
+def _ci(row: dict, name: str, s: dict | None) -> None:
+    s = s or {}
+    ci = s.get("ci95") or [None, None]
+    row[f"{name}_mean"], row[f"{name}_ci95_low"], row[f"{name}_ci95_high"] = s.get("mean"), ci[0], ci[1]
+
+
+def chart_rows(summary: dict, chart: str) -> tuple[list[str], list[dict]]:
+    """(columns, rows) of one chart of a sweep summary: exactly the numbers the chart draws."""
+    if chart not in CHARTS:
+        raise ValueError(f"chart: unknown {chart!r}; known: {', '.join(CHARTS)}")
+    dims = [a["label"] for a in summary["vary"]]
+    rows: list[dict] = []
+    for pt in summary["points"]:
+        head = {"point": pt["label"], **{d: value_text(a["field"], x) if x is None else x
+                                         for d, a, x in zip(dims, summary["vary"], pt["values"], strict=True)},
+                "seeds": pt["seeds"]}
+        if chart == "curves":
+            c = pt["curve"]["system_score"]
+            rows += [{**head, "episode": e, "score_mean": m, "score_std": s, "n": n}
+                     for e, m, s, n in zip(c["episode"], c["mean"], c["std"], c["n"], strict=True)]
+            continue
+        row = dict(head)
+        if chart in ("score", "points"):
+            _ci(row, "score", pt["score"])
+            if "completion_score" in pt:
+                _ci(row, "completion_score", pt["completion_score"])
+            _ci(row, "potential_fraction", pt["potential_fraction"])
+            for b, s in pt.get("baselines", {}).items():
+                row[f"{b}_mean"] = s.get("mean")
+        if chart in ("failure", "points"):
+            _ci(row, "failure_rate", pt["failure_rate"])
+            fp = pt["failure_pooled"]
+            row["failure_pooled"], row["failure_pooled_ci95_low"], row["failure_pooled_ci95_high"] = (
+                fp["rate"], *(fp["ci95"] or [None, None]))
+        if chart in ("completion", "points"):
+            _ci(row, "completion_step", pt["completion_step"])
+            row["completed_mean"] = pt["completed"]["mean"]
+        if chart == "points" and pt.get("potential"):
+            row["potential_value"] = pt["potential"].get("value")
+            row["potential_method"] = pt["potential"].get("method")
+        rows.append(row)
+    columns: list[str] = []
+    for r in rows:
+        columns.extend(k for k in r if k not in columns)
+    return columns or ["point", *dims], rows
+
+
+def fields_table() -> dict[str, dict]:
+    """{field: {"kind", ..., "agent": bool}}: what GET /api/presets and the composer show as variable."""
+    return {k: {**b.as_dict(), "agent": k in AGENT_FIELDS} for k, b in FIELDS.items()}
+
+
+__all__ = ["AGENT_FIELDS", "CHARTS", "FIELDS", "MAX_POINTS", "MAX_SEEDS", "MAX_VALUES", "SCENARIO_FIELDS",
+           "SWEEP_BOUNDS", "Point", "SweepPlan", "SweepSpec", "Vary", "apply", "chart_rows", "canonical", "parse",
+           "plan", "summarize"]
