@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from typing import Any
 
@@ -39,9 +40,41 @@ def get_many(c: sqlite3.Connection, run_ids: list[int]) -> list[dict]:
     return [by_id[i] for i in run_ids if i in by_id]
 
 
-def select(c: sqlite3.Connection, *, status: list[str] | None = None, preset: str | None = None,
-           tag: str | None = None, job_id: int | None = None, sort: str = "-id", limit: int = 100, offset: int = 0
-           ) -> tuple[list[dict], int]:
+# A run's brief, computed in SQL from its config so a listing never reads (or ships) whole configs.
+# The team key: one `f<fire>r<rescue>s<sensing>c<comm>[t<theta>]` per agent, joined by "-" (json_each walks the
+# array in order). The scenario key: `<name or custom>:<houses>h:T<horizon>`.
+_AGENT_KEY = ("'f' || json_extract(a.value, '$.fire') || 'r' || json_extract(a.value, '$.rescue') || 's' || "
+              "json_extract(a.value, '$.sensing') || 'c' || json_extract(a.value, '$.comm') || "
+              "COALESCE('t' || json_extract(a.value, '$.theta'), '')")
+TEAM_KEY = f"(SELECT group_concat({_AGENT_KEY}, '-') FROM json_each(runs.config, '$.team.agents') AS a)"
+SCENARIO_NAME = "COALESCE(NULLIF(json_extract(runs.config, '$.scenario.name'), ''), 'custom')"
+SCENARIO_KEY = (f"({SCENARIO_NAME} || ':' || json_extract(runs.config, '$.scenario.houses') || 'h:T' || "
+                "json_extract(runs.config, '$.scenario.horizon'))")
+_AGENTS = ("(SELECT json_group_array(json_object('fire', json_extract(a.value, '$.fire'), "
+           "'rescue', json_extract(a.value, '$.rescue'), 'sensing', json_extract(a.value, '$.sensing'), "
+           "'comm', json_extract(a.value, '$.comm'), 'theta', json_extract(a.value, '$.theta'))) "
+           "FROM json_each(runs.config, '$.team.agents') AS a)")
+_SCENARIO_FIELDS = ("houses", "auxiliary", "horizon", "initial", "sudden_event", "deadline", "rescue", "levels")
+BRIEF = ("json_object('team', json_object('key', " + TEAM_KEY + ", 'name', json_extract(runs.config, '$.team.name'), "
+         "'agents', json(" + _AGENTS + ")), 'scenario', json_object('key', " + SCENARIO_KEY + ", 'name', "
+         + SCENARIO_NAME + ", "
+         + ", ".join(f"'{f}', json_extract(runs.config, '$.scenario.{f}')" for f in _SCENARIO_FIELDS)
+         + ", 'channel', json_extract(runs.config, '$.scenario.comm.channel')), "
+         "'reward', json_extract(runs.config, '$.reward'), 'episodes', json_extract(runs.config, '$.episodes'))")
+LIST_COLUMNS = ("id, job_id, label, preset, tags, seed, code_version, status, episodes_done, episodes_total, "
+                "checkpoint_dir, checkpoint_episode, summary, error, created_at, updated_at, " + BRIEF + " AS brief")
+SORTS.update({"team": TEAM_KEY, "scenario": SCENARIO_KEY, "episodes": "runs.episodes_done"})
+
+
+def _like(text: str) -> str:
+    return "%" + text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
+
+
+def where(*, status: list[str] | None = None, preset: str | None = None, tag: str | None = None,
+          job_id: int | None = None, team: str | None = None, scenario: str | None = None,
+          q: str | None = None) -> tuple[str, list]:
+    """The WHERE clause of a runs filter. `scenario` matches the scenario key or its name; `q` is a
+    case-insensitive substring of the label or the preset (every word of it)."""
     conds, args = [], []
     if status:
         conds.append(f"status IN ({', '.join('?' * len(status))})")
@@ -55,13 +88,55 @@ def select(c: sqlite3.Connection, *, status: list[str] | None = None, preset: st
     if job_id is not None:
         conds.append("job_id = ?")
         args.append(job_id)
-    where = ("WHERE " + " AND ".join(conds)) if conds else ""
+    if team:
+        conds.append(f"{TEAM_KEY} = ?")
+        args.append(team)
+    if scenario:
+        conds.append(f"({SCENARIO_KEY} = ? OR {SCENARIO_NAME} = ?)")
+        args.extend([scenario, scenario])
+    for word in (q or "").split():
+        conds.append("(runs.label LIKE ? ESCAPE '\\' OR runs.preset LIKE ? ESCAPE '\\')")
+        args.extend([_like(word), _like(word)])
+    return ("WHERE " + " AND ".join(conds)) if conds else "", args
+
+
+def select(c: sqlite3.Connection, *, sort: str = "-id", limit: int = 100, offset: int = 0, brief: bool = False,
+           **filters) -> tuple[list[dict], int]:
+    """One page of runs and the count of all that match. With `brief`, rows carry `brief` (team, scenario,
+    reward, episodes of the config, built in SQL) instead of the full `config`."""
+    cond, args = where(**filters)
     desc = sort.startswith("-")
     col = SORTS[sort.lstrip("-")]
     order = f"{col} IS NULL, {col} {'DESC' if desc else 'ASC'}, runs.id {'DESC' if desc else 'ASC'}"
-    total = c.execute(f"SELECT COUNT(*) FROM runs {where}", args).fetchone()[0]
-    rows = c.execute(f"SELECT * FROM runs {where} ORDER BY {order} LIMIT ? OFFSET ?", (*args, limit, offset))
-    return [to_dict(r, JSON_FIELDS) for r in rows], int(total)
+    total = c.execute(f"SELECT COUNT(*) FROM runs {cond}", args).fetchone()[0]
+    cols = LIST_COLUMNS if brief else "*"
+    rows = c.execute(f"SELECT {cols} FROM runs {cond} ORDER BY {order} LIMIT ? OFFSET ?", (*args, limit, offset))
+    return [to_dict(r, (*JSON_FIELDS, "brief")) for r in rows], int(total)
+
+
+def facets(c: sqlite3.Connection) -> dict[str, list[dict]]:
+    """What the filters can be set to, each with its count of runs: teams (with their agents, for the
+    display), scenarios, presets, tags, statuses."""
+    teams = [{"key": k, "count": n, "agents": json.loads(a)} for k, n, a in c.execute(
+        f"SELECT {TEAM_KEY} AS k, COUNT(*), MAX({_AGENTS}) FROM runs GROUP BY k ORDER BY k")]
+    scen = [{"key": k, "name": name, "count": n} for k, name, n in c.execute(
+        f"SELECT {SCENARIO_KEY} AS k, {SCENARIO_NAME}, COUNT(*) FROM runs GROUP BY k ORDER BY k")]
+    presets = [{"key": k, "count": n} for k, n in c.execute(
+        "SELECT preset, COUNT(*) FROM runs WHERE preset != '' GROUP BY preset ORDER BY preset")]
+    tags = [{"key": k, "count": n} for k, n in c.execute(
+        "SELECT t.value, COUNT(DISTINCT runs.id) FROM runs, json_each(runs.tags) AS t GROUP BY t.value "
+        "ORDER BY t.value")]
+    statuses = [{"key": k, "count": n} for k, n in c.execute(
+        "SELECT status, COUNT(*) FROM runs GROUP BY status ORDER BY status")]
+    return {"teams": teams, "scenarios": scen, "presets": presets, "tags": tags, "statuses": statuses}
+
+
+def edit(c: sqlite3.Connection, run_id: int, now: float, **fields: Any) -> bool:
+    """Set the fields a user owns (tags, label); False if the run is not there."""
+    if c.execute("SELECT 1 FROM runs WHERE id = ?", (run_id,)).fetchone() is None:
+        return False
+    update(c, run_id, now, **fields)
+    return True
 
 
 def update(c: sqlite3.Connection, run_id: int, now: float, **fields: Any) -> None:

@@ -247,8 +247,21 @@ class Storage:
             return runs.get_many(c, run_ids)
 
     def list_runs(self, **kw) -> tuple[list[dict], int]:
+        """A page of runs and the count of all that match (filters and sorts: storage/runs.py select)."""
         with self.db.read() as c:
             return runs.select(c, **kw)
+
+    def run_facets(self) -> dict[str, list[dict]]:
+        with self.db.read() as c:
+            return runs.facets(c)
+
+    def edit_run(self, run_id: int, *, tags: list[str] | None = None, label: str | None = None) -> dict | None:
+        """Set a run's tags and/or label (None: unchanged); the run as stored, None if it is not there."""
+        fields = {k: v for k, v in (("tags", tags), ("label", label)) if v is not None}
+        with self.db.write() as c:
+            if fields and not runs.edit(c, run_id, time.time(), **fields):
+                return None
+            return runs.get(c, run_id)
 
     def delete_run(self, run_id: int) -> bool:
         with self.db.write() as c:

@@ -1,4 +1,4 @@
-"""FastAPI dependencies: the storage and settings the app was created with."""
+"""FastAPI dependencies: the storage and settings the app was created with; the 404 of a row read by id."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from fastapi import Depends, Request
 from storage import Storage
 
 from ..settings import Settings
+from .errors import ApiError
 
 
 def get_storage(request: Request) -> Storage:
@@ -21,3 +22,10 @@ def get_settings(request: Request) -> Settings:
 
 StorageDep = Annotated[Storage, Depends(get_storage)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+
+
+def found(row: dict | None, what: str, row_id: int) -> dict:
+    """`row` (read by id), or the API's 404 naming the field `<what>_id`."""
+    if row is None:
+        raise ApiError(404, f"{what} {row_id} not found", f"{what}_id")
+    return row

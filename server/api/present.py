@@ -45,6 +45,52 @@ def run_public(r: dict) -> dict:
     }
 
 
+def team_text(agents: list[dict]) -> str:
+    """'3 agents · F 1·3·2 · R 1·2·3', sensing and comm only where some agent differs from 2, '· 1 noisy'."""
+    col = {k: "·".join(str(a[k]) for a in agents) for k in ("fire", "rescue", "sensing", "comm")}
+    bits = [f"{len(agents)} agent{'s' if len(agents) != 1 else ''}", f"F {col['fire']}", f"R {col['rescue']}"]
+    bits += [f"{k[0].upper()} {col[k]}" for k in ("sensing", "comm") if any(a[k] != 2 for a in agents)]
+    noisy = sum(a["theta"] is not None for a in agents)
+    return " · ".join(bits + ([f"{noisy} noisy"] if noisy else []))
+
+
+def scenario_text(s: dict) -> str:
+    """'3 houses (2 aux) · T 30 · heavy · event @5 · deadline 20', as the runs table showed it."""
+    aux = f" ({s['auxiliary']} aux)" if s["auxiliary"] else ""
+    bits = [f"{s['houses']} houses{aux}", f"T {s['horizon']}"]
+    if s["initial"] == "heavy":
+        bits.append("heavy")
+    if s["sudden_event"]:
+        bits.append(f"event @{s['sudden_event']}")
+    if s["deadline"]:
+        bits.append(f"deadline {s['deadline']}")
+    return " · ".join(bits)
+
+
+def score_brief(summary: dict) -> dict | None:
+    if "mean_score" not in summary:
+        return None
+    return {"eval_id": summary.get("eval_id"), "score": summary["mean_score"], "ci95": summary.get("score_ci95"),
+            "failure_rate": summary.get("failure_rate"), "completion_step_mean": summary.get("completion_step_mean"),
+            "trials": summary.get("eval_trials"), "potential_fraction": summary.get("potential_fraction")}
+
+
+def run_list_item(r: dict) -> dict:
+    """A listed run (storage rows with the SQL-built `brief`, no config): its public fields, its team and
+    scenario in short form, its latest evaluation's score."""
+    b = r["brief"]
+    team, sc = b["team"], b["scenario"]
+    return {**run_public(r),
+            "team": {"key": team["key"] or "", "name": team["name"] or None, "size": len(team["agents"]),
+                     "text": team_text(team["agents"]), "agents": team["agents"]},
+            "scenario": {**sc, "rescue": bool(sc["rescue"]), "text": scenario_text(sc)},
+            "reward": b["reward"], "evaluation": score_brief(r["summary"])}
+
+
+def run_facets(f: dict) -> dict:
+    return {**f, "teams": [{**t, "text": team_text(t["agents"])} for t in f["teams"]]}
+
+
 def run_detail(r: dict, evaluations: list[dict]) -> dict:
     return {**run_public(r), "config": r["config"], "evaluations": [
         {"eval_id": e["id"], "job_id": e["job_id"], "protocol": e["protocol"], "team": e["summary"]["team"],
@@ -89,4 +135,5 @@ def align(curves: dict[int, list[dict]]) -> tuple[list[int], dict[int, dict[str,
     return episodes, out
 
 
-__all__ = ["align", "curve_points", "iso", "job_public", "run_detail", "run_public"]
+__all__ = ["align", "curve_points", "iso", "job_public", "run_detail", "run_facets", "run_list_item", "run_public",
+           "scenario_text", "team_text"]

@@ -16,11 +16,10 @@ from core.learner import config_from_dict
 from core.specs import SpecError
 
 from ...jobs.units import eval_from_dict
-from ..deps import SettingsDep, StorageDep
+from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.episodes import EpisodePublic
-from .runs import get_or_404
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
@@ -45,7 +44,7 @@ def episode(storage: StorageDep, settings: SettingsDep, run_id: Id,
     from core import checkpoint
     from core.replay import replay, setup
 
-    cfg = config_from_dict(get_or_404(storage, run_id)["config"])
+    cfg = config_from_dict(found(storage.get_run(run_id), "run", run_id)["config"])
     ec = _protocol(storage, run_id, eval_id)
     net = None
     if policy == "team":

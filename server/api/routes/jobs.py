@@ -8,7 +8,7 @@ from fastapi import APIRouter, Body, Path, Query
 
 from storage import STATUSES, JobKind
 
-from ..deps import SettingsDep, StorageDep
+from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
 from ..present import job_public
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn, list_pattern
@@ -65,23 +65,13 @@ def list_jobs(storage: StorageDep,
     return {"items": [job_public(j) for j in items], "count": total}
 
 
-def _get(storage, job_id: int) -> dict:
-    job = storage.get_job(job_id)
-    if job is None:
-        raise ApiError(404, f"job {job_id} not found", "job_id")
-    return job
-
-
 @router.get("/{job_id}", response_model=JobPublic, responses=ERRORS)
 def get_job(storage: StorageDep, job_id: Id):
-    return job_public(_get(storage, job_id))
+    return job_public(found(storage.get_job(job_id), "job", job_id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobPublic, responses=ERRORS)
 def cancel_job(storage: StorageDep, job_id: Id):
     """A queued job is cancelled at once; a running one stops within seconds (poll its status).
     Cancelling a finished job changes nothing."""
-    job = storage.request_cancel(job_id)
-    if job is None:
-        raise ApiError(404, f"job {job_id} not found", "job_id")
-    return job_public(job)
+    return job_public(found(storage.request_cancel(job_id), "job", job_id))

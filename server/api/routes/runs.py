@@ -1,19 +1,20 @@
-"""Runs: list, detail, delete, learning curve (JSON, CSV), evaluation (JSON, CSV)."""
+"""Runs: list (a page of briefs, filtered), facets, detail, tag and label edits, delete, learning curve
+(JSON, CSV), evaluation (JSON, CSV)."""
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Body, Path, Query, Response
 
 from storage import RunBusy
 
 from ...csvout import csv_response
-from ..deps import SettingsDep, StorageDep
+from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
-from ..present import curve_points, iso, run_detail, run_public
+from ..present import curve_points, iso, run_detail, run_facets, run_list_item
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn, PresetName, Tag
-from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunsPublic
+from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunEdit, RunFacets, RunsPublic
 from .jobs import StatusParam, parse_statuses
 
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -23,33 +24,63 @@ After = Annotated[IntIn(-1, 10**9), Query(description="only points with episode 
 EvalId = Annotated[IntIn(1, MAX_ID), Query(description="a specific evaluation; default the latest")]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
 SORT_VALUES = [*RUN_SORTS, *(f"-{s}" for s in RUN_SORTS)]
+# the keys storage/runs.py builds: f<fire>r<rescue>s<sensing>c<comm>[t<theta>] per agent, joined by "-"
+TEAM_KEY = r"^f[0-9]+r[0-9]+s[0-9]+c[0-9]+(t[0-9.eE+-]+)?(-f[0-9]+r[0-9]+s[0-9]+c[0-9]+(t[0-9.eE+-]+)?)*$"
+TeamKey = Annotated[str, Query(min_length=8, max_length=512, pattern=TEAM_KEY,
+                               description="a team's key (`team.key` of a listed run, or GET /api/runs/facets)")]
+ScenarioKey = Annotated[str, Query(min_length=1, max_length=96, pattern=r"^[A-Za-z0-9_.:+/ -]+$",
+                                   description="a scenario's name (all its sizes) or key <name>:<houses>h:T<horizon>")]
+Search = Annotated[str, Query(max_length=64, description="every word a case-insensitive substring of the label "
+                                                        "or the preset")]
+LIMIT_MAX = 1000
 
 
 def get_or_404(storage, run_id: int) -> dict:
-    run = storage.get_run(run_id)
-    if run is None:
-        raise ApiError(404, f"run {run_id} not found", "run_id")
-    return run
+    return found(storage.get_run(run_id), "run", run_id)
 
 
 @router.get("", response_model=RunsPublic, responses=ERRORS)
 def list_runs(storage: StorageDep,
               status: StatusParam = None,
-              preset: Annotated[PresetName, Query()] = None,
-              tag: Annotated[Tag, Query()] = None,
-              job_id: Annotated[IntIn(1, MAX_ID), Query()] = None,
+              preset: Annotated[PresetName, Query(description="the preset the run was made from")] = None,
+              team: TeamKey = None,
+              scenario: ScenarioKey = None,
+              tag: Annotated[Tag, Query(description="runs carrying this tag")] = None,
+              job_id: Annotated[IntIn(1, MAX_ID), Query(description="runs of this job")] = None,
+              q: Search = None,
               sort: Annotated[Literal[tuple(SORT_VALUES)],
                               Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")] = "-id",
-              limit: Annotated[IntIn(1, 1000), Query()] = 100,
-              offset: Annotated[IntIn(0, 10**9), Query()] = 0):
-    items, total = storage.list_runs(status=parse_statuses(status), preset=preset, tag=tag, job_id=job_id,
-                                     sort=sort, limit=limit, offset=offset)
-    return {"items": [run_public(r) for r in items], "count": total}
+              limit: Annotated[IntIn(1, LIMIT_MAX), Query(description="runs per page")] = 100,
+              offset: Annotated[IntIn(0, 10**9), Query(description="runs skipped before the page")] = 0):
+    """A page of runs, each with its team and scenario in short form, its seed, reward, status and latest
+    evaluation score: one query, no config. `total` counts every run that matches the filters."""
+    items, total = storage.list_runs(status=parse_statuses(status), preset=preset, team=team, scenario=scenario,
+                                     tag=tag, job_id=job_id, q=q, sort=sort, limit=limit, offset=offset, brief=True)
+    return {"items": [run_list_item(r) for r in items], "count": total, "total": total, "limit": limit,
+            "offset": offset}
+
+
+@router.get("/facets", response_model=RunFacets, responses=ERRORS)
+def get_facets(storage: StorageDep):
+    """What the list's filters can be set to (teams, scenarios, presets, tags, statuses), each with its count."""
+    return run_facets(storage.run_facets())
 
 
 @router.get("/{run_id}", response_model=RunDetail, responses=ERRORS)
 def get_run(storage: StorageDep, run_id: Id):
     run = get_or_404(storage, run_id)
+    return run_detail(run, storage.evaluations_for_run(run_id))
+
+
+EDIT_EXAMPLES = {"set tags": {"value": {"tags": ["baseline", "paper-fig4"]}},
+                 "rename": {"value": {"label": "fig4 with one noisy agent"}}}
+
+
+@router.patch("/{run_id}", response_model=RunDetail, responses=ERRORS)
+def edit_run(storage: StorageDep, run_id: Id, body: Annotated[RunEdit, Body(openapi_examples=EDIT_EXAMPLES)]):
+    """Set a run's tags (the list replaces the old one; duplicates dropped) and/or its label."""
+    tags = None if body.tags is None else list(dict.fromkeys(body.tags))
+    run = found(storage.edit_run(run_id, tags=tags, label=body.label), "run", run_id)
     return run_detail(run, storage.evaluations_for_run(run_id))
 
 

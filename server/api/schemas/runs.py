@@ -8,8 +8,10 @@ from pydantic import BaseModel, Field
 
 from storage import JobStatus as RunStatus  # runs share the jobs' statuses
 
+from .common import Label, Strict, Tag
+
 RUN_SORTS = ("id", "created_at", "updated_at", "preset", "label", "status", "seed", "score", "failure_rate",
-             "final_score")
+             "final_score", "team", "scenario", "episodes")
 
 
 class RunBase(BaseModel):
@@ -48,9 +50,90 @@ class RunDetail(RunPublic):
     evaluations: list[EvaluationBrief]
 
 
+class AgentBrief(BaseModel):
+    fire: int
+    rescue: int
+    sensing: int
+    comm: int
+    theta: float | None = Field(description="null: rational (Eq. 7 with the best response)")
+
+
+class TeamBrief(BaseModel):
+    key: str = Field(description="f<fire>r<rescue>s<sensing>c<comm>[t<theta>] per agent, joined by '-': "
+                                 "the `team` filter")
+    name: str | None
+    size: int
+    text: str = Field(description="short form: '3 agents · F 1·3·2 · R 1·2·3'")
+    agents: list[AgentBrief]
+
+
+class ScenarioBrief(BaseModel):
+    key: str = Field(description="<name or custom>:<houses>h:T<horizon>: the `scenario` filter (or its name)")
+    name: str
+    text: str = Field(description="short form: '3 houses · T 30'")
+    houses: int
+    auxiliary: int
+    horizon: int
+    initial: str
+    sudden_event: int | None
+    deadline: int | None
+    rescue: bool
+    levels: int
+    channel: str
+
+
+class ScoreBrief(BaseModel):
+    eval_id: int | None
+    score: float | None = Field(description="mean discounted system score over the evaluation trials")
+    ci95: list[float | None] | None = Field(description="Student t 95% interval of that mean")
+    failure_rate: float | None
+    completion_step_mean: float | None
+    trials: int | None
+    potential_fraction: float | None = None
+
+
+class RunListItem(RunPublic):
+    team: TeamBrief
+    scenario: ScenarioBrief
+    reward: str
+    evaluation: ScoreBrief | None = Field(description="the latest evaluation's team result; null: not evaluated")
+
+
 class RunsPublic(BaseModel):
-    items: list[RunPublic]
+    items: list[RunListItem]
+    count: int = Field(description="runs matching the filters (all pages); the same as total")
+    total: int = Field(description="runs matching the filters (all pages)")
+    limit: int
+    offset: int
+
+
+class FacetCount(BaseModel):
+    key: str
     count: int
+
+
+class TeamFacet(FacetCount):
+    text: str
+    agents: list[AgentBrief]
+
+
+class ScenarioFacet(FacetCount):
+    name: str
+
+
+class RunFacets(BaseModel):
+    teams: list[TeamFacet]
+    scenarios: list[ScenarioFacet]
+    presets: list[FacetCount]
+    tags: list[FacetCount]
+    statuses: list[FacetCount]
+
+
+class RunEdit(Strict):
+    """The fields of a run its user owns; an absent field stays as it is."""
+
+    tags: list[Tag] | None = Field(None, max_length=16, description="replaces the run's tags (at most 16)")
+    label: Label | None = None
 
 
 class CurvePoint(BaseModel):
