@@ -159,7 +159,13 @@ def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -
                               episodes_total=sum(c.episodes for c in cfgs), max_attempts=settings.max_attempts)
 
 
-SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study}
+def submit_sweep(storage: Storage, settings: Settings, body) -> dict:
+    from .submit_sweep import submit_sweep as plan_and_create
+
+    return plan_and_create(storage, settings, body, _run)
+
+
+SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study, "sweep": submit_sweep}
 
 
 _queue_lock = threading.Lock()  # the web process is the only submitter: the queue bound is exact
@@ -169,7 +175,7 @@ def submit(storage: Storage, settings: Settings, body) -> dict:
     with _queue_lock:
         limits.check_queue(storage, settings)  # 429 with Retry-After while the queue is full
         job = SUBMITTERS[body.kind](storage, settings, body)
-    if body.kind in ("train", "study"):
+    if body.kind in ("train", "study", "sweep"):
         # A new run never has a checkpoint: a directory under this id is left over from a database that
         # was deleted without its data dir, and resuming from it would skip the curve points that DB held.
         settings.files.delete_all(job.get("run_ids") or ([job["run_id"]] if job.get("run_id") else []))

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from . import run_evaluate, run_study, run_train
+from . import run_evaluate, run_study, run_sweep, run_train
 from .context import JobContext
 
-RUNNERS = {"train": run_train.run, "evaluate": run_evaluate.run, "study": run_study.run}
+RUNNERS = {"train": run_train.run, "evaluate": run_evaluate.run, "study": run_study.run, "sweep": run_sweep.run}
 
 
 def execute(ctx: JobContext) -> dict:

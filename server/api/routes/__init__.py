@@ -2,10 +2,10 @@
 
 from fastapi import APIRouter
 
-from . import compare, episodes, jobs, meta, potential, runs, studies
+from . import compare, episodes, jobs, meta, potential, runs, studies, sweeps
 
 api_router = APIRouter(prefix="/api")
-for _m in (meta, jobs, runs, episodes, compare, studies, potential):
+for _m in (meta, jobs, runs, episodes, compare, studies, sweeps, potential):
     api_router.include_router(_m.router)
 
 

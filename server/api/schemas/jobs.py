@@ -13,6 +13,7 @@ from storage import JobKind, JobStatus
 from .bounds import BOUNDS, MAX_STUDY_SEEDS
 from .common import MAX_ID, Bool, IntIn, Label, Seed, Strict, Tag
 from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, field_type
+from .sweeps import SweepJobCreate
 
 MAX_STUDY_CONFIGS = 64
 # Names the server knows, as enums: the document lists exactly the presets and studies a job may name.
@@ -88,7 +89,7 @@ class StudyJobCreate(Strict):
         return self
 
 
-JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate, Field(discriminator="kind")]
+JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate | SweepJobCreate, Field(discriminator="kind")]
 
 
 class JobPublic(BaseModel):

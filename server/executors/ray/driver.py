@@ -16,7 +16,7 @@ import ray
 
 from core import checkpoint
 
-from ...jobs import Cancelled, Interrupted, run_study, run_train
+from ...jobs import Cancelled, Interrupted, run_study, run_sweep, run_train
 from ...jobs.context import JobContext, Stopper, StorageContext
 from ...jobs.units import Progress
 from ...versioning import code_version
@@ -99,6 +99,8 @@ class JobDriver:
         kind = self.job["kind"]
         if kind == "study":
             return run_study.run(self.ctx, units=self.farm_units)
+        if kind == "sweep":
+            return run_sweep.run(self.ctx, units=self.farm_units)
         if kind == "train":
             return run_train.run(self.ctx, units=self.farm_units)
         if kind == "evaluate":
