@@ -139,6 +139,17 @@ class Storage:
                 runs.update(c, rid, now, status="running", episodes_done=ep, checkpoint_dir=checkpoint_dirs[rid],
                             checkpoint_episode=ep if ep else None, error=None, **extra)
 
+    def add_job_runs(self, job_id: int, attempt: int, runs_new: list[dict]) -> list[int]:
+        """Runs a running job plans for itself (a design search's halving rungs, known only once the earlier
+        rung is evaluated): inserted under the job, appended to its run_ids and episodes_total."""
+        now = time.time()
+        with self.db.write() as c:
+            job = jobs.fence(c, job_id, attempt)
+            ids = [runs.insert(c, job_id=job_id, now=now, **r) for r in runs_new]
+            jobs.update(c, job_id, now, run_ids=list(job["run_ids"]) + ids,
+                        episodes_total=int(job["episodes_total"]) + sum(int(r["episodes_total"]) for r in runs_new))
+            return ids
+
     def run_checkpointed(self, job_id: int, attempt: int, run_ids: list[int], episode: int) -> None:
         now = time.time()
         with self.db.write() as c:

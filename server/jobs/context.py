@@ -121,6 +121,10 @@ class JobContext(ABC):
     @abstractmethod
     def save_study(self, name: str, quick: bool, results: dict) -> None: ...
 
+    def add_runs(self, runs_new: list[dict]) -> list[int]:
+        """New runs of this job, planned while it runs (a search's rungs); their ids join job["run_ids"]."""
+        raise NotImplementedError(f"{type(self).__name__} cannot add runs to a job")
+
     @abstractmethod
     def set_result(self, result: dict) -> None: ...
 
@@ -191,6 +195,11 @@ class StorageContext(JobContext):
 
     def save_study(self, name, quick, results) -> None:
         self.storage.save_study(self.job["id"], self.attempt, name, quick, results)
+
+    def add_runs(self, runs_new) -> list[int]:
+        ids = self.storage.add_job_runs(self.job["id"], self.attempt, runs_new)
+        self.job["run_ids"] = list(self.job["run_ids"]) + ids
+        return ids
 
     def set_result(self, result) -> None:
         self.storage.set_job_result(self.job["id"], self.attempt, result)
