@@ -4,12 +4,13 @@ An agent's belief is factored: one distribution over the L levels per house
 and demand (docs/model.md, "Belief"). The update is
 
     predict   bbar = sum_l b(l) T(l -> l' | capability the agent knows of, context)
-    prior     bbar = (bbar + u) / (1 + L u)
+    prior     bbar = (bbar + u) / (1 + L u)     (u_form "mixture": e^-u bbar + (1 - e^-u) / L)
     evidence  b'  ∝ bbar * O(own z | l') * prod_j I(message_j | l')
 
 with the fire context "a neighbour burns" and the rescue context "fire level
 of the same house" taken from the agent's own belief, and houses it has no
-news of predicted without the capability it did not hear about.
+news of predicted without the capability it did not hear about (unheard "last_known": with the
+capability of the unheard senders at the house of their last header).
 
 How it is computed fast (docs/performance.md):
 
@@ -36,6 +37,7 @@ import numpy as np
 from .tables import FIRE, RESCUE, Tables
 
 TINY = 1e-300
+DEFAULTS = {"u_form": "additive", "u_scope": "all", "unheard": "absent"}  # update_lm's options: the original model
 
 
 class _Derived:
@@ -245,18 +247,26 @@ Likelihood = Callable[[np.ndarray], np.ndarray]
 
 
 def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarray, known: np.ndarray,
-              lik: Likelihood, tables: Tables, inert: np.ndarray) -> np.ndarray:
+              lik: Likelihood, tables: Tables, inert: np.ndarray, *, u_form: str = "additive",
+              u_scope: str = "all", unheard: str = "absent", assumed: np.ndarray | None = None) -> np.ndarray:
     """Eq. 2 on a level-major belief [D, L, p, B*n]; returns the new one.
 
     Every (agent, house) column is predicted with k = 0 and the prior added. The columns
     with news, one per house an agent heard about (its own included), are then done in full
     on their own: prediction with the capability known there, the prior, the evidence of
     every report about that house, Bayes' rule. Columns without news need no evidence and
-    no normalising: the prediction of a distribution is one (to rounding)."""
+    no normalising: the prediction of a distribution is one (to rounding).
+
+    Options (the scenario's modelling choices, docs/model.md; the defaults are the original model):
+    u_form "additive" (bbar + u) / (1 + L u) or "mixture" e^-u bbar + (1 - e^-u) / L; u_scope "all"
+    (every column) or "news" (only columns with news); unheard "absent" or "last_known": then
+    assumed [B, i, j] is the house of sender j's last header receiver i heard (-1: none), and
+    senders not heard this step are counted there in the prediction."""
     dv = derived(tables)
     D, L, p, R = lm.shape
     B, n = assign.shape
     M = p * R
+    prior = _prior(u_form, L)
     # Link (b, i, j) reports on column cols[b, i, j]: receiver i's belief about sender j's house.
     cols = link_columns(assign, p)
     # j0[b, i, j]: the first sender receiver i heard at sender j's house; its link is that house's slot.
@@ -274,12 +284,19 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
     for d in range(D):
         k_s[d] = np.bincount(cols.reshape(-1), weights=w * np.repeat(caps[..., d], n, axis=0).reshape(-1),
                              minlength=M)[c_s]
+    k_x = _assumed_capability(assumed, known, caps, M) if unheard == "last_known" else None
 
     # Prediction and prior: every column with k = 0, then the columns with news on their own.
     p_nb = _neighbour_burning_lm(lm[FIRE, 0]).reshape(M)
     post = _predict_k0(dv, lm, p_nb).reshape(D, L, p, R)
     if inert.any():
         post[:, :, inert] = lm[:, :, inert]
+    if k_x is not None:  # columns without news where an unheard sender is assumed: predicted with it
+        k_s += k_x[:, c_s]
+        xc = np.flatnonzero(k_x.any(0) & ~np.isin(np.arange(M), c_s) & ~np.repeat(inert, R))
+        if len(xc):
+            post.reshape(D, L, M)[:, :, xc] = _predict_columns(dv, np.take(lm.reshape(D, L, M), xc, axis=2),
+                                                               k_x[:, xc], p_nb[xc])
     x = np.take(lm.reshape(D, L, M), c_s, axis=2)  # [D, L, m]
     news = _predict_columns(dv, x, k_s, p_nb[c_s])
     inert_s = inert[c_s // R]
@@ -288,11 +305,10 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
     u_s = None
     if (u != 0).any():
         u_r = u.reshape(R)
-        post += u_r
-        post /= 1.0 + L * u_r
+        if u_scope == "all":
+            prior(post, u_r)
         u_s = u_r[r_s]
-        news += u_s
-        news /= 1.0 + L * u_s
+        prior(news, u_s)
 
     # Evidence: the report of the slot's own sender, then those of other heard senders at the house
     # (in rounds: a house may have several).
@@ -318,7 +334,9 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
         def bbar(ss):  # the prediction with the prior, again, for a few slots
             v = _predict_columns(dv, x[:, :, ss], k_s[:, ss], p_nb[c_s[ss]])
             v[:, :, inert_s[ss]] = x[:, :, ss][:, :, inert_s[ss]]
-            return v if u_s is None else (v + u_s[ss]) / (1.0 + L * u_s[ss])
+            if u_s is not None:
+                prior(v, u_s[ss])
+            return v
 
         def here(ss):  # [len(ss), n]: the senders whose reports are about slot ss's house
             b_s, jj = r_s[ss] // n, j_s[ss]
@@ -327,6 +345,35 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
         _fallbacks(news, bbar, ~ok, here, r_s, lik)
     post.reshape(D, L, M)[:, :, c_s] = news
     return post
+
+
+def _prior(u_form: str, L: int) -> Callable[[np.ndarray, np.ndarray], None]:
+    """The uniform prior of the form, applied in place to x [..., m] with one u per column [m]."""
+    if u_form == "additive":
+        def additive(x, u_c):  # (x + u) / (1 + L u): the original form, computed as it always was
+            x += u_c
+            x /= 1.0 + L * u_c
+        return additive
+    if u_form == "mixture":
+        def mixture(x, u_c):  # e^-u x + (1 - e^-u) / L: u is a forgetting rate per step
+            x *= np.exp(-u_c)
+            x += -np.expm1(-u_c) / L
+        return mixture
+    raise ValueError(f"u_form: must be one of additive, mixture, got {u_form!r}")
+
+
+def _assumed_capability(assumed: np.ndarray, known: np.ndarray, caps: np.ndarray, M: int) -> np.ndarray:
+    """[D, p * R]: the capability of senders not heard this step at the house of their last header
+    (assumed [B, i, j], -1: never heard), per column (house h, receiver row r) h * R + r."""
+    B, n = known.shape[:2]
+    R = B * n
+    use = (~known) & (np.asarray(assumed) >= 0)
+    b, i, j = np.nonzero(use)
+    col = np.asarray(assumed)[use] * R + b * n + i
+    out = np.zeros((caps.shape[-1], M), dtype=np.int64)
+    for d in range(caps.shape[-1]):
+        out[d] = np.bincount(col, weights=caps[b, j, d], minlength=M).astype(np.int64)
+    return out
 
 
 def _fallbacks(news, bbar, bad, here_s, r_s, lik) -> None:
@@ -358,13 +405,15 @@ def update(
     sender_corrupt: np.ndarray,
     tables: Tables,
     inert: np.ndarray,
+    **options,
 ) -> np.ndarray:
     """One Eq. 2 update for every agent of every episode.
 
     belief [B,n,p,D,L]; assign [B,n] houses; caps [B,n,D] fire/rescue capability;
     sensing [B,n]; u [B,n]; own_obs [B,n,D]; heard [B,i,j] True if receiver i got
     sender j's message; heard_obs [B,i,j,D] the observation it carried;
-    sender_rel, sender_corrupt [B,n] the sender's P(intact), P(corrupted).
+    sender_rel, sender_corrupt [B,n] the sender's P(intact), P(corrupted);
+    options: update_lm's (u_form, u_scope, unheard, assumed).
     """
     B, n, p, D, L = belief.shape
     eye = np.eye(n, dtype=bool)
@@ -379,5 +428,6 @@ def update(
     lik = np.where(known[..., None, None], lik, 1.0)
     lik_pairs = lik.reshape(B * n * n, D, L)
     post = update_lm(to_lm(belief), np.asarray(assign), caps, np.asarray(u, dtype=float), known,
-                     lambda pairs: lik_pairs[pairs].transpose(1, 2, 0), tables, np.asarray(inert, dtype=bool))
+                     lambda pairs: lik_pairs[pairs].transpose(1, 2, 0), tables, np.asarray(inert, dtype=bool),
+                     **options)
     return from_lm(post, (B, n))

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import beliefs as B_
 from . import rng
+from .rewards import belief_reward, belief_reward_lm, system_reward  # noqa: F401 - env.belief_reward as before
 from .specs import ScenarioSpec, TeamSpec
 from .tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE, Tables, build_tables, channel_matrix
 
@@ -132,6 +133,9 @@ class EnvState:
     # agent's network may read besides its belief (observation_vector). `step` itself never reads them.
     actions: np.ndarray | None = field(default=None, compare=False, repr=False)  # [B, n]
     heard: np.ndarray | None = field(default=None, compare=False, repr=False)  # [B, n, n] i <- j arrived
+    # [B, i, j] the house of the last header receiver i heard from j, -1 if none yet: kept only when
+    # the scenario predicts unheard agents at their last known house (unheard "last_known").
+    last_house: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -295,22 +299,6 @@ def communicate(obs: np.ndarray, keys: np.ndarray, params: EnvParams, u: np.ndar
     return (outcome != LOST).reshape(Bn, n, n), heard_obs
 
 
-def belief_reward(belief: np.ndarray, b_th: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Eq. 6, f_R(b) = W_l^T R_l: completion level l = number of tasks the agent is
-    at least b_th sure are at 0; R_l = w l / P below full completion, R_P = 1."""
-    done = belief[..., 0] >= b_th[..., None, None]  # [B, n, p, D]
-    frac = done.reshape(done.shape[:2] + (-1,)).mean(-1)
-    return np.where(frac >= 1.0, 1.0, w * frac)
-
-
-def system_reward(levels: np.ndarray, scenario: ScenarioSpec) -> np.ndarray:
-    """The same reward on the true state (b_th is moot), or MADP's -sum of fire levels."""
-    if scenario.system_reward == "negative_fire":
-        return -levels[..., FIRE].sum(-1).astype(float)
-    frac = (levels == 0).reshape(levels.shape[0], -1).mean(-1)
-    return np.where(frac >= 1.0, 1.0, scenario.system_w * frac)
-
-
 def step_keys(state: EnvState) -> np.ndarray:
     """The keys of the step about to be taken: derive(episode key, S_STEP, t + 1)."""
     return rng.derive(state.keys, S_STEP, state.t + 1)
@@ -348,17 +336,24 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
 
     cached = state.belief_lm
     lm = cached[1] if cached is not None and cached[0] is state.belief else B_.to_lm(state.belief)
-    post = B_.update_lm(lm, actions, params.caps, params.u, known, lik, t, params.aux)
+    last = None
+    opts = {}
+    if s.unheard != "absent" or s.u_form != "additive" or s.u_scope != "all":
+        opts = dict(u_form=s.u_form, u_scope=s.u_scope, unheard=s.unheard)
+        if s.unheard == "last_known":
+            last = state.last_house if state.last_house is not None else np.full((Bn, n, n), -1, dtype=np.int64)
+            opts["assumed"] = last
+            last = np.where(heard, actions[:, None, :], last)
+    post = B_.update_lm(lm, actions, params.caps, params.u, known, lik, t, params.aux, **opts)
     belief = B_.from_lm(post, (Bn, n))
     belief.setflags(write=False)  # the level-major copy must stay the same belief
-    done = (post[:, 0] >= f.b_th).sum((0, 1)) / (p * D)  # Eq. 6, as belief_reward() on the same numbers
-    b_reward = np.where(done >= 1.0, 1.0, f.w * done).reshape(Bn, n)
+    b_reward = belief_reward_lm(post, f.b_th, f.w, s.credit).reshape(Bn, n)  # Eq. 6, as belief_reward()
     all_zero = (levels == 0).reshape(Bn, -1).all(-1)
     newly = all_zero & (state.completion < 0) & (t_next >= params.completion_after)
     completion = np.where(newly, t_next, state.completion)
     info = StepInfo(system_reward=system_reward(levels, s), belief_reward=b_reward, obs=obs, heard=heard)
     new_state = replace(state, levels=levels, belief=belief, t=t_next, completion=completion, belief_lm=(belief, post),
-                        actions=actions, heard=heard)
+                        actions=actions, heard=heard, last_house=last)
     return new_state, info
 
 

@@ -14,6 +14,7 @@ are comparable.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,8 +107,18 @@ def reference_message_probs(comm: int, tables: Tables) -> dict[str, float]:
     }
 
 
+def reference_prior(bbar: float, u: float, L: int, u_form: str = "additive") -> float:
+    """The uniform prior of one level's predicted probability: (bbar + u) / (1 + L u), or the
+    mixture e^-u bbar + (1 - e^-u) / L (u a forgetting rate per step)."""
+    if u_form == "mixture":
+        keep = math.exp(-u)
+        return keep * bbar + (1.0 - keep) / L
+    return (bbar + u) / (1.0 + L * u)
+
+
 def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, u: float, own_obs,
-                            messages: list[Message], tables: Tables, inert=None) -> np.ndarray:
+                            messages: list[Message], tables: Tables, inert=None, *, u_form: str = "additive",
+                            u_scope: str = "all", assumed: list[tuple[int, tuple[int, ...]]] = ()) -> np.ndarray:
     """One agent's Eq. 2 update of its factored belief [p, D, L] (docs/model.md, "Belief").
 
     1. Predict each house and demand with T under the capability the agent knows
@@ -115,8 +126,11 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
        header names the sender's house and capabilities). Senders it did not hear
        from are counted absent. Fire uses P(a neighbour burns) = 1 - prod over
        neighbours of b(neighbour fire = 0); rescue uses the house's fire belief.
-       Inert (auxiliary) houses are predicted unchanged.
-    2. Add the uniform prior: (bbar + u) / (1 + L u).
+       Inert (auxiliary) houses are predicted unchanged. `assumed` lists (house, caps) of senders
+       not heard this step, at the house of their last header (unheard "last_known"): counted in
+       the prediction like heard ones, with no evidence.
+    2. Add the uniform prior (reference_prior) to every house, or (u_scope "news") only to the
+       houses with news: the own house and those of heard senders.
     3. Weigh by the evidence about each house: O(own z | l) for the agent's own
        house, and for every heard sender at the house
        P(intact) O(z | l) + P(corrupted) / Z (a corrupted observation is uniform).
@@ -129,7 +143,8 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
     if inert is None:
         inert = [False] * p
     Z = tables.n_obs
-    present = [(own_house, own_caps)] + [(m.house, m.caps) for m in messages]
+    present = [(own_house, own_caps)] + [(m.house, m.caps) for m in messages] + list(assumed)
+    news = {own_house} | {m.house for m in messages}
     new = np.zeros((p, D, L))
     for h in range(p):
         # 1. predict
@@ -162,7 +177,10 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
                         bbar[RESCUE][l2] += b[h][RESCUE][l] * t
         for d in range(D):
             # 2. uniform prior
-            prior = [(bbar[d][l] + u) / (1.0 + L * u) for l in range(L)]
+            if u_scope == "all" or h in news:
+                prior = [reference_prior(bbar[d][l], u, L, u_form) for l in range(L)]
+            else:
+                prior = list(bbar[d])
             # 3. evidence
             lik = [1.0] * L
             for l in range(L):
@@ -185,27 +203,46 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
     return new
 
 
-def reference_belief_reward(belief, b_th: float, w: float) -> float:
-    """Eq. 6: 1 if the agent is at least b_th sure every task is at 0, else w * the fraction that are."""
+def reference_task_credit(probs, b_th: float, credit: str = "linear") -> float:
+    """What one task earns under Eq. 6: linear, 1 if P(level 0) >= b_th else 0; per_level,
+    1 - l / (L - 1) with l the lowest level whose cumulative probability reaches b_th."""
+    L = len(probs)
+    if credit == "per_level":
+        acc, level = 0.0, L - 1
+        for l in range(L):
+            acc += probs[l]
+            if acc >= b_th:
+                level = l
+                break
+        return 1.0 - level / (L - 1)
+    return 1.0 if probs[0] >= b_th else 0.0
+
+
+def reference_belief_reward(belief, b_th: float, w: float, credit: str = "linear") -> float:
+    """Eq. 6: 1 if the agent is at least b_th sure every task is at 0, else w * the mean credit per task."""
     p, D, _ = np.shape(belief)
-    done = 0
+    earned, done = 0.0, 0
     for h in range(p):
         for d in range(D):
+            earned += reference_task_credit(belief[h][d], b_th, credit)
             if belief[h][d][0] >= b_th:
                 done += 1
     if done == p * D:
         return 1.0
-    return w * done / (p * D)
+    return w * earned / (p * D)
 
 
 def reference_system_reward(levels, scenario: ScenarioSpec) -> float:
-    """1 when every demand is 0, else system_w * the fraction at 0; or MADP's -sum of fire levels."""
+    """1 when every demand is 0, else system_w * the mean credit per task; or MADP's -sum of fire levels."""
     p, D = np.shape(levels)
     if scenario.system_reward == "negative_fire":
         return -float(sum(int(levels[h][FIRE]) for h in range(p)))
+    L = scenario.levels
     done = sum(1 for h in range(p) for d in range(D) if levels[h][d] == 0)
     if done == p * D:
         return 1.0
+    if scenario.credit == "per_level":
+        return scenario.system_w * sum(1.0 - int(levels[h][d]) / (L - 1) for h in range(p) for d in range(D)) / (p * D)
     return scenario.system_w * done / (p * D)
 
 
@@ -263,6 +300,7 @@ class ReferenceEnv:
         self.beliefs = np.zeros((self.n, self.scenario.houses, self.D, self.tables.levels))
         self.t = 0
         self.completion = -1
+        self.last_house = [[-1] * self.n for _ in range(self.n)]
 
     def _draw(self, probs) -> int:
         """An index of `probs` drawn with those probabilities (never one of probability 0)."""
@@ -290,6 +328,7 @@ class ReferenceEnv:
         self.beliefs = np.stack([b0.copy() for _ in range(self.n)])
         self.t = 0
         self.completion = -1
+        self.last_house = [[-1] * self.n for _ in range(self.n)]  # [i][j] house of j's last header i heard
         return self.beliefs.copy()
 
     def step(self, actions) -> ReferenceStep:
@@ -340,11 +379,21 @@ class ReferenceEnv:
         new = np.zeros_like(self.beliefs)
         for i in range(n):
             agent = self.team.agents[i]
+            assumed = []
+            if s.unheard == "last_known":  # unheard senders at the house of their last header
+                assumed = [(self.last_house[i][j], self.caps[j]) for j in range(n)
+                           if j != i and not heard[i, j] and self.last_house[i][j] >= 0]
             new[i] = reference_belief_update(self.beliefs[i], actions[i], self.caps[i], agent.sensing, agent.u,
-                                             obs[i], inbox[i], tb, self.inert)
+                                             obs[i], inbox[i], tb, self.inert, u_form=s.u_form, u_scope=s.u_scope,
+                                             assumed=assumed)
+        for i in range(n):
+            for j in range(n):
+                if heard[i, j]:
+                    self.last_house[i][j] = actions[j]
         self.beliefs = new
         # rewards
-        rewards = np.array([reference_belief_reward(new[i], a.b_th, a.w) for i, a in enumerate(self.team.agents)])
+        rewards = np.array([reference_belief_reward(new[i], a.b_th, a.w, s.credit)
+                            for i, a in enumerate(self.team.agents)])
         if self.completion < 0 and self.t >= self.completion_after and (levels == 0).all():
             self.completion = self.t
         return ReferenceStep(levels.copy(), obs, heard, heard_obs, new.copy(), rewards,

@@ -21,6 +21,12 @@ CHANNELS = ("all", "none", "ring")
 OBSERVATION_MODELS = ("levels", "flames")
 INITIAL_MODES = ("random", "heavy")
 SYSTEM_REWARDS = ("completion", "negative_fire")
+# Modelling choices the paper leaves open (docs/model.md, "Modelling variants"); the first is today's behaviour.
+U_FORMS = ("additive", "mixture")  # (bbar + u) / (1 + L u), or e^-u bbar + (1 - e^-u) / L: u a forgetting rate
+U_SCOPES = ("all", "news")  # the prior on every house each step, or only on houses the agent has news of
+UNHEARD = ("absent", "last_known")  # agents not heard this step: absent, or at the house of their last header
+CREDITS = ("linear", "per_level")  # Eq. 6's partial credit: per task done, or per severity level removed
+MODEL_CHOICES = ("u_form", "u_scope", "unheard", "credit")  # the scenario fields holding them
 AGENTS_MAX = 16
 HOUSES_MAX = 32
 HORIZON_MAX = 500
@@ -45,7 +51,7 @@ TRANSITION_BOUNDS = {  # in the order the validator checks them
     "extinguish_capability": Bound("int", 1, 200, nullable=True),
 }
 OBSERVATION_BOUNDS = {"model": Bound("choice", choices=OBSERVATION_MODELS), "base_accuracy": UNIT,
-                      "accuracy_slope": UNIT}
+                      "accuracy_slope": UNIT, "floor": Bound("float", 0.0, 0.5)}
 COMM_BOUNDS = {"channel": Bound("choice", choices=CHANNELS), "base_reliability": UNIT, "reliability_slope": UNIT,
                "corrupt_share": UNIT}
 SCENARIO_BOUNDS = {
@@ -61,6 +67,10 @@ SCENARIO_BOUNDS = {
     "system_reward": Bound("choice", choices=SYSTEM_REWARDS),
     "system_w": UNIT,
     "name": NAME,
+    "u_form": Bound("choice", choices=U_FORMS),
+    "u_scope": Bound("choice", choices=U_SCOPES),
+    "unheard": Bound("choice", choices=UNHEARD),
+    "credit": Bound("choice", choices=CREDITS),
 }
 BOUNDS = {"agent": AGENT_BOUNDS, "team": TEAM_BOUNDS, "scenario": SCENARIO_BOUNDS,
           "transition": TRANSITION_BOUNDS, "observation": OBSERVATION_BOUNDS, "comm": COMM_BOUNDS}
@@ -170,11 +180,13 @@ class TransitionParams:
 class ObservationParams:
     """Sensing: an agent reads the true level with accuracy(s) = base + slope * s,
     otherwise a neighbouring wrong level (l - 1 or l + 1, evenly; reflected at the ends).
-    `model="flames"` is MADP's FireFighting observation: Flames with 0.2/0.5/0.8."""
+    `model="flames"` is MADP's FireFighting observation: Flames with 0.2/0.5/0.8.
+    `floor` > 0: every outcome gets at least that probability, max(O, floor) renormalised per row."""
 
     model: str = "levels"
     base_accuracy: float = 0.5
     accuracy_slope: float = 0.09
+    floor: float = 0.0
 
     def validate(self, prefix: str = "scenario.observation") -> ObservationParams:
         B = OBSERVATION_BOUNDS
@@ -183,7 +195,8 @@ class ObservationParams:
         slope = B["accuracy_slope"].check(f"{prefix}.accuracy_slope", self.accuracy_slope)
         if base + slope * CAPABILITY_MAX > 1.0 + 1e-12:
             raise SpecError(f"{prefix}.accuracy_slope", "base_accuracy + 5 * accuracy_slope must be <= 1")
-        return ObservationParams(model, base, slope)
+        floor = B["floor"].check(f"{prefix}.floor", self.floor)
+        return ObservationParams(model, base, slope, floor)
 
 
 @dataclass(frozen=True)
@@ -216,6 +229,8 @@ class ScenarioSpec:
     training, started at the top level in evaluation (Sec. III-B1).
     `sudden_event`: step at which every fire jumps to the top level (evaluation).
     `deadline`: failure if not all demands are 0 by this step.
+    `u_form`, `u_scope`, `unheard`, `credit`: modelling choices the paper leaves open; the first choice
+    of each (`U_FORMS` ...) is the original model (docs/model.md, "Modelling variants").
     """
 
     houses: int = 3
@@ -233,6 +248,10 @@ class ScenarioSpec:
     observation: ObservationParams = field(default_factory=ObservationParams)
     comm: CommParams = field(default_factory=CommParams)
     name: str = ""
+    u_form: str = "additive"
+    u_scope: str = "all"
+    unheard: str = "absent"
+    credit: str = "linear"
 
     def validate(self, prefix: str = "scenario") -> ScenarioSpec:
         B = SCENARIO_BOUNDS
@@ -253,9 +272,10 @@ class ScenarioSpec:
         cm = _sub(self.comm, CommParams, f"{prefix}.comm")
         if ob.model == "flames" and self.rescue:
             raise SpecError(f"{prefix}.observation.model", "'flames' observes fire only; set rescue to false")
+        choices = {k: B[k].check(f"{prefix}.{k}", getattr(self, k)) for k in MODEL_CHOICES}
         return ScenarioSpec(
             houses, aux, levels, self.rescue, horizon, discount, initial, ev, dl, sysr, sysw,
-            tr, ob, cm, str(self.name),
+            tr, ob, cm, str(self.name), **choices,
         )
 
     @property

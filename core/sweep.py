@@ -347,16 +347,11 @@ def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
         "seed_scores": [float(t.score.mean()) for t in trials],
         "trials": int(sum(len(t.score) for t in trials)),
     }
-    for key in COMPLETION_KEYS:  # the completion-only score, where core.evaluation's summaries give it
-        vals = [r.get(key) for r in reports]
-        if any(v is not None for v in vals):
-            out["completion_score"] = stats.mean_summary([_opt(v) for v in vals])
-            break
+    # the completion-only score (system_w = 0), where core.evaluation's summaries record it
+    vals = [r.get("completion_score") for r in reports]
+    if any(v is not None for v in vals):
+        out["completion_score"] = stats.mean_summary([_opt(v) for v in vals])
     return out
-
-
-# Names the evaluation summary may give the completion-only score (system_w = 0) under; read when present.
-COMPLETION_KEYS = ("completion_score", "completion_only", "completion_only_mean")
 
 
 def summarize(p: SweepPlan, results: dict[str, dict]) -> dict:
@@ -378,12 +373,25 @@ def summarize(p: SweepPlan, results: dict[str, dict]) -> dict:
         })
     axes = [{"field": v.field, "label": v.label, "agents": list(v.agents) if v.agents else None,
              "values": list(v.values), "labels": [value_text(v.field, x) for x in v.values]} for v in spec.vary]
-    return {
+    return _clean({
         "name": spec.name, "vary": axes, "shape": list(spec.shape), "seeds": spec.seeds,
         "seed_list": [spec.base.seed + k for k in range(spec.seeds)], "episodes": spec.base.episodes,
         "trials": spec.trials, "runs_total": spec.runs, "base": _brief(spec.base), "points": points,
         "grid": grid(spec, points),
-    }
+    })
+
+
+def _clean(x: Any) -> Any:
+    """Strict JSON: NaN (an interval that does not exist) becomes None, tuples lists, numpy scalars numbers."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def _brief(cfg: TrainConfig) -> dict:

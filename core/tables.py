@@ -100,6 +100,15 @@ def rescue_table(s: ScenarioSpec, kmax: int) -> np.ndarray:
 
 
 def observation_table(s: ScenarioSpec) -> np.ndarray:
+    o = _observation_table(s)
+    eps = s.observation.floor
+    if eps > 0:  # every outcome keeps at least eps before renormalising (0: the table untouched, bit for bit)
+        o = np.maximum(o, eps)
+        o /= o.sum(-1, keepdims=True)
+    return o
+
+
+def _observation_table(s: ScenarioSpec) -> np.ndarray:
     L, op = s.levels, s.observation
     S = CAPABILITY_MAX + 1
     if op.model == "flames":
