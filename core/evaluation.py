@@ -9,6 +9,13 @@ their actions agree, same draws. So does `optimum`, the team's potential
 state fits the solver's budget, else the look-ahead heuristic, labelled so.
 Every summary then gets `potential_fraction`, the share of the way from
 random to the optimum on the same trials.
+
+Beside the partial-credit score every trial has its completion-only score: the
+discounted system score with `system_w = 0` (1 per step with every demand at
+0). Without a sudden event the all-zero state is absorbing, so it is a function
+of the completion step (`completion_only_score`); a sudden event can undo a
+completion before it, which the completion step (counted from the event on)
+does not see, so the rollout sums it directly.
 """
 
 from __future__ import annotations
@@ -61,18 +68,35 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class TrialResults:
-    score: np.ndarray  # [N] discounted system score
+    score: np.ndarray  # [N] discounted system score (the scenario's system_w: partial credit)
     completion_step: np.ndarray  # [N] int, -1 if never complete
     failed: np.ndarray  # [N] bool
+    completion_score: np.ndarray | None = None  # [N] the same score with system_w = 0; None: not recorded
 
     def summary(self) -> dict:
-        return summarize(self.score, self.completion_step, self.failed)
+        return summarize(self.score, self.completion_step, self.failed, self.completion_score)
 
     def rows(self) -> list[dict]:
+        cs = self.completion_score if self.completion_score is not None else [None] * len(self.score)
         return [
-            {"trial": i, "score": float(s), "completion_step": (int(c) if c >= 0 else None), "failed": bool(f)}
-            for i, (s, c, f) in enumerate(zip(self.score, self.completion_step, self.failed, strict=True))
+            {"trial": i, "score": float(s), "completion_step": (int(c) if c >= 0 else None), "failed": bool(f),
+             "completion_score": None if x is None else float(x)}
+            for i, (s, c, f, x) in enumerate(zip(self.score, self.completion_step, self.failed, cs, strict=True))
         ]
+
+    def part(self, sl: slice) -> TrialResults:
+        cs = None if self.completion_score is None else self.completion_score[sl]
+        return TrialResults(self.score[sl], self.completion_step[sl], self.failed[sl], cs)
+
+
+def completion_only_score(completion_step: np.ndarray, horizon: int, discount: float) -> np.ndarray:
+    """The discounted score with system_w = 0 from the first completion step c (1-based; -1: never), when the
+    all-zero state is absorbing (no sudden event): reward 1 after every step c..h, sum_{t=c-1}^{h-1} gamma^t."""
+    c = np.asarray(completion_step)
+    steps = np.arange(horizon)
+    disc = discount ** steps.astype(float)
+    tail = np.concatenate([np.cumsum(disc[::-1])[::-1], [0.0]])  # tail[k] = sum_{t>=k} gamma^t
+    return np.where(c >= 1, tail[np.clip(c - 1, 0, horizon)], 0.0)
 
 
 @dataclass(frozen=True)
@@ -87,7 +111,7 @@ def mean_ci(x: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(stats.t_interval(x)[:4])
 
 
-def summarize(score, completion, failed) -> dict:
+def summarize(score, completion, failed, completion_score=None) -> dict:
     m, s, lo, hi = mean_ci(score)
     done = completion >= 0
     cm, cs, clo, chi = mean_ci(completion[done]) if done.any() else (None,) * 4
@@ -97,7 +121,16 @@ def summarize(score, completion, failed) -> dict:
         "failure_rate": fr, "failure_ci95": [flo, fhi],
         "completed": float(done.mean()), "completion_step_mean": cm, "completion_step_std": cs,
         "completion_step_ci95": [clo, chi] if cm is not None else None,
+        **completion_summary(completion_score),
     }
+
+
+def completion_summary(completion_score) -> dict:
+    """The completion-only score's mean and 95% t-interval (None when the trials did not record it)."""
+    if completion_score is None or len(completion_score) == 0:
+        return {"completion_score": None, "completion_score_ci95": None}
+    m, _, lo, hi = mean_ci(np.asarray(completion_score, dtype=float))
+    return {"completion_score": m, "completion_score_ci95": [lo, hi]}
 
 
 Policy = Callable[[env.EnvState, int], np.ndarray]
@@ -107,13 +140,14 @@ def rollout(params: env.EnvParams, keys: np.ndarray, policy: Policy, deadline: i
     """Run the batch to the horizon; the score discounts the system reward by the scenario's discount."""
     s = params.scenario
     state = env.reset(keys, params)
-    score = np.zeros(params.batch)
+    score, only = np.zeros(params.batch), np.zeros(params.batch)
     for t in range(s.horizon):
         state, info = env.step(state, policy(state, t), params)
         score += s.discount**t * info.system_reward
+        only += s.discount**t * (state.levels == 0).reshape(params.batch, -1).all(-1)  # system_w = 0
     comp = state.completion
     failed = (comp < 0) | (comp > deadline)
-    return TrialResults(score, comp, failed)
+    return TrialResults(score, comp, failed, only)
 
 
 def eval_params(scenario: ScenarioSpec, teams: list[TeamSpec], cfg: EvalConfig) -> env.EnvParams:
@@ -218,7 +252,7 @@ def _evaluate_optimum(cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray, 
         info.update(value=float(res.score.mean()), seconds=time.perf_counter() - t0, cached=False,
                     window=WINDOW, search="exhaustive" if policy.problem is not None else "coordinate ascent",
                     note="a full-information policy, not an optimum: no bound")
-    return OptimumResults(res.score, res.completion_step, res.failed, potential=info)
+    return OptimumResults(res.score, res.completion_step, res.failed, res.completion_score, potential=info)
 
 
 def potential_report(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) -> dict:
@@ -246,8 +280,7 @@ def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalC
     policy = learned_policy(lambda b: q_values(net, b, K, n), theta)
     res = rollout(params, trial_keys(cfg, K), policy, params.scenario.deadline or params.scenario.horizon)
     N = cfg.trials
-    return [TrialResults(res.score[k * N:(k + 1) * N], res.completion_step[k * N:(k + 1) * N],
-                         res.failed[k * N:(k + 1) * N]) for k in range(K)]
+    return [res.part(slice(k * N, (k + 1) * N)) for k in range(K)]
 
 
 def report(learned: TrialResults, baselines: dict[str, TrialResults]) -> dict:

@@ -33,7 +33,8 @@ from .evaluation import summarize as trial_summary
 from .learner import LearnerParams, TrainConfig, Trainer, stack_key
 from .specs import ScenarioSpec, TeamSpec
 
-BRIEF = ("mean", "ci95", "std", "failure_rate", "completion_step_mean")  # a baseline's fields in a summary
+# a baseline's fields in a summary; completion_score: the same score with system_w = 0 (completion only)
+BRIEF = ("mean", "ci95", "std", "failure_rate", "completion_step_mean", "completion_score", "completion_score_ci95")
 
 
 class Stopped(Exception):  # noqa: N818 - control flow, not an error
@@ -295,8 +296,10 @@ def beside(results: dict[str, dict], labels: list[str], mean: float | None = Non
 
 
 def pooled(trials: list[TrialResults]) -> TrialResults:
+    only = None if any(t.completion_score is None for t in trials) else np.concatenate([t.completion_score
+                                                                                          for t in trials])
     return TrialResults(np.concatenate([t.score for t in trials]), np.concatenate([t.completion_step for t in trials]),
-                        np.concatenate([t.failed for t in trials]))
+                        np.concatenate([t.failed for t in trials]), only)
 
 
 def generic_summary(plan: Plan, results: dict[str, dict]) -> dict:
@@ -304,7 +307,7 @@ def generic_summary(plan: Plan, results: dict[str, dict]) -> dict:
     rows = []
     for v, labels in plan.by_variant().items():
         p = pooled([results[lab]["trials"] for lab in labels])
-        s = trial_summary(p.score, p.completion_step, p.failed)
+        s = trial_summary(p.score, p.completion_step, p.failed, p.completion_score)
         last = [float(np.mean([r["system_score"] for r in results[lab]["curve"][-20:]])) for lab in labels]
         rows.append({"label": v, "x": v, **s, "seeds": len(labels), "runs": labels,
                      "score_last20": float(np.mean(last)), **beside(results, labels, s["mean"])})

@@ -38,6 +38,7 @@ def variant_stats(trials: list[TrialResults]) -> dict:
     cs = float(comp[done].std(ddof=1)) if done.sum() > 1 else None
     per_seed_std = [float(t.score.std(ddof=1)) for t in trials]
     sd, sdlo, sdhi, _ = seed_ci(per_seed_std, np.array(per_seed_std))
+    only = completion_only(trials)
     return {
         # std: the trial spread within a seed, averaged over seeds (pooling would count seed spread as noise)
         "mean": m, "ci95": [lo, hi], "ci_basis": basis, "std": sd, "std_per_seed": per_seed_std,
@@ -45,8 +46,18 @@ def variant_stats(trials: list[TrialResults]) -> dict:
         "failure_rate": fr, "failure_ci95": [max(0.0, flo), min(1.0, fhi)],
         "completion_step_mean": cm, "completion_step_std": cs, "completed": float(done.mean()),
         "seeds": len(trials), "trials": int(len(score)),
-        "seed_means": [float(t.score.mean()) for t in trials],
+        "seed_means": [float(t.score.mean()) for t in trials], **only,
     }
+
+
+def completion_only(trials: list[TrialResults]) -> dict:
+    """The completion-only score (system_w = 0) with the same seed-level interval as the score; None when
+    a run's trials did not record it."""
+    if any(t.completion_score is None for t in trials):
+        return {"completion_score": None, "completion_score_ci95": None}
+    m, lo, hi, _ = seed_ci([float(t.completion_score.mean()) for t in trials],
+                           np.concatenate([t.completion_score for t in trials]))
+    return {"completion_score": m, "completion_score_ci95": [lo, hi]}
 
 
 def histogram(scores: np.ndarray, bins: int = 30, lo: float | None = None, hi: float | None = None) -> dict:

@@ -150,19 +150,23 @@ def markdown(results: dict) -> str:
         lines += ["", f"## {s['figure']} ({name}): {s['title']}", "",
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
                   f"trials per run; protocol {json.dumps(s['protocol'])}.", "",
-                  f"| {s['x_label']} | mean score | 95% CI | std | failure rate | first completion step "
-                  "| of potential | stay: score / failure | random: score / failure | optimum: score / failure |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  f"| {s['x_label']} | mean score | 95% CI | completion-only | std | failure rate "
+                  "| first completion step | of potential | stay: score / completion-only / failure "
+                  "| random: score / completion-only / failure | optimum: score / completion-only / failure |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for v in s["variants"]:
             b = v.get("baselines", {})
-            base = " | ".join(f"{_fmt(b[k]['mean'])} / {_fmt(b[k]['failure_rate'])}" if k in b else "-"
-                              for k in ("stay", "random", "optimum"))
+            base = " | ".join(f"{_fmt(b[k]['mean'])} / {_fmt(b[k].get('completion_score'))} / "
+                              f"{_fmt(b[k]['failure_rate'])}" if k in b else "-" for k in ("stay", "random", "optimum"))
             lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
-                         f"{_fmt(v['std'])} | {_fmt(v['failure_rate'])} | {_fmt(v['completion_step_mean'], 1)} "
-                         f"| {_fmt(v.get('potential_fraction'))} | {base} |")
+                         f"{_fmt(v.get('completion_score'))} | {_fmt(v['std'])} | {_fmt(v['failure_rate'])} | "
+                         f"{_fmt(v['completion_step_mean'], 1)} | {_fmt(v.get('potential_fraction'))} | {base} |")
         same = [v for v in s["variants"] if v.get("same_as")]
         if same:
             lines += [""] + [f"*{s['x_label']} = {v['x']}*: {v['note']}." for v in same]
+        lines += ["", "*completion-only*: the same discounted system score with `system_w = 0` (reward only with "
+                  "every demand at 0), on the same trials; *mean score* gives partial credit (the scenario's "
+                  "`system_w`)."]
         pots = {(v.get("potential") or {}).get("method") for v in s["variants"]} - {None}
         if pots:
             lines += ["", "*of potential*: the fraction of the way from random to the optimum on the same trials; "

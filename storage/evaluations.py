@@ -19,10 +19,11 @@ def insert(c: sqlite3.Connection, *, run_id: int, job_id: int | None, protocol: 
     eval_id = int(cur.lastrowid)
     for policy, rows in trials.items():
         c.executemany(
-            "INSERT INTO evaluations (eval_id, run_id, policy, trial, score, completion_step, failed) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO evaluations (eval_id, run_id, policy, trial, score, completion_step, failed, "
+            "completion_score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             [(eval_id, run_id, policy, int(r["trial"]), float(r["score"]),
-              None if r["completion_step"] is None else int(r["completion_step"]), int(bool(r["failed"])))
+              None if r["completion_step"] is None else int(r["completion_step"]), int(bool(r["failed"])),
+              None if r.get("completion_score") is None else float(r["completion_score"]))
              for r in rows],
         )
     return eval_id
@@ -49,12 +50,13 @@ def for_job(c: sqlite3.Connection, job_id: int) -> list[dict]:
 
 
 def trials(c: sqlite3.Connection, eval_id: int, policy: str | None = None) -> dict[str, list[dict]]:
-    q = "SELECT policy, trial, score, completion_step, failed FROM evaluations WHERE eval_id = ?"
+    q = "SELECT policy, trial, score, completion_step, failed, completion_score FROM evaluations WHERE eval_id = ?"
     args: list = [eval_id]
     if policy is not None:
         q += " AND policy = ?"
         args.append(policy)
     out: dict[str, list[dict]] = {}
-    for p, t, s, cs, f in c.execute(q + " ORDER BY policy, trial", args):
-        out.setdefault(p, []).append({"trial": t, "score": s, "completion_step": cs, "failed": bool(f)})
+    for p, t, s, cs, f, only in c.execute(q + " ORDER BY policy, trial", args):
+        out.setdefault(p, []).append({"trial": t, "score": s, "completion_step": cs, "failed": bool(f),
+                                      "completion_score": only})
     return out

@@ -126,8 +126,14 @@ def v2_explorations(c: sqlite3.Connection) -> None:
     c.execute("PRAGMA writable_schema=OFF")
 
 
+# Each trial's completion-only score (the discounted system score with system_w = 0; NULL: evaluated before
+# version 3). Adding a nullable column rewrites nothing.
+V3 = """
+ALTER TABLE evaluations ADD COLUMN completion_score REAL;
+"""
+
 # a step is an SQL script or a function of the connection (inside the migrating transaction)
-MIGRATIONS: list = [V1, v2_explorations]
+MIGRATIONS: list = [V1, v2_explorations, V3]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

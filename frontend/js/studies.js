@@ -40,8 +40,14 @@ export function baselinesTable(name, study) {
   const anyPotential = vs.some((v) => potentialText(potentialOf(v)));
   const heuristic = vs.some((v) => isHeuristic(potentialOf(v)));
   const mean = (s) => (s && s.mean !== undefined ? num(s.mean, 3) : "—");
+  // beside the partial-credit score, the completion-only one (system_w = 0) on the same trials, where stored
+  const withOnly = vs.some((v) => v.completion_score !== undefined && v.completion_score !== null);
+  const cell = (s) => [mean(s), withOnly && s && s.completion_score !== undefined && s.completion_score !== null
+    ? h("div", { class: "small muted", dataset: { only: "" } }, `${num(s.completion_score, 3)} completion-only`) : null];
   return h("div", { class: "table-wrap baselines" }, h("h3", { class: "table-title" }, "Each variant beside its baselines",
-    withFraction ? h("span", { class: "faint small", style: { fontWeight: 400 } }, ` · of potential: ${FRACTION_HELP}`) : null),
+    withFraction ? h("span", { class: "faint small", style: { fontWeight: 400 } }, ` · of potential: ${FRACTION_HELP}`) : null,
+    withOnly ? h("span", { class: "faint small", style: { fontWeight: 400 } },
+      " · each score with partial credit, and below it the completion-only score (reward only with every demand at 0)") : null),
   h("table", { class: "data", id: `baselines-${name}` },
     h("caption", { class: "sr-only" }, `${study.figure}: each variant beside its baselines`),
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, study.x_label || "variant"), h("th", { scope: "col", class: "num" }, "Team"),
@@ -50,10 +56,10 @@ export function baselinesTable(name, study) {
       anyPotential ? h("th", { scope: "col" }, "Potential") : null)),
     h("tbody", {}, vs.map((v) => h("tr", { dataset: { variant: v.label } },
       h("th", { scope: "row" }, String(v.label), v.same_as ? h("div", { class: "small faint" }, v.note) : null),
-      h("td", { class: "num" }, mean(v)),
+      h("td", { class: "num" }, cell(v)),
       withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
       ...names.map((k) => h("td", { class: "num", dataset: { col: k }, title: policyName(k, potentialOf(v)) },
-        mean((v.baselines || {})[k]))),
+        cell((v.baselines || {})[k]))),
       anyPotential ? h("td", { class: `small ${isHeuristic(potentialOf(v)) ? "heuristic" : "muted"}` },
         potentialText(potentialOf(v), { prefix: false }) || "—") : null)))));
 }

@@ -122,7 +122,7 @@ def eval_run_summary(summary: dict) -> dict:
     t = summary["team"]
     return {"mean_score": t["mean"], "score_std": t["std"], "score_ci95": t["ci95"],
             "failure_rate": t["failure_rate"], "completion_step_mean": t["completion_step_mean"],
-            "eval_trials": t["trials"],
+            "completion_score": t.get("completion_score"), "eval_trials": t["trials"],
             "baseline_mean_score": {k: v["mean"] for k, v in summary["baselines"].items()}}
 
 
@@ -172,4 +172,5 @@ def trial_results(rows: list[dict]) -> TrialResults:
     score = np.array([r["score"] for r in rows], dtype=float)
     comp = np.array([-1 if r["completion_step"] is None else r["completion_step"] for r in rows], dtype=int)
     failed = np.array([bool(r["failed"]) for r in rows])
-    return TrialResults(score, comp, failed)
+    only = [r.get("completion_score") for r in rows]  # None: stored before the completion-only score was kept
+    return TrialResults(score, comp, failed, None if any(x is None for x in only) else np.array(only, dtype=float))

@@ -116,3 +116,45 @@ def test_beyond_the_budget_the_optimum_is_the_labelled_heuristic():
     assert pot["method"] == "heuristic" and pot["states"] == 25**5 and "starts" not in pot
     assert pot["value"] == pytest.approx(res.score.mean())
     assert "bound" in pot["note"] and "not" in pot["note"]
+
+
+def _rollouts(protocol: dict):
+    """The same trials of `stay` and random under the scenario's system_w (0.4) and under system_w = 0."""
+    from dataclasses import replace
+
+    p = presets.get_preset("fig4-nh1")
+    cfg = EvalConfig(trials=400, baselines=("stay", "random"), **protocol)
+    partial = evaluate_baselines(p.scenario, p.team, cfg)
+    only = evaluate_baselines(replace(p.scenario, system_w=0.0).validate(), p.team, cfg)
+    return p.scenario, partial, only
+
+
+def test_completion_only_score_is_a_rollout_with_system_w_0_and_a_function_of_the_completion_step():
+    from core.evaluation import completion_only_score
+
+    sc, partial, only = _rollouts({})
+    for name in ("stay", "random"):
+        r, o = partial[name], only[name]
+        np.testing.assert_array_equal(r.completion_step, o.completion_step)  # same trials, same draws
+        assert (r.score > o.score).any()  # partial credit is counted in one and not the other
+        np.testing.assert_allclose(r.completion_score, o.score, atol=1e-12)
+        np.testing.assert_allclose(o.completion_score, o.score, atol=1e-12)
+        # no sudden event: the all-zero state is absorbing, so the completion step determines it
+        np.testing.assert_allclose(completion_only_score(r.completion_step, sc.horizon, sc.discount),
+                                   r.completion_score, atol=1e-12)
+        s = r.summary()
+        assert s["completion_score"] == pytest.approx(r.completion_score.mean())
+        assert s["completion_score_ci95"][0] < s["completion_score"] < s["completion_score_ci95"][1]
+    # a known case: complete after step 3 of 5 with gamma 0.5 earns 0.5^2 + 0.5^3 + 0.5^4
+    assert completion_only_score(np.array([3, -1, 1]), 5, 0.5) == pytest.approx([0.4375, 0.0, 1.9375])
+
+
+def test_under_a_sudden_event_the_completion_only_score_is_summed_not_derived():
+    from core.evaluation import completion_only_score
+
+    sc, partial, only = _rollouts({"sudden_event": 10, "deadline": 30})
+    r, o = partial["stay"], only["stay"]
+    np.testing.assert_allclose(r.completion_score, o.score, atol=1e-12)
+    # completions before the event earn reward the completion step (counted from the event on) does not see
+    derived = completion_only_score(r.completion_step, sc.horizon, sc.discount)
+    assert (r.completion_score > derived + 1e-9).any() and (r.completion_score >= derived - 1e-12).all()

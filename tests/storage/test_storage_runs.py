@@ -60,9 +60,9 @@ def test_curve_upsert_truncate_after(st):
 def test_evaluation_round_trip_and_latest(st):
     job = _finished_job(st, [run_row("a")])
     rid = job["run_ids"][0]
-    trials = {"team": [{"trial": i, "score": i / 2, "completion_step": None if i % 2 else i, "failed": bool(i % 2)}
-                       for i in range(4)], "random": [{"trial": 0, "score": 0.0, "completion_step": 3,
-                                                      "failed": False}]}
+    trials = {"team": [{"trial": i, "score": i / 2, "completion_step": None if i % 2 else i, "failed": bool(i % 2),
+                        "completion_score": i / 4} for i in range(4)],
+              "random": [{"trial": 0, "score": 0.0, "completion_step": 3, "failed": False}]}
     e1 = st.save_evaluation(job["id"], 1, rid, protocol={"trials": 4}, summary={"team": {"mean": 1.0},
                             "baselines": {}}, trials=trials, code_version="v", run_summary={"mean_score": 1.0})
     e2 = st.save_evaluation(job["id"], 1, rid, protocol={"trials": 4}, summary={"team": {"mean": float("nan")},
@@ -70,7 +70,8 @@ def test_evaluation_round_trip_and_latest(st):
     ev = st.evaluation(rid)
     assert ev["id"] == e2 and ev["summary"]["team"]["mean"] is None  # NaN stored as null
     ev1 = st.evaluation(rid, e1)
-    assert ev1["trials"]["team"] == trials["team"] and ev1["trials"]["random"] == trials["random"]
+    assert ev1["trials"]["team"] == trials["team"]
+    assert ev1["trials"]["random"] == [{**trials["random"][0], "completion_score": None}]  # not given: null
     assert st.evaluation(rid + 1, e1) is None
     assert st.get_run(rid)["summary"] == {"mean_score": 1.0, "eval_id": e1}
     assert [e["id"] for e in st.evaluations_for_job(job["id"])] == [e1, e2]

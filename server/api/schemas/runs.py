@@ -164,6 +164,8 @@ class TrialRow(BaseModel):
     score: float
     completion_step: int | None
     failed: bool
+    completion_score: float | None = Field(None, description="the discounted score with system_w = 0 "
+                                           "(completion only); null for evaluations stored before it was kept")
 
 
 class EvaluationPublic(BaseModel):
