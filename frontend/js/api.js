@@ -109,7 +109,11 @@ export const api = {
   cancel: (id) => request("POST", `/api/jobs/${id}/cancel`),
 
   runs: (params) => request("GET", `/api/runs${qs(params)}`),
+  /** What the runs list's filters can be set to, with counts. */
+  runFacets: () => request("GET", "/api/runs/facets"),
   run: (id) => request("GET", `/api/runs/${id}`),
+  /** Set a run's tags and/or label: {tags: [...], label: "..."}. */
+  editRun: (id, body) => request("PATCH", `/api/runs/${id}`, body),
   deleteRun: (id) => request("DELETE", `/api/runs/${id}`),
   curve: (id, { after = null, window = null } = {}) => request("GET", `/api/runs/${id}/curve${qs({ after, window })}`),
   evaluation: (id, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ eval_id: evalId })}`),

@@ -1,6 +1,6 @@
 // One run: its live learning curve, its evaluation (histogram against the baselines, the optimum and each
-// score's share of the potential), a form to evaluate it again under another protocol, and its full config
-// (open it in the composer to vary it).
+// score's share of the potential), a form to evaluate it again under another protocol, its full config
+// (open it in the composer to vary it), and its label and tags (PATCH /api/runs/{id}).
 import { api, csvUrl, forgetRun, poll } from "./api.js";
 import { chartBox, color, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
@@ -57,8 +57,10 @@ export function mount(root, { arg }) {
   const evalForm = h("div", {});
   const configBody = h("div", {});
   const configActions = h("div", { class: "row" });
+  const tagsBody = h("div", {});
   root.append(h("div", { class: "grid two" },
-    h("div", { class: "stack" }, curveCard, card("Configuration", { id: "config-card", actions: configActions, body: configBody })),
+    h("div", { class: "stack" }, curveCard, card("Configuration", { id: "config-card", actions: configActions, body: configBody }),
+      card("Label and tags", { id: "tags-card", sub: "a tag filters the Runs list", body: tagsBody })),
     h("div", { class: "stack" }, evalCard, card("Evaluate again", { id: "evaluate-card", body: evalForm }))));
 
   function paintHead() {
@@ -227,6 +229,55 @@ export function mount(root, { arg }) {
     return msg;
   }
 
+  // The form is filled once (and after a save), never by a poll, so typing is not overwritten.
+  const labelIn = h("input", { type: "text", id: "run-label", maxlength: 64, dataset: { field: "label" } });
+  const tagsIn = h("input", { type: "text", id: "run-tags", dataset: { field: "tags" }, "aria-describedby": "run-tags-hint" });
+  const chipsEl = h("div", { class: "run-tags", id: "run-tag-chips" });
+  const tagsMsg = h("div", { id: "tags-msg" });
+  const saveBtn = h("button", { type: "button", class: "btn", id: "save-tags" }, "Save");
+  function paintTagChips() {
+    fill(chipsEl, run.tags.length ? run.tags.map((t) => h("a", { class: "chip", href: `#/runs?tag=${encodeURIComponent(t)}`,
+      title: `Runs tagged ${t}` }, `#${t}`)) : h("span", { class: "small muted" }, "No tags yet."));
+  }
+  function paintTagForm() {
+    labelIn.value = run.label;
+    tagsIn.value = run.tags.join(" ");
+    paintTagChips();
+  }
+  fill(tagsBody, h("div", { class: "card-b", id: "tags-form" }, chipsEl,
+    h("div", { class: "fields", style: { marginTop: "10px" } },
+      h("div", { class: "field" }, h("label", { for: "run-label" }, "Label"), labelIn),
+      h("div", { class: "field" }, h("label", { for: "run-tags" }, "Tags"), tagsIn,
+        h("span", { class: "hint", id: "run-tags-hint" }, "separated by spaces or commas; letters, digits and _ . : - (at most 32 each, 16 tags)"))),
+    h("div", { class: "row", style: { marginTop: "10px" } }, saveBtn, tagsMsg)));
+  saveBtn.addEventListener("click", async () => {
+    for (const el of tagsBody.querySelectorAll(".invalid")) el.classList.remove("invalid");
+    for (const el of tagsBody.querySelectorAll(".field-error")) el.remove();
+    fill(tagsMsg);
+    const tags = tagsIn.value.split(/[\s,]+/).filter(Boolean);
+    saveBtn.disabled = true;
+    try {
+      run = await api.editRun(id, { tags, label: labelIn.value.trim() });
+      forgetRun(id);
+      paintHead();
+      paintTagForm();
+      fill(tagsMsg, h("span", { class: "small muted" }, "Saved."));
+      announce(`Run ${id}: label and tags saved`);
+    } catch (e) {
+      const el = e.field && e.field.startsWith("tags") ? tagsIn : e.field === "label" ? labelIn : null;
+      if (el) {
+        el.classList.add("invalid");
+        el.setAttribute("aria-invalid", "true");
+        el.closest(".field").append(h("div", { class: "field-error" }, e.detail));
+        el.focus();
+      }
+      fill(tagsMsg, h("span", { class: "field-error", role: "alert" }, e.detail));
+    } finally {
+      saveBtn.disabled = false;
+    }
+  });
+  tagsIn.addEventListener("input", () => tagsIn.removeAttribute("aria-invalid"));
+
   let evalMsg = null;
   const stop = poll(async () => {
     let fresh;
@@ -245,6 +296,7 @@ export function mount(root, { arg }) {
     run = fresh;
     if (first) {
       paintConfig();
+      paintTagForm();
       evalMsg = paintEvalForm();
       stopCurve = liveCurve(chart, id, {
         onUpdate: (c) => {
@@ -254,6 +306,7 @@ export function mount(root, { arg }) {
     }
     paintHead();
     paintStats();
+    paintTagChips();
     await paintEvaluation();
     if (pendingEval) {
       const job = await api.job(pendingEval);

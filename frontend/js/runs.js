@@ -1,12 +1,19 @@
-// Runs: a sortable, filterable table of every training run; tick several and compare them.
-import { api, mapLimit, poll, runDetail } from "./api.js";
+// Runs: one page of the runs the server filters and sorts (GET /api/runs: each run's team and scenario in
+// short form, seed, status and evaluation score in one request); filters, sort and page live in the URL, so a
+// copied link reopens the same list. Tick runs on any page and compare them.
+import { api, poll } from "./api.js";
 import { csvButton } from "./csv.js";
 import { card, emptyState, fill, h, icon, statusPill } from "./dom.js";
 import { ago, ci, num, pct, stamp } from "./format.js";
 import { go, idList, replaceParams } from "./state/url.js";
 
 const ACTIVE = new Set(["queued", "running"]);
+const STATUSES = ["queued", "running", "succeeded", "failed", "cancelled"];
+const PAGE_SIZES = [25, 50, 100, 200];
+const COMPARE_MAX = 20; // what the compare view takes
+const FILTERS = ["q", "preset", "team", "scenario", "tag", "status"];
 
+/** A full config's team in short form (the run and compare pages; the list has the server's `team.text`). */
 export function teamText(config) {
   if (!config) return "";
   const ag = config.team.agents;
@@ -26,122 +33,133 @@ export function scenarioText(config) {
   return bits.join(" · ");
 }
 
+// `sort`: the server's sort key (GET /api/runs ?sort=); numeric columns sort descending on the first click.
 const COLUMNS = [
-  { key: "id", label: "Run", num: true, value: (r) => r.id },
-  { key: "label", label: "Label", value: (r) => r.label || "" },
-  { key: "team", label: "Team", value: (r, d) => teamText(d && d.config) },
-  { key: "scenario", label: "Scenario", value: (r, d) => scenarioText(d && d.config) },
-  { key: "seed", label: "Seed", num: true, value: (r) => r.seed },
-  { key: "status", label: "Status", value: (r) => r.status },
-  { key: "episodes", label: "Episodes", num: true, value: (r) => r.episodes_done },
-  { key: "score", label: "Mean score", num: true, value: (r) => r.summary.mean_score ?? null, title: "mean discounted system score over the evaluation trials, with 95% CI" },
-  { key: "failure", label: "Failure", num: true, value: (r) => r.summary.failure_rate ?? null, title: "share of evaluation trials not completed by the deadline" },
-  { key: "final", label: "Last 20 ep.", num: true, value: (r) => r.summary.score_last20 ?? null, title: "training system score, mean of the last 20 episodes" },
-  { key: "created", label: "Created", value: (r) => r.created_at },
+  { sort: "id", label: "Run", num: true },
+  { sort: "label", label: "Label" },
+  { sort: "team", label: "Team" },
+  { sort: "scenario", label: "Scenario" },
+  { sort: "seed", label: "Seed", num: true },
+  { sort: "status", label: "Status" },
+  { sort: "episodes", label: "Episodes", num: true },
+  { sort: "score", label: "Mean score", num: true, title: "mean discounted system score over the evaluation trials, with 95% CI" },
+  { sort: "failure_rate", label: "Failure", num: true, title: "share of evaluation trials not completed by the deadline" },
+  { sort: "final_score", label: "Last 20 ep.", num: true, title: "training system score, mean of the last 20 episodes" },
+  { sort: "created_at", label: "Created" },
 ];
 
+function option(value, text, current) {
+  return h("option", { value, selected: value === current }, text);
+}
+
 export function mount(root, { params }) {
-  let runs = [];
-  const details = new Map();
+  const f = Object.fromEntries(FILTERS.map((k) => [k, params[k] || ""]));
+  let sort = COLUMNS.some((c) => c.sort === String(params.sort || "").replace(/^-/, "")) ? params.sort : "-id";
+  let size = PAGE_SIZES.includes(Number(params.size)) ? Number(params.size) : 50;
+  let page = Math.max(1, Number.parseInt(params.page, 10) || 1);
   const selected = new Set(idList(params.sel));
-  let sort = params.sort || "-id";
-  let q = params.q || "";
-  let status = params.status || "";
-  let preset = params.preset || "";
+  let res = null; // the last page: {items, total, limit, offset}
+  let facets = null;
   const rowSig = new Map();
   const rowEl = new Map();
 
-  const search = h("input", { type: "search", id: "runs-search", placeholder: "label, preset, tag, team…", value: q, style: { width: "240px" } });
-  const statusSel = h("select", { id: "runs-status" }, h("option", { value: "" }, "any status"),
-    ...["queued", "running", "succeeded", "failed", "cancelled"].map((s) => h("option", { value: s }, s)));
-  statusSel.value = status;
-  const presetSel = h("select", { id: "runs-preset" }, h("option", { value: "" }, "any preset"));
+  const search = h("input", { type: "search", id: "runs-search", placeholder: "label or preset…", value: f.q, maxlength: 64, style: { width: "200px" } });
+  const selects = {
+    preset: h("select", { id: "runs-preset" }), team: h("select", { id: "runs-team" }),
+    scenario: h("select", { id: "runs-scenario" }), tag: h("select", { id: "runs-tag" }),
+    status: h("select", { id: "runs-status" }),
+  };
+  const sizeSel = h("select", { id: "runs-size" }, ...PAGE_SIZES.map((n) => option(String(n), `${n} per page`, String(size))));
+  const prevBtn = h("button", { type: "button", class: "btn sm", id: "runs-prev" }, "Previous");
+  const nextBtn = h("button", { type: "button", class: "btn sm", id: "runs-next" }, "Next");
+  const pageText = h("span", { class: "small muted", id: "runs-page", "aria-live": "polite" });
   const compareBtn = h("button", { type: "button", class: "btn primary", id: "compare-selected" }, icon("compare"), "Compare");
   const clearBtn = h("button", { type: "button", class: "btn ghost", id: "clear-selection" }, "Clear selection");
+  const resetBtn = h("button", { type: "button", class: "btn sm ghost", id: "runs-reset" }, "Clear filters");
   const count = h("span", { class: "small muted", id: "runs-count" });
 
   root.append(h("div", { class: "page-head" },
     h("div", {}, h("h1", {}, "Runs"),
-      h("p", {}, "Every training run with its team, scenario, seed and results. Sort by a column, filter, tick the "
-        + "runs to set side by side and press Compare.")),
+      h("p", {}, "Every training run with its team, scenario, seed and results. Filter, sort by a column, tick the "
+        + "runs to set side by side (on any page) and press Compare. The link keeps the filters.")),
     h("div", { class: "actions" }, clearBtn, compareBtn)));
 
   const headRow = h("tr", {});
-  const allBox = h("input", { type: "checkbox", "aria-label": "Select all shown runs", id: "select-all" });
-  const thead = h("thead", {}, headRow);
+  const allBox = h("input", { type: "checkbox", "aria-label": "Select all runs on this page", id: "select-all" });
   const tbody = h("tbody", {});
-  const table = h("table", { class: "data", id: "runs-table" }, h("caption", { class: "sr-only" }, "Runs"), thead, tbody);
-  const empty = emptyState("No runs match", "Train a team from the Compose page, or change the filters.");
+  const table = h("table", { class: "data", id: "runs-table" }, h("caption", { class: "sr-only" }, "Runs"), h("thead", {}, headRow), tbody);
+  const empty = emptyState("No runs match", "Change or clear the filters.");
+  empty.hidden = true;
 
   function paintHead() {
     const [dir, key] = sort.startsWith("-") ? ["descending", sort.slice(1)] : ["ascending", sort];
     fill(headRow, h("th", { class: "c" }, allBox), ...COLUMNS.map((c) => h("th", {
-      scope: "col", class: c.num ? "num" : "", "aria-sort": c.key === key ? dir : "none", title: c.title || null,
-    }, h("button", { type: "button", class: "sort", dataset: { sort: c.key }, onclick: () => {
-      sort = key === c.key ? (sort.startsWith("-") ? c.key : `-${c.key}`) : (c.num ? `-${c.key}` : c.key);
+      scope: "col", class: c.num ? "num" : "", "aria-sort": c.sort === key ? dir : "none", title: c.title || null,
+    }, h("button", { type: "button", class: "sort", dataset: { sort: c.sort }, onclick: () => {
+      sort = key === c.sort ? (sort.startsWith("-") ? c.sort : `-${c.sort}`) : (c.num ? `-${c.sort}` : c.sort);
+      page = 1;
       paintHead();
-      render();
-      saveUrl();
+      changed();
     } }, c.label))));
   }
 
   const csv = csvButton(() => ({
     name: "htlab-runs.csv",
-    columns: ["id", "label", "preset", "tags", "team", "scenario", "seed", "status", "episodes_done", "episodes_total",
-      "mean_score", "score_ci95_low", "score_ci95_high", "failure_rate", "completion_step_mean", "score_last20", "created_at"],
-    rows: shown().map((r) => {
-      const d = details.get(r.id);
-      const s = r.summary || {};
+    columns: ["id", "label", "preset", "tags", "team", "team_key", "scenario", "scenario_key", "seed", "reward", "status",
+      "episodes_done", "episodes_total", "mean_score", "score_ci95_low", "score_ci95_high", "failure_rate",
+      "completion_step_mean", "score_last20", "job_id", "created_at"],
+    rows: (res ? res.items : []).map((r) => {
+      const e = r.evaluation || {};
       return {
-        ...r, tags: r.tags.join(" "), team: teamText(d && d.config), scenario: scenarioText(d && d.config),
-        mean_score: s.mean_score, score_ci95_low: s.score_ci95 ? s.score_ci95[0] : null,
-        score_ci95_high: s.score_ci95 ? s.score_ci95[1] : null, failure_rate: s.failure_rate,
-        completion_step_mean: s.completion_step_mean, score_last20: s.score_last20,
+        ...r, tags: r.tags.join(" "), team: r.team.text, team_key: r.team.key, scenario: `${r.scenario.name} · ${r.scenario.text}`,
+        scenario_key: r.scenario.key, mean_score: e.score, score_ci95_low: e.ci95 ? e.ci95[0] : null,
+        score_ci95_high: e.ci95 ? e.ci95[1] : null, failure_rate: e.failure_rate, completion_step_mean: e.completion_step_mean,
+        score_last20: r.summary.score_last20,
       };
     }),
-  }), "CSV", "Download the runs shown as CSV");
+  }), "CSV", "Download the runs on this page as CSV");
 
+  const field = (id, text, el) => h("div", { class: "field runs-filter" }, h("label", { for: id }, text), el);
   root.append(card("Runs", {
     id: "runs-card",
     actions: h("div", { class: "row" }, count, csv),
     body: [
-      h("div", { class: "row", style: { padding: "10px 14px", borderBottom: "1px solid var(--border)" } },
-        h("label", { for: "runs-search", class: "small muted" }, "Filter"), search,
-        h("label", { for: "runs-status", class: "sr-only" }, "Status"), statusSel,
-        h("label", { for: "runs-preset", class: "sr-only" }, "Preset"), presetSel),
-      h("div", { class: "table-wrap", style: { maxHeight: "calc(100vh - 250px)" } }, table),
+      h("div", { class: "row runs-filters", role: "search", "aria-label": "Filter runs" },
+        field("runs-search", "Search", search), field("runs-team", "Team", selects.team),
+        field("runs-preset", "Preset", selects.preset), field("runs-scenario", "Scenario", selects.scenario),
+        field("runs-tag", "Tag", selects.tag), field("runs-status", "Status", selects.status), resetBtn),
+      h("div", { class: "table-wrap", style: { maxHeight: "calc(100vh - 300px)" } }, table),
       empty,
+      h("nav", { class: "row runs-pager", "aria-label": "Pages of runs" }, prevBtn, pageText, nextBtn, h("label", { for: "runs-size", class: "sr-only" }, "Runs per page"), sizeSel),
     ],
   }));
 
   function saveUrl() {
-    replaceParams({ q, status, preset, sort: sort === "-id" ? null : sort, sel: [...selected] });
+    replaceParams({ ...f, sort: sort === "-id" ? null : sort, page: page > 1 ? page : null, size: size === 50 ? null : size, sel: [...selected] });
   }
 
-  function shown() {
-    const needle = q.trim().toLowerCase();
-    const col = COLUMNS.find((c) => c.key === sort.replace(/^-/, "")) || COLUMNS[0];
-    const sign = sort.startsWith("-") ? -1 : 1;
-    return runs.filter((r) => {
-      if (status && r.status !== status) return false;
-      if (preset && r.preset !== preset) return false;
-      if (!needle) return true;
-      const d = details.get(r.id);
-      const hay = [`#${r.id}`, r.label, r.preset, ...r.tags, teamText(d && d.config), scenarioText(d && d.config)].join(" ").toLowerCase();
-      return needle.split(/\s+/).every((w) => hay.includes(w));
-    }).sort((a, b) => {
-      const va = col.value(a, details.get(a.id));
-      const vb = col.value(b, details.get(b.id));
-      if (va === vb) return b.id - a.id;
-      if (va === null || va === undefined || va === "") return 1;
-      if (vb === null || vb === undefined || vb === "") return -1;
-      return (va < vb ? -1 : 1) * sign;
-    });
+  function paintFilters() {
+    const n = (x) => ` (${x.count})`;
+    // a value from a shared link stays selectable even when no run carries it (any more)
+    const keep = (list, k) => (f[k] && !list.some((x) => x.key === f[k]) ? [option(f[k], f[k], f[k])] : []);
+    const fc = facets || { teams: [], scenarios: [], presets: [], tags: [], statuses: [] };
+    fill(selects.team, option("", "any team", f.team), ...keep(fc.teams, "team"), ...fc.teams.map((t) => option(t.key, t.text + n(t), f.team)));
+    fill(selects.preset, option("", "any preset", f.preset), ...keep(fc.presets, "preset"), ...fc.presets.map((p) => option(p.key, p.key + n(p), f.preset)));
+    const names = new Map();
+    for (const s of fc.scenarios) names.set(s.name, (names.get(s.name) || 0) + s.count);
+    const scen = [...names].filter(([name]) => fc.scenarios.filter((s) => s.name === name).length > 1)
+      .map(([name, c]) => option(name, `${name}, every size (${c})`, f.scenario));
+    const known = [...names.keys(), ...fc.scenarios.map((s) => s.key)];
+    fill(selects.scenario, option("", "any scenario", f.scenario), ...(f.scenario && !known.includes(f.scenario) ? [option(f.scenario, f.scenario, f.scenario)] : []),
+      ...scen, ...fc.scenarios.map((s) => option(s.key, s.key.replace(/:/g, " · ") + n(s), f.scenario)));
+    fill(selects.tag, option("", "any tag", f.tag), ...keep(fc.tags, "tag"), ...fc.tags.map((t) => option(t.key, `#${t.key}${n(t)}`, f.tag)));
+    const counts = Object.fromEntries(fc.statuses.map((s) => [s.key, s.count]));
+    fill(selects.status, option("", "any status", f.status), ...STATUSES.map((s) => option(s, `${s} (${counts[s] || 0})`, f.status)));
+    resetBtn.hidden = !FILTERS.some((k) => f[k]);
   }
 
   function rowFor(r) {
-    const d = details.get(r.id);
-    const s = r.summary || {};
+    const e = r.evaluation;
     const box = h("input", { type: "checkbox", checked: selected.has(r.id), "aria-label": `Select run ${r.id}`, dataset: { run: String(r.id) } });
     box.addEventListener("change", () => {
       if (box.checked) selected.add(r.id);
@@ -150,38 +168,44 @@ export function mount(root, { params }) {
       paintSelection();
       saveUrl();
     });
-    const tr = h("tr", { dataset: { run: String(r.id) }, class: selected.has(r.id) ? "selected" : "" },
+    const half = e && e.ci95 && e.ci95[0] !== null ? ` ±${((e.ci95[1] - e.ci95[0]) / 2).toFixed(2)}` : "";
+    return h("tr", { dataset: { run: String(r.id) }, class: selected.has(r.id) ? "selected" : "" },
       h("td", { class: "c" }, box),
       h("td", { class: "num" }, h("a", { href: `#/run/${r.id}` }, `#${r.id}`)),
       h("td", {}, h("a", { href: `#/run/${r.id}` }, r.label || "—"),
         r.preset && r.preset !== r.label ? h("div", { class: "small faint" }, r.preset) : null,
-        r.tags.length ? h("div", { class: "small faint" }, r.tags.map((t) => `#${t}`).join(" ")) : null),
-      h("td", { class: "small" }, d ? teamText(d.config) : h("span", { class: "faint" }, "…")),
-      h("td", { class: "small" }, d ? scenarioText(d.config) : ""),
+        r.tags.length ? h("div", { class: "small faint tags" }, r.tags.map((t) => `#${t}`).join(" ")) : null),
+      h("td", { class: "small", title: r.team.key }, r.team.text),
+      h("td", { class: "small", title: r.scenario.key }, `${r.scenario.name} · ${r.scenario.text}`),
       h("td", { class: "num" }, String(r.seed)),
       h("td", {}, statusPill(r.status)),
       h("td", { class: "num" }, r.episodes_done === r.episodes_total ? String(r.episodes_total) : `${r.episodes_done}/${r.episodes_total}`),
-      h("td", { class: "num", title: s.score_ci95 ? `95% CI ${ci(s.score_ci95, 3)}` : "not evaluated" },
-        s.mean_score !== undefined ? [num(s.mean_score, 2), h("span", { class: "small faint" }, ` ±${((s.score_ci95[1] - s.score_ci95[0]) / 2).toFixed(2)}`)] : h("span", { class: "faint" }, "—")),
-      h("td", { class: "num" }, s.failure_rate !== undefined ? pct(s.failure_rate, 1) : h("span", { class: "faint" }, "—")),
-      h("td", { class: "num" }, num(s.score_last20, 2)),
+      h("td", { class: "num", title: e ? `95% CI ${ci(e.ci95, 3)}, ${e.trials} trials` : "not evaluated" },
+        e ? [num(e.score, 2), h("span", { class: "small faint" }, half)] : h("span", { class: "faint" }, "—")),
+      h("td", { class: "num" }, e ? pct(e.failure_rate, 1) : h("span", { class: "faint" }, "—")),
+      h("td", { class: "num" }, num(r.summary.score_last20, 2)),
       h("td", { class: "small muted nowrap", title: stamp(r.created_at) }, ago(r.created_at)));
-    return tr;
   }
 
   function render() {
-    const list = shown();
-    count.textContent = `${list.length} of ${runs.length}`;
-    empty.hidden = list.length > 0;
-    if (!runs.length) {
+    const list = res ? res.items : [];
+    const total = res ? res.total : 0;
+    const pages = Math.max(1, Math.ceil(total / size));
+    const first = total ? (page - 1) * size + 1 : 0;
+    count.textContent = `${first}–${first ? first + list.length - 1 : 0} of ${total}`;
+    fill(pageText, `Page ${page} of ${pages}`);
+    prevBtn.disabled = page <= 1;
+    nextBtn.disabled = page >= pages;
+    empty.hidden = list.length > 0 || !res;
+    if (res && !total && !FILTERS.some((k) => f[k])) {
       fill(empty, h("strong", {}, "No runs yet"), h("span", {}, "Compose a team and train it, or run a study."),
         h("div", { style: { marginTop: "10px" } }, h("a", { class: "btn primary", href: "#/compose" }, "Compose a team")));
-    } else if (!list.length) {
+    } else {
       fill(empty, h("strong", {}, "No runs match"), h("span", {}, "Change or clear the filters."));
     }
     table.hidden = list.length === 0;
     const nodes = list.map((r) => {
-      const sig = JSON.stringify([r, details.has(r.id), selected.has(r.id)]);
+      const sig = JSON.stringify([r, selected.has(r.id)]);
       if (rowSig.get(r.id) !== sig || !rowEl.has(r.id)) {
         const old = rowEl.get(r.id);
         const tr = rowFor(r);
@@ -193,8 +217,7 @@ export function mount(root, { params }) {
       }
       return rowEl.get(r.id);
     });
-    // reorder without recreating rows
-    nodes.forEach((tr, i) => {
+    nodes.forEach((tr, i) => { // reorder without recreating rows
       if (tbody.children[i] !== tr) tbody.insertBefore(tr, tbody.children[i] || null);
     });
     while (tbody.children.length > nodes.length) tbody.lastChild.remove();
@@ -203,20 +226,46 @@ export function mount(root, { params }) {
 
   function paintSelection() {
     const n = selected.size;
-    compareBtn.disabled = n < 1;
+    compareBtn.disabled = n < 1 || n > COMPARE_MAX;
+    compareBtn.title = n > COMPARE_MAX ? `Compare takes at most ${COMPARE_MAX} runs` : "";
     compareBtn.lastChild.textContent = n ? `Compare ${n} run${n > 1 ? "s" : ""}` : "Compare";
     clearBtn.hidden = n === 0;
-    const ids = shown().map((r) => r.id);
+    const ids = res ? res.items.map((r) => r.id) : [];
     const sel = ids.filter((id) => selected.has(id)).length;
     allBox.checked = ids.length > 0 && sel === ids.length;
     allBox.indeterminate = sel > 0 && sel < ids.length;
   }
 
+  // The last request wins: a slow answer to an older filter never paints over a newer one.
+  let seq = 0;
+  async function load() {
+    const mine = ++seq;
+    const query = { ...f, sort, limit: size, offset: (page - 1) * size };
+    const [fresh, fc] = await Promise.all([api.runs(query), api.runFacets()]);
+    if (mine !== seq) return;
+    if (!fresh.items.length && fresh.total && page > 1) { // the page ran past the end (runs deleted, a filter)
+      page = Math.max(1, Math.ceil(fresh.total / size));
+      saveUrl();
+      await load();
+      return;
+    }
+    res = fresh;
+    facets = fc;
+    paintFilters();
+    render();
+  }
+
+  let timer = null;
+  function changed({ now = true } = {}) {
+    saveUrl();
+    clearTimeout(timer);
+    timer = setTimeout(() => load().catch((e) => console.warn("runs:", e.message || e)), now ? 0 : 250);
+  }
+
   allBox.addEventListener("change", () => {
-    const ids = shown().map((r) => r.id);
-    for (const id of ids) {
-      if (allBox.checked) selected.add(id);
-      else selected.delete(id);
+    for (const r of res ? res.items : []) {
+      if (allBox.checked) selected.add(r.id);
+      else selected.delete(r.id);
     }
     render();
     saveUrl();
@@ -226,57 +275,44 @@ export function mount(root, { params }) {
     render();
     saveUrl();
   });
-  compareBtn.addEventListener("click", () => go("compare", null, { runs: [...selected].slice(0, 20) }));
+  compareBtn.addEventListener("click", () => go("compare", null, { runs: [...selected].slice(0, COMPARE_MAX) }));
   search.addEventListener("input", () => {
-    q = search.value;
-    render();
-    saveUrl();
+    f.q = search.value.trim();
+    page = 1;
+    changed({ now: false });
   });
-  statusSel.addEventListener("change", () => {
-    status = statusSel.value;
-    render();
-    saveUrl();
-  });
-  presetSel.addEventListener("change", () => {
-    preset = presetSel.value;
-    render();
-    saveUrl();
-  });
-
-  function paintPresets() {
-    const names = [...new Set(runs.map((r) => r.preset).filter(Boolean))].sort();
-    const cur = presetSel.value || preset;
-    fill(presetSel, h("option", { value: "" }, "any preset"), ...names.map((n) => h("option", { value: n }, n)));
-    presetSel.value = names.includes(cur) ? cur : "";
+  for (const [k, sel] of Object.entries(selects)) {
+    sel.addEventListener("change", () => {
+      f[k] = sel.value;
+      page = 1;
+      changed();
+    });
   }
-
-  let fetching = false;
-  async function loadDetails() {
-    if (fetching) return;
-    const need = runs.filter((r) => !details.has(r.id)).map((r) => r.id);
-    if (!need.length) return;
-    fetching = true;
-    try {
-      await mapLimit(need, 6, async (id) => {
-        try {
-          details.set(id, await runDetail(id));
-        } catch {
-          /* deleted meanwhile */
-        }
-      });
-    } finally {
-      fetching = false;
-    }
-    render();
-  }
+  resetBtn.addEventListener("click", () => {
+    for (const k of FILTERS) f[k] = "";
+    search.value = "";
+    page = 1;
+    changed();
+  });
+  sizeSel.addEventListener("change", () => {
+    size = Number(sizeSel.value);
+    page = 1;
+    changed();
+  });
+  prevBtn.addEventListener("click", () => {
+    page = Math.max(1, page - 1);
+    changed();
+  });
+  nextBtn.addEventListener("click", () => {
+    page += 1;
+    changed();
+  });
 
   paintHead();
-  const stop = poll(async () => {
-    const res = await api.runs({ limit: 500 });
-    runs = res.items;
-    paintPresets();
-    render();
-    loadDetails();
-  }, () => (runs.some((r) => ACTIVE.has(r.status)) ? 2000 : 8000));
-  return stop;
+  paintFilters();
+  const stop = poll(load, () => (res && res.items.some((r) => ACTIVE.has(r.status)) ? 2000 : 8000));
+  return () => {
+    stop();
+    clearTimeout(timer);
+  };
 }
