@@ -104,9 +104,11 @@ def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) ->
                        "study") from None
     if body.study not in studies.STUDIES:
         raise ApiError(422, f"study: unknown {body.study!r}; known: {', '.join(studies.STUDIES)}", "study")
-    plan_kw = {k: getattr(body, k) for k in ("episodes", "seeds", "trials") if getattr(body, k) is not None}
+    from core import robustness
+
+    plan_kw = {k: getattr(body, k) for k in ("episodes", "seeds", "trials", "variants") if getattr(body, k)}
     try:
-        sp = studies.plan(body.study, body.quick, **plan_kw)
+        sp = robustness.plan(body.study, body.quick, **plan_kw)
     except SpecError as e:
         raise ApiError.from_spec(e) from None
     runs_new, units = [], []
@@ -165,7 +167,14 @@ def submit_sweep(storage: Storage, settings: Settings, body) -> dict:
     return plan_and_create(storage, settings, body, _run)
 
 
-SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study, "sweep": submit_sweep}
+def submit_search(storage: Storage, settings: Settings, body) -> dict:
+    from .search_submit import submit_search as plan_and_create
+
+    return plan_and_create(storage, settings, body)
+
+
+SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study, "sweep": submit_sweep,
+              "search": submit_search}
 
 
 _queue_lock = threading.Lock()  # the web process is the only submitter: the queue bound is exact

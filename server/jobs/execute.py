@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from . import run_evaluate, run_study, run_sweep, run_train
+from . import run_evaluate, run_search, run_study, run_sweep, run_train
 from .context import JobContext
 
-RUNNERS = {"train": run_train.run, "evaluate": run_evaluate.run, "study": run_study.run, "sweep": run_sweep.run}
+RUNNERS = {"train": run_train.run, "evaluate": run_evaluate.run, "study": run_study.run, "sweep": run_sweep.run,
+           "search": run_search.run}
 
 
 def execute(ctx: JobContext) -> dict:

@@ -2,10 +2,10 @@
 
 from fastapi import APIRouter
 
-from . import compare, episodes, jobs, meta, potential, runs, studies, sweeps
+from . import compare, episodes, jobs, meta, potential, runs, searches, studies, sweeps
 
 api_router = APIRouter(prefix="/api")
-for _m in (meta, jobs, runs, episodes, compare, studies, sweeps, potential):
+for _m in (meta, jobs, runs, episodes, compare, studies, sweeps, searches, potential):
     api_router.include_router(_m.router)
 
 

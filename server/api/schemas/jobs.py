@@ -8,10 +8,12 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.presets import PRESETS
 from core.studies import STUDIES
+from core.study_variants import available as study_variants
 from storage import JobKind, JobStatus
 
 from .bounds import BOUNDS, MAX_STUDY_SEEDS
 from .common import MAX_ID, Bool, IntIn, Label, Seed, Strict, Tag
+from .search import SearchJobCreate
 from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, field_type
 from .sweeps import SweepJobCreate
 
@@ -19,6 +21,7 @@ MAX_STUDY_CONFIGS = 64
 # Names the server knows, as enums: the document lists exactly the presets and studies a job may name.
 PresetChoice = Literal[tuple(PRESETS)]
 StudyChoice = Literal[tuple(STUDIES)]
+VariantChoice = Literal[tuple(study_variants())]
 
 
 class TrainSpec(Strict):
@@ -75,6 +78,9 @@ class StudyJobCreate(Strict):
         None, description="override the study's episodes per run")
     seeds: IntIn(1, MAX_STUDY_SEEDS) | None = Field(None, description="override the study's seeds per variant")
     trials: IntIn(1, MAX_TRIALS) | None = Field(None, description="override the study's evaluation trials")
+    variants: list[VariantChoice] | None = Field(None, max_length=len(study_variants()), description=(
+        "a named study under these modelling variants as well (GET /api/presets: each study's "
+        "modelling_variants): adds the robustness table, every claim's verdict under each"))
     configs: list[StudyConfig] | None = Field(None, min_length=1, max_length=MAX_STUDY_CONFIGS,
                                               description="a custom study: configs trained stacked where they can")
     evaluation: EvaluationIn | None = Field(None, description="protocol for a custom study (default 500 trials)")
@@ -89,7 +95,8 @@ class StudyJobCreate(Strict):
         return self
 
 
-JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate | SweepJobCreate, Field(discriminator="kind")]
+JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate | SweepJobCreate | SearchJobCreate,
+                      Field(discriminator="kind")]
 
 
 class JobPublic(BaseModel):

@@ -16,7 +16,7 @@ import ray
 
 from core import checkpoint
 
-from ...jobs import Cancelled, Interrupted, run_study, run_sweep, run_train
+from ...jobs import Cancelled, Interrupted, run_search, run_study, run_sweep, run_train
 from ...jobs.context import JobContext, Stopper, StorageContext
 from ...jobs.units import Progress
 from ...versioning import code_version
@@ -101,6 +101,8 @@ class JobDriver:
             return run_study.run(self.ctx, units=self.farm_units)
         if kind == "sweep":
             return run_sweep.run(self.ctx, units=self.farm_units)
+        if kind == "search":
+            return run_search.run(self.ctx, units=self.farm_units)
         if kind == "train":
             return run_train.run(self.ctx, units=self.farm_units)
         if kind == "evaluate":
@@ -168,7 +170,8 @@ class JobDriver:
 
     def _loop(self) -> None:
         for s in self.shares:
-            self._submit(s)
+            if s.status == "pending":  # farm_units may be called again (a search's rungs): new shares only
+                self._submit(s)
         self._note_tasks()
         while live := self._live():
             refs = [s.ref for s in live]
@@ -361,7 +364,7 @@ class JobDriver:
 
     def _report(self, phase: str | None, **kw) -> None:
         pr = self.progress
-        pr.done = sum(s.episodes for s in self.shares)
+        pr.done = sum(s.episodes for s in self.shares if s.run_ids[0] in self.runs)  # this farm_units call's
         if self.storage.record_progress(self.jid, self.attempt, progress=min(pr.fraction, 0.999),
                                         episodes_done=pr.done, phase=phase, curves_new=kw.get("curves"),
                                         run_episodes=kw.get("run_episodes")):

@@ -1,0 +1,99 @@
+"""POST /api/searches/preview, GET /api/searches/{job_id} and its tables as CSV.
+
+A search is submitted as a job (POST /api/jobs, kind "search"); its summary (core.search.results) is
+stored like a study's, keyed by the job id.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Response
+
+from ...csvout import csv_response
+from ..deps import StorageDep
+from ..errors import ApiError
+from ..schemas.common import MAX_ID, ErrorPublic, IntIn
+from ..schemas.search import SearchPreviewIn, SearchPreviewPublic, SearchPublic
+from ..search_submit import preview, read_space
+
+router = APIRouter(prefix="/searches", tags=["searches"])
+Id = Annotated[IntIn(1, MAX_ID), Path(description="the search job's id")]
+ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+ATTRS = ("fire", "rescue", "sensing", "comm")
+
+
+@router.post("/preview", response_model=SearchPreviewPublic, responses={422: {"model": ErrorPublic}})
+def search_preview(body: SearchPreviewIn):
+    """What a search job with this body would do: how many compositions are admissible (counted, not
+    solved), whether they are enumerated or sampled, the potential's method, the rungs of stage two."""
+    return preview(read_space(body))
+
+
+def _job(storage, job_id: int) -> dict:
+    job = storage.get_job(job_id)
+    if job is None or job["kind"] != "search":
+        raise ApiError(404, f"search {job_id} not found (a search is named by its job id)", "job_id")
+    return job
+
+
+@router.get("/{job_id}", response_model=SearchPublic, responses=ERRORS)
+def get_search(storage: StorageDep, job_id: Id):
+    """The search's job state, and once it succeeded its results: `ranked` (every composition by potential,
+    with the learned score of those trained), `scatter` (learned score vs potential, Spearman), `pareto`."""
+    job = _job(storage, job_id)
+    st = storage.get_study(job_id)
+    return {"job_id": job_id, "status": job["status"], "progress": job["progress"], "phase": job["phase"],
+            "request": job["request"], "results": st["results"] if st else None}
+
+
+def _results(storage, job_id: int) -> dict:
+    job = _job(storage, job_id)
+    st = storage.get_study(job_id)
+    if st is None:
+        raise ApiError(404, f"search {job_id} has no results yet (job {job['status']})", "job_id")
+    return st["results"]
+
+
+def _pair(row: dict, key: str) -> dict:
+    v = row.get(key) or [None, None]
+    return {f"{key}_low": v[0], f"{key}_high": v[1]}
+
+
+@router.get("/{job_id}/ranked.csv", responses=ERRORS, response_class=Response)
+def ranked_csv(storage: StorageDep, job_id: Id):
+    """Every composition ranked by potential: its agents, potential and method, cost, whether it was trained
+    (selected top / random, the rung reached) and its learned score (95% CI across seeds) and failure rate
+    at the last rung it reached."""
+    res = _results(storage, job_id)
+    rows, cols = [], ["rank", "label", "agents", "potential", "method", "cost", "selected", "stage", "score",
+                      "score_ci95_low", "score_ci95_high", "failure_rate", "failure_ci95_low", "failure_ci95_high",
+                      "seeds", "episodes", "rung_scores", "run_ids"]
+    for r in res["ranked"]:
+        agents = " ".join("/".join(str(a[k]) for k in ATTRS) for a in r["agents"])
+        rows.append({**r, "agents": agents, **_pair(r, "score_ci95"), **_pair(r, "failure_ci95"),
+                     "rung_scores": " ".join(f"{x:.6g}" for x in r["rung_scores"]),
+                     "run_ids": " ".join(str(i) for ids in r["run_ids"] for i in ids)})
+    return csv_response(rows, f"htlab-search-job{job_id}-ranked.csv", cols)
+
+
+@router.get("/{job_id}/scatter.csv", responses=ERRORS, response_class=Response)
+def scatter_csv(storage: StorageDep, job_id: Id):
+    """Learned score vs potential of every trained composition at rung 0 (the budget they all had)."""
+    res = _results(storage, job_id)
+    sc = res["scatter"]
+    rows = [{**p, **_pair(p, "score_ci95"), "spearman": sc["spearman"], "p_value": sc["p_value"],
+             "seeds": sc["seeds"], "episodes": sc["episodes"]} for p in sc["points"]]
+    return csv_response(rows, f"htlab-search-job{job_id}-scatter.csv",
+                        ["rank", "label", "potential", "score", "score_ci95_low", "score_ci95_high", "selected",
+                         "spearman", "p_value", "seeds", "episodes"])
+
+
+@router.get("/{job_id}/pareto.csv", responses=ERRORS, response_class=Response)
+def pareto_csv(storage: StorageDep, job_id: Id):
+    """Learned score, failure rate and cost of every trained composition at rung 0, and whether it is on the
+    Pareto front (no other has a score as high, a failure rate and a cost as low, and one strictly better)."""
+    res = _results(storage, job_id)
+    rows = res["scatter"]["points"]
+    return csv_response(rows, f"htlab-search-job{job_id}-pareto.csv",
+                        ["rank", "label", "score", "failure_rate", "cost", "pareto", "selected"])
