@@ -1,7 +1,8 @@
 """Fixtures shared across the test tree.
 
 One headless Chromium per session: Playwright's sync API allows one running
-instance per process, so the dashboard and the reliability browser tests share it."""
+instance per process, so the dashboard and the reliability browser tests share it.
+`one_torch_thread`: what the core pipeline and the server tests train under."""
 
 from __future__ import annotations
 
@@ -24,3 +25,14 @@ def browser():
     yield b
     b.close()
     pw.stop()
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Like the workers: tiny networks, one intra-op thread (more only contend for the cores)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

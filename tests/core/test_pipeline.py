@@ -16,17 +16,7 @@ from core.presets import DISASTER_RELIEF, get_preset
 
 LP = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
 EV = EvalConfig(trials=12, baselines=("random", "stay"))
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Like the workers: tiny networks, one intra-op thread (more only contend for the cores)."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 def cfg(preset="fig4-nh1", seed=0, episodes=16, horizon=10, **kw) -> TrainConfig:

@@ -15,14 +15,9 @@ def pytest_configure(config):
 
 
 @pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Like the workers: one intra-op thread (tiny networks; extra threads only contend for the cores)."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def one_torch_thread(one_torch_thread):
+    """tests/conftest.py's one_torch_thread, for every server and reliability test."""
     yield
-    torch.set_num_threads(n)
 
 
 @pytest.fixture
