@@ -124,6 +124,7 @@ export const api = {
 
   studies: () => request("GET", "/api/studies"),
   study: (jobId) => request("GET", `/api/studies/${jobId}`),
+  sweep: (jobId) => request("GET", `/api/sweeps/${jobId}`),
 };
 
 /** Server-made CSV files (header row, one row per record, a meaningful file name). */
@@ -134,6 +135,7 @@ export const csvUrl = {
   compareSummary: (ids, group = true) => `/api/compare.csv${qs({ runs: ids.join(","), group: group ? null : "false", table: "summary" })}`,
   studySummary: (jobId) => `/api/studies/${jobId}/summary.csv`,
   studyClaims: (jobId) => `/api/studies/${jobId}/claims.csv`,
+  sweep: (jobId, chart) => `/api/sweeps/${jobId}/${chart}.csv`,
 };
 
 /** Run details (config) never change for a run id: cache them for the page's life. */

@@ -9,6 +9,7 @@ import { scenarioCard } from "./composer/scenario.js";
 import { boundsFrom, fromPreset, loadSaved, store } from "./composer/state.js";
 import { teamCard } from "./composer/team.js";
 import { trainingCard } from "./composer/training.js";
+import { varyCard } from "./composer/vary.js";
 import { h, toast } from "./dom.js";
 
 export { loadConfig } from "./composer/state.js";
@@ -39,6 +40,7 @@ export function mount(root) {
       ctx.markModified();
       ctx.errors.clearAll();
       team.render();
+      vary.render();
       ctx.save();
       const el = typeof focusTarget === "function" ? focusTarget() : null;
       if (el) el.focus();
@@ -56,8 +58,10 @@ export function mount(root) {
       const p = ctx.presets && ctx.presets.teams.find((t) => t.name === name);
       if (!p) return;
       const tr = ctx.state.training;
+      const sweep = ctx.state.sweep; // the varied fields stay across a preset load
       ctx.state = fromPreset(p, ctx.presets.scenarios, { episodes: tr.episodes, seeds: tr.seeds, seed: tr.seed,
         evaluate: tr.evaluate, trials: tr.trials });
+      if (sweep) ctx.state.sweep = sweep;
       ctx.errors.clearAll();
       renderAll();
       ctx.save();
@@ -68,6 +72,7 @@ export function mount(root) {
   const team = teamCard(ctx);
   const scenario = scenarioCard(ctx);
   const training = trainingCard(ctx);
+  const vary = varyCard(ctx);
   ctx.errors = fieldErrors(ctx);
 
   const capRange = h("span", {});
@@ -77,11 +82,12 @@ export function mount(root) {
         + "noisy-rational with inverse temperature θ, Eq. 7), belief reward threshold b_th, uniform prior u, partial-credit weight w.")),
     h("div", { class: "actions" }, launch.topTrain));
   root.append(head, h("div", { class: "stack" }, team.el,
-    h("div", { class: "grid three settings" }, scenario.el, training.el, launch.el)));
+    h("div", { class: "grid three settings" }, scenario.el, training.el, launch.el), vary.el));
 
   function renderAll() {
     capRange.textContent = ctx.bounds.capability.join("–");
     team.render();
+    vary.render();
     ctx.paintSettings();
   }
 

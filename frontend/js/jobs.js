@@ -16,6 +16,7 @@ export function subject(job) {
   const r = job.request || {};
   if (job.kind === "study") return r.study ? `${r.study}${r.quick ? " (quick)" : ""}` : r.name || "custom study";
   if (job.kind === "evaluate") return `run #${r.run_id ?? job.run_id}`;
+  if (job.kind === "sweep") return `${r.name || r.preset || "sweep"}: ${(r.vary || []).map((v) => v.field).join(" × ")}`;
   const team = r.label || r.preset || (r.config && r.config.team && r.config.team.name) || "custom";
   const seed = r.seed ?? (r.config ? r.config.seed : undefined);
   return seed !== undefined && seed !== null ? `${team} · seed ${seed}` : team;
@@ -119,7 +120,9 @@ export function mount(root, { params }) {
     } else if (job.cancel_requested && ACTIVE.has(job.status)) {
       out.push(h("span", { class: "small muted" }, "cancelling…"));
     }
-    if (job.kind === "study") {
+    if (job.kind === "sweep") {
+      out.push(h("a", { class: "btn sm ghost", href: `#/sweep/${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
+    } else if (job.kind === "study") {
       out.push(h("a", { class: "btn sm ghost", href: `#/studies?job=${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
     } else if (job.run_id) {
       out.push(h("a", { class: "btn sm ghost", href: `#/run/${job.run_id}`, onclick: (e) => e.stopPropagation() }, `Run #${job.run_id}`));
@@ -242,7 +245,10 @@ export function mount(root, { params }) {
       job.pid ? [h("dt", {}, "Worker pid"), h("dd", {}, String(job.pid))] : null,
       job.error ? [h("dt", {}, "Error"), h("dd", { style: { color: "var(--err)" } }, job.error)] : null,
     );
-    if (job.kind === "study") {
+    if (job.kind === "sweep") {
+      fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/sweep/${job.id}` },
+        job.status === "succeeded" ? "Open the sweep's charts →" : "The sweep's charts appear in its Sweep view when it finishes →")));
+    } else if (job.kind === "study") {
       fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/studies?job=${job.id}` },
         job.status === "succeeded" ? "Open the study's figures and claims →" : "The figures appear on the Studies page when the study finishes →")));
     } else if (job.kind === "evaluate" && job.run_id) {

@@ -9,6 +9,7 @@ import * as run from "./run.js";
 import * as runs from "./runs.js";
 import { parseHash } from "./state/url.js";
 import * as studies from "./studies.js";
+import * as sweep from "./sweep.js";
 import * as theme from "./theme.js";
 import { purgeWithin } from "./charts.js";
 import { fill, h } from "./dom.js";
@@ -21,6 +22,7 @@ const VIEWS = {
   replay: { mod: replay, title: "Replay", nav: "runs" },
   compare: { mod: compare, title: "Compare", nav: "compare" },
   studies: { mod: studies, title: "Studies", nav: "studies" },
+  sweep: { mod: sweep, title: "Sweep", nav: "sweep" },
   model: { mod: model, title: "Model", nav: "model" },
 };
 

@@ -4,6 +4,40 @@ import { api } from "../api.js";
 import { card, fill, h, icon, toast } from "../dom.js";
 import { go } from "../state/url.js";
 import { CAPS, teamStats } from "./state.js";
+import { sweepSize, varyBody } from "./vary.js";
+
+// A sweep's time estimate: training episodes over a measured throughput, plus the evaluations. Measured on the
+// 2-core development machine (shared, nice'd), fig4-nh1 (3 agents, 3 houses, horizon 30), default learner,
+// one torch thread: 8 runs stacked trained 1600 episodes in 12.4 s (129 episodes/s; a single run 34/s), and
+// evaluating a run beside its baselines and the optimum took ~2 ms per trial. Episodes cost in proportion to
+// the horizon and the agents; a worker trains one sweep at a time, so more workers do not shorten one sweep.
+export const EPISODES_PER_SECOND = 120; // stacked, 3 agents, horizon 30
+export const EVAL_SECONDS_PER_TRIAL = 0.002; // per run: the team, random, stay, worst and the optimum
+
+/** Seconds a sweep of `runs` runs should take on that machine (a rough guide, not a promise). */
+export function sweepSeconds(runs, { episodes, trials, horizon, agents }) {
+  const scale = (Math.max(1, horizon || 30) / 30) * (Math.max(1, agents || 3) / 3);
+  return (runs * episodes * scale) / EPISODES_PER_SECOND + runs * (trials || 0) * EVAL_SECONDS_PER_TRIAL;
+}
+
+function aboutText(sec) {
+  if (!Number.isFinite(sec)) return "—";
+  if (sec < 90) return `about ${Math.max(5, Math.round(sec / 5) * 5)} s`;
+  if (sec < 5400) return `about ${Math.round(sec / 60)} min`;
+  return `about ${(sec / 3600).toFixed(1)} h`;
+}
+
+/** The POST /api/jobs body of a sweep: the composed team and scenario, the varied fields, seeds x points. */
+export function sweepBody(state) {
+  const tr = state.training;
+  const one = jobBody(state, Number.isInteger(tr.seed) ? tr.seed : 0);
+  const b = { kind: "sweep", config: { scenario: one.config.scenario, team: one.config.team, reward: tr.reward },
+    vary: varyBody(state), seeds: tr.seeds, seed: one.config.seed, episodes: tr.episodes, trials: tr.trials };
+  if (one.preset) b.preset = one.preset;
+  const lab = String(tr.label || "").trim();
+  if (lab) b.name = lab;
+  return b;
+}
 
 /** The "Seeds" line of the plan: how many seeds, and which. */
 export function seedsText(seeds, first) {
@@ -66,12 +100,34 @@ export function launchCard(ctx) {
         + `${sc.initial === "heavy" ? ", heavy" : ""}${sc.sudden_event ? `, event @${sc.sudden_event}` : ""}`),
       h("dt", {}, "Training"), h("dd", {}, `${tr.episodes} episodes, ${tr.reward} reward`),
       h("dt", {}, "Seeds"), h("dd", {}, seedsText(tr.seeds, tr.seed)),
-      h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate ? `${tr.trials} trials after training` : "none"));
+      h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate || sweepSize(state) ? `${tr.trials} trials after training` : "none"),
+      ...sweepPlan(state));
+  }
+
+  /** The plan's sweep lines: points x seeds = runs, and the estimated time (see sweepSeconds). */
+  function sweepPlan(state) {
+    const size = sweepSize(state);
+    if (!size) return [];
+    const tr = state.training;
+    const seeds = Number.isInteger(tr.seeds) ? tr.seeds : 1;
+    const runs = size.points * seeds;
+    const sec = sweepSeconds(runs, { episodes: Number(tr.episodes) || 0, trials: Number(tr.trials) || 0,
+      horizon: Number(state.scenario.horizon), agents: state.agents.length });
+    return [h("dt", {}, "Sweep"), h("dd", { id: "sweep-runs" }, `${size.points} point${size.points === 1 ? "" : "s"} × ${seeds} seed${seeds === 1 ? "" : "s"}`
+      + ` = ${runs} run${runs === 1 ? "" : "s"}, one job`),
+    h("dt", {}, "Estimated time"), h("dd", { id: "sweep-eta", title: `${runs} runs × ${tr.episodes} episodes at about ${EPISODES_PER_SECOND} `
+      + `episodes/s (measured, horizon 30, 3 agents), plus ${EVAL_SECONDS_PER_TRIAL * 1000} ms per evaluation trial per run` },
+    aboutText(sec))];
   }
 
   function paintButtons() {
     const n = ctx.state.training.seeds;
-    for (const b of [launchBtn, topTrain]) b.lastChild.textContent = Number.isInteger(n) && n > 1 ? `Train ${n} seeds` : "Train";
+    const size = sweepSize(ctx.state);
+    const runs = size ? size.points * (Number.isInteger(n) ? n : 1) : 0;
+    for (const b of [launchBtn, topTrain]) {
+      b.lastChild.textContent = size ? `Launch sweep (${runs} runs)` : Number.isInteger(n) && n > 1 ? `Train ${n} seeds` : "Train";
+    }
+    paintPlan();
   }
 
   function paintModelLink() {
@@ -86,8 +142,31 @@ export function launchCard(ctx) {
     topTrain.disabled = on;
   }
 
+  async function launchSweep() {
+    busy(true);
+    try {
+      const job = await api.submit(sweepBody(ctx.state));
+      toast(`Queued sweep job #${job.id} (${job.run_ids.length} runs)`, "ok");
+      go("sweep", job.id);
+    } catch (e) {
+      // a value's error names vary[i].values[j]: shown at the row's values input
+      const f = e.field && !ctx.errors.fieldElement(e.field) ? e.field.replace(/\[\d+\]$/, "") : e.field;
+      const placed = ctx.errors.show(f, e.detail || e.message);
+      fill(launchMsg, h("div", { class: "notice err" }, "Not launched: ", e.detail || e.message));
+      const target = ctx.errors.fieldElement(f);
+      if (placed && target && target.focus) target.focus();
+      else launchMsg.scrollIntoView({ block: "nearest" });
+    } finally {
+      busy(false);
+    }
+  }
+
   async function launch() {
     ctx.errors.clearAll();
+    if (sweepSize(ctx.state)) {
+      launchSweep();
+      return;
+    }
     const tr = ctx.state.training;
     const n = tr.seeds;
     const [lo, hi] = ctx.bounds.seeds;
