@@ -14,7 +14,7 @@ from core.specs import SpecError
 
 # subcommand -> module with add_parsers(sub) (several commands) or add_parser(sub) + run(args)
 MODULES = ["server.cli.train", "server.cli.model", "server.cli.potential", "server.cli.serve", "server.cli.reproduce",
-           "server.cli.sweep", "bench.cli"]
+           "server.cli.sweep", "server.cli.search", "bench.cli"]
 
 
 def build_parser() -> argparse.ArgumentParser:

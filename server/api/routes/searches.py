@@ -10,6 +10,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
 
+from ... import search_csv
 from ...csvout import csv_response
 from ..deps import StorageDep
 from ..errors import ApiError
@@ -20,7 +21,6 @@ from ..search_submit import preview, read_space
 router = APIRouter(prefix="/searches", tags=["searches"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="the search job's id")]
 ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
-ATTRS = ("fire", "rescue", "sensing", "comm")
 
 
 @router.post("/preview", response_model=SearchPreviewPublic, responses={422: {"model": ErrorPublic}})
@@ -55,45 +55,28 @@ def _results(storage, job_id: int) -> dict:
     return st["results"]
 
 
-def _pair(row: dict, key: str) -> dict:
-    v = row.get(key) or [None, None]
-    return {f"{key}_low": v[0], f"{key}_high": v[1]}
+def _csv(storage, job_id: int, name: str):
+    rows_of, cols = search_csv.TABLES[name]
+    return csv_response(rows_of(_results(storage, job_id)), f"htlab-search-job{job_id}-{name}.csv", cols)
 
 
 @router.get("/{job_id}/ranked.csv", responses=ERRORS, response_class=Response)
 def ranked_csv(storage: StorageDep, job_id: Id):
-    """Every composition ranked by potential: its agents, potential and method, cost, whether it was trained
-    (selected top / random, the rung reached) and its learned score (95% CI across seeds) and failure rate
-    at the last rung it reached."""
-    res = _results(storage, job_id)
-    rows, cols = [], ["rank", "label", "agents", "potential", "method", "cost", "selected", "stage", "score",
-                      "score_ci95_low", "score_ci95_high", "failure_rate", "failure_ci95_low", "failure_ci95_high",
-                      "seeds", "episodes", "rung_scores", "run_ids"]
-    for r in res["ranked"]:
-        agents = " ".join("/".join(str(a[k]) for k in ATTRS) for a in r["agents"])
-        rows.append({**r, "agents": agents, **_pair(r, "score_ci95"), **_pair(r, "failure_ci95"),
-                     "rung_scores": " ".join(f"{x:.6g}" for x in r["rung_scores"]),
-                     "run_ids": " ".join(str(i) for ids in r["run_ids"] for i in ids)})
-    return csv_response(rows, f"htlab-search-job{job_id}-ranked.csv", cols)
+    """Every composition ranked by potential: its agents (fire/rescue/sensing/comm), potential and method,
+    cost, whether it was trained (selected top / random, the rung reached) and its learned score (95% CI
+    across seeds) and failure rate at the last rung it reached."""
+    return _csv(storage, job_id, "ranked")
 
 
 @router.get("/{job_id}/scatter.csv", responses=ERRORS, response_class=Response)
 def scatter_csv(storage: StorageDep, job_id: Id):
-    """Learned score vs potential of every trained composition at rung 0 (the budget they all had)."""
-    res = _results(storage, job_id)
-    sc = res["scatter"]
-    rows = [{**p, **_pair(p, "score_ci95"), "spearman": sc["spearman"], "p_value": sc["p_value"],
-             "seeds": sc["seeds"], "episodes": sc["episodes"]} for p in sc["points"]]
-    return csv_response(rows, f"htlab-search-job{job_id}-scatter.csv",
-                        ["rank", "label", "potential", "score", "score_ci95_low", "score_ci95_high", "selected",
-                         "spearman", "p_value", "seeds", "episodes"])
+    """Learned score vs potential of every trained composition at rung 0 (the budget they all had), with
+    Spearman's rank correlation."""
+    return _csv(storage, job_id, "scatter")
 
 
 @router.get("/{job_id}/pareto.csv", responses=ERRORS, response_class=Response)
 def pareto_csv(storage: StorageDep, job_id: Id):
     """Learned score, failure rate and cost of every trained composition at rung 0, and whether it is on the
     Pareto front (no other has a score as high, a failure rate and a cost as low, and one strictly better)."""
-    res = _results(storage, job_id)
-    rows = res["scatter"]["points"]
-    return csv_response(rows, f"htlab-search-job{job_id}-pareto.csv",
-                        ["rank", "label", "score", "failure_rate", "cost", "pareto", "selected"])
+    return _csv(storage, job_id, "pareto")
