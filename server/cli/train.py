@@ -1,21 +1,30 @@
 """`htlab train` and `htlab evaluate`: a run directory holds config.json, state.pt
-(the checkpoint), curve.csv and, after evaluation, evaluation.csv/.json."""
+(the checkpoint), curve.csv and, after evaluation, evaluation.csv/.json.
+
+`htlab train --seeds N` trains N seeds of one config stacked in one Trainer through core.pipeline
+(seeds S..S+N-1 from --seed S or the config's), each saved as a run directory DIR/seed<s>/; with
+`--trials T` every seed is evaluated on the same T trials beside the baselines and the potential and
+the evaluation table printed (each seed, the seeds pooled, the baselines)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from core import checkpoint
+from core import checkpoint, pipeline
 from core.configs import build_config
 from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets, report
-from core.learner import Trainer, curve_table
+from core.learner import curve_table
+from core.specs import SpecError
 
 from ..csvout import write_csv
 from ..progress import Progress
 from ..versioning import code_version
+
+SEEDS_MAX = 64
 
 
 def add_parsers(sub) -> None:
@@ -27,8 +36,12 @@ def add_parsers(sub) -> None:
     t.add_argument("--seed", type=int)
     t.add_argument("--horizon", type=int)
     t.add_argument("--reward", choices=["belief", "system"])
+    t.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help=f"train N seeds (--seed, --seed+1, ...) stacked, each in OUT/seed<s>/ (1..{SEEDS_MAX})")
+    t.add_argument("--trials", type=int, default=0, metavar="T",
+                   help="then evaluate every seed on T trials beside the baselines and print the table")
     t.add_argument("--checkpoint-every", type=int, default=100, metavar="EPISODES")
-    t.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    t.add_argument("--resume", action="store_true", help="continue from the checkpoint(s) in --out")
     t.add_argument("--out", type=Path, required=True)
     t.set_defaults(func=run_train)
 
@@ -45,45 +58,136 @@ def add_parsers(sub) -> None:
     e.set_defaults(func=run_evaluate)
 
 
-def run_train(args: argparse.Namespace) -> int:
+def _fail(text: str) -> int:
+    print(f"htlab train: {text}", file=sys.stderr)
+    return 2
+
+
+def _run_dirs(out: Path, seeds: list[int]) -> list[Path]:
+    """One seed: OUT itself (as before --seeds); several: OUT/seed<s>/."""
+    return [out] if len(seeds) == 1 else [out / f"seed{s}" for s in seeds]
+
+
+def _resumed(args) -> tuple[list, list[Path]] | int:
     out: Path = args.out
-    if args.resume:
-        if not checkpoint.has_checkpoint(out):
-            print(f"htlab train: --resume: no checkpoint in {out}", file=sys.stderr)
-            return 2
-        cfg, _ = checkpoint.read_config(out)
-        if args.episodes:
-            cfg = build_config(config=cfg.to_dict(), episodes=args.episodes)
-        trainer = checkpoint.resume([out], [cfg])
-    else:
-        if not (args.config or args.preset):
-            print("htlab train: give --preset NAME or --config FILE.json (or --resume)", file=sys.stderr)
-            return 2
-        if checkpoint.has_checkpoint(out):
-            print(f"htlab train: {out} already holds a run; use --resume or another --out", file=sys.stderr)
-            return 2
-        config = json.loads(args.config.read_text()) if args.config else None
-        cfg = build_config(args.preset, config, episodes=args.episodes, seed=args.seed, horizon=args.horizon,
-                           reward=args.reward)
-        trainer = Trainer([cfg])
+    dirs = [out] if checkpoint.has_checkpoint(out) else sorted(
+        (d for d in out.glob("seed*") if checkpoint.has_checkpoint(d)), key=lambda d: int(d.name[4:] or 0))
+    if not dirs:
+        return _fail(f"--resume: no checkpoint in {out}")
+    cfgs = [checkpoint.read_config(d)[0] for d in dirs]
+    if args.episodes:
+        cfgs = [build_config(config=c.to_dict(), episodes=args.episodes) for c in cfgs]
+    return cfgs, dirs
+
+
+def _fresh(args) -> tuple[list, list[Path]] | int:
+    if not (args.config or args.preset):
+        return _fail("give --preset NAME or --config FILE.json (or --resume)")
+    config = json.loads(args.config.read_text()) if args.config else None
+    cfg = build_config(args.preset, config, episodes=args.episodes, seed=args.seed, horizon=args.horizon,
+                       reward=args.reward)
+    seeds = [cfg.seed + i for i in range(args.seeds)]
+    cfgs = [replace(cfg, seed=s).validate() for s in seeds]
+    dirs = _run_dirs(args.out, seeds)
+    held = [d for d in dirs if checkpoint.has_checkpoint(d)]
+    if held:
+        return _fail(f"{held[0]} already holds a run; use --resume or another --out")
+    return cfgs, dirs
+
+
+def run_train(args: argparse.Namespace) -> int:
+    if not 1 <= args.seeds <= SEEDS_MAX:
+        return _fail(f"--seeds: must be an integer in 1..{SEEDS_MAX}, got {args.seeds}")
+    if args.trials < 0:
+        return _fail(f"--trials: must be 0 (no evaluation) or more, got {args.trials}")
+    got = _resumed(args) if args.resume else _fresh(args)
+    if isinstance(got, int):
+        return got
+    cfgs, dirs = got
+    ec = None
+    if args.trials:
+        try:
+            ec = EvalConfig(trials=args.trials).validate(cfgs[0].scenario, "--trials")
+        except SpecError as e:
+            return _fail(str(e))
+    labels = [f"seed{c.seed}" for c in cfgs]
+    variant = cfgs[0].preset or "config"
+    plan = pipeline.make_plan(variant, cfgs, ec, labels=labels, variants=[variant] * len(cfgs), baselines_once=True)
+    dir_of = dict(zip(labels, dirs, strict=True))
     meta = {"code_version": code_version()}
-    out.mkdir(parents=True, exist_ok=True)
-    bar = Progress(cfg.episodes, f"train {cfg.preset or 'config'} seed {cfg.seed}")
-    bar.update(min(trainer.episodes_done, cfg.episodes))
-    last_ck = trainer.episodes_done
-    while not trainer.finished:
-        rows = trainer.run_round()[0]
-        recent = trainer.curves[0][-20:]
-        bar.update(len(rows), score=sum(r["system_score"] for r in recent) / len(recent))
-        if trainer.episodes_done - last_ck >= args.checkpoint_every:
-            checkpoint.save(trainer, 0, out, meta)
-            write_csv(out / "curve.csv", curve_table(trainer.curves[0]))
-            last_ck = trainer.episodes_done
+    seeds = f"seed {cfgs[0].seed}" if len(cfgs) == 1 else f"seeds {cfgs[0].seed}..{cfgs[-1].seed}"
+    bar = Progress(plan.total_episodes, f"train {variant} {seeds}")
+    results: dict[str, dict] = {}
+    for g in plan.groups:  # the seeds of one config share a Trainer: one group
+        gdirs = [dir_of[lab] for lab in g.labels]
+        results.update(pipeline.run_group(g, _hooks(args, gdirs, meta, bar), plan.baselines))
     bar.close()
-    checkpoint.save(trainer, 0, out, meta)
-    write_csv(out / "curve.csv", curve_table(trainer.curves[0]))
-    print(f"trained {cfg.episodes} episodes -> {out} (config.json, state.pt, curve.csv)")
+    where = str(args.out) if len(dirs) == 1 else f"{args.out}/seed<s>/"
+    print(f"trained {len(cfgs)} run{'s' if len(cfgs) > 1 else ''} of {cfgs[0].episodes} episodes -> {where} "
+          "(config.json, state.pt, curve.csv)")
+    if ec is not None:
+        _report(plan, results, dir_of, ec, args.out)
     return 0
+
+
+def _hooks(args, dirs: list[Path], meta: dict, bar: Progress) -> pipeline.Hooks:
+    def save(trainer) -> None:
+        for k, d in enumerate(dirs):
+            checkpoint.save(trainer, k, d, meta)
+            write_csv(d / "curve.csv", curve_table(trainer.curves[k]))
+
+    def on_round(trainer, rows) -> None:
+        recent = [r["system_score"] for c in trainer.curves for r in c[-20:]]
+        bar.update(sum(len(r) for r in rows), score=sum(recent) / max(1, len(recent)))
+
+    def resume(configs):
+        if not args.resume:
+            return None
+        trainer = checkpoint.resume(dirs, configs)
+        bar.update(min(trainer.episodes_done, configs[0].episodes) * len(configs))
+        return trainer
+
+    return pipeline.Hooks(on_round=on_round, checkpoint=save, checkpoint_every=args.checkpoint_every, resume=resume)
+
+
+def _report(plan: pipeline.Plan, results: dict[str, dict], dir_of: dict[str, Path], ec: EvalConfig,
+            out: Path) -> None:
+    """Every seed's evaluation.csv / evaluation.json (as `htlab evaluate` writes them) and the table."""
+    first = next(r for r in results.values() if "baselines" in r)  # the baselines play the same trials
+    protocol = {k: v for k, v in vars(ec).items() if k != "baselines"}
+    rows = []
+    for label, r in results.items():
+        summary = r.get("report") or report(r["trials"], first["baselines"])
+        summary.update(protocol=protocol, code_version=code_version())
+        write_csv(dir_of[label] / "evaluation.csv", r["trials"].rows())
+        (dir_of[label] / "evaluation.json").write_text(json.dumps(summary, indent=2))
+        rows.append((f"team {label}" if len(results) > 1 else "team", summary["team"]))
+    variant = pipeline.summarize(plan, results)["studies"][plan.name]["variants"][0]
+    if len(results) > 1:
+        rows.append((f"team, {len(results)} seeds pooled", variant))
+        (out / "summary.json").write_text(json.dumps(variant, indent=2))
+    base = first["report"]
+    rows += list(base["baselines"].items())
+    print(f"evaluation over {ec.trials} trials (seed {ec.seed}), every policy on the same trials"
+          f"{'; summary.json' if len(results) > 1 else ''}")
+    print_table(rows)
+    if base.get("potential"):
+        from .potential import potential_line
+
+        print(potential_line(base["potential"]))
+
+
+def print_table(rows: list[tuple[str, dict]]) -> None:
+    """Policy, mean score, std, 95% CI, failure rate, first completion step, share of the potential."""
+    width = max(10, *(len(name) for name, _ in rows))
+    print(f"{'policy':<{width}} {'mean score':>11} {'std':>8} {'95% CI':>20} {'failure':>8} {'done at':>8}"
+          f" {'of potential':>13}")
+    for name, s in rows:
+        ci = f"[{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
+        step = f"{s['completion_step_mean']:.1f}" if s["completion_step_mean"] is not None else "-"
+        frac = "-" if s.get("potential_fraction") is None else f"{s['potential_fraction']:.1%}"
+        print(f"{name:<{width}} {s['mean']:>11.3f} {s['std']:>8.3f} {ci:>20} {s['failure_rate']:>8.1%} {step:>8}"
+              f" {frac:>13}")
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -107,13 +211,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     print(f"evaluation of {d} over {ec.trials} trials (evaluation.csv, evaluation.json)")
-    print(f"{'policy':<10} {'mean score':>11} {'std':>8} {'95% CI':>20} {'failure':>8} {'done at':>8}"
-          f" {'of potential':>13}")
-    for name, s in [("team", summary["team"]), *summary["baselines"].items()]:
-        ci = f"[{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
-        step = f"{s['completion_step_mean']:.1f}" if s["completion_step_mean"] is not None else "-"
-        frac = "-" if s.get("potential_fraction") is None else f"{s['potential_fraction']:.1%}"
-        print(f"{name:<10} {s['mean']:>11.3f} {s['std']:>8.3f} {ci:>20} {s['failure_rate']:>8.1%} {step:>8} {frac:>13}")
+    print_table([("team", summary["team"]), *summary["baselines"].items()])
     if summary.get("potential"):
         from .potential import potential_line
 
