@@ -20,11 +20,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import pipeline, stats
+from . import pipeline, stats, study_variants
 from .evaluation import EvalConfig
 from .learner import LearnerParams, TrainConfig, rolling
 from .presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from .specs import ScenarioSpec, TeamSpec
+from .study_reference import study_reference
 from .study_stats import curve_band, histogram, onset_episode, seed_ci, variant_stats  # noqa: F401
 
 
@@ -83,6 +84,8 @@ class StudyPlan(pipeline.Plan):
     episodes: int
     seeds: int
     trials: int
+    variant: str = study_variants.DEFAULT  # the modelling variant (core.study_variants) the runs use
+    scenario: ScenarioSpec | None = None  # the scenario under that variant
 
     def summary(self, results: dict[str, dict]) -> dict:
         return summarize(self.name, self, results)
@@ -95,6 +98,9 @@ U_LEVELS = {"none": 0.0, "low": 0.01, "medium": 0.1, "high": 1.0}  # none: past 
 FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 FIG5B_NOISY = 2  # agents made noisy in Fig. 5b (the middle of Fig. 5a's sweep)
 FIG6_BTH = (0.1, 0.3, 0.5, 0.7, 0.9, 0.99)
+# Fig. 5 on a horizon its reference can complete (docs/model.md, "Scenarios a team can complete"): the first
+# of the candidates stated beforehand that meets the criterion; the paper's 30 steps are variant `fig5-h30`.
+FIG5_SCENARIO = replace(DISASTER_RELIEF_AUX, horizon=90, name="disaster-relief-aux-h90").validate()
 
 
 def _fig4(noisy: bool) -> tuple[Variant, ...]:
@@ -270,11 +276,11 @@ def _specs() -> dict[str, StudySpec]:
         StudySpec("fig4b", "Heterogeneity in capabilities and decision models (n_h agents noisy)", "Fig. 4b",
                   "n_h", DISASTER_RELIEF, _fig4(True), EvalConfig(trials=2000), (C2,)),
         StudySpec("fig5a", "Number of noisy decision-makers, with auxiliary tasks", "Fig. 5a", "noisy agents",
-                  DISASTER_RELIEF_AUX,
+                  FIG5_SCENARIO,
                   tuple(Variant(f"noisy{m}", m, _noisy_team(m, NOISY_THETA)) for m in range(5)),
                   EvalConfig(trials=1000, auxiliary=True), (C3,)),
         StudySpec("fig5b", "Rationality theta of the noisy agents, with auxiliary tasks", "Fig. 5b", "theta",
-                  DISASTER_RELIEF_AUX,
+                  FIG5_SCENARIO,
                   tuple(Variant(f"theta{th:g}", th, _noisy_team(FIG5B_NOISY, th)) for th in FIG5B_THETAS)
                   + (Variant("rational", "rational", _noisy_team(0, NOISY_THETA)),),
                   EvalConfig(trials=1000, auxiliary=True), (C4,)),
@@ -295,10 +301,13 @@ STUDIES: dict[str, StudySpec] = _specs()
 
 
 def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: int | None = None,
-         trials: int | None = None, learner: LearnerParams | None = None) -> StudyPlan:
+         trials: int | None = None, learner: LearnerParams | None = None,
+         variant: str = study_variants.DEFAULT) -> StudyPlan:
+    """The study's runs; under a modelling `variant` (core.study_variants) on the scenario it gives."""
     if name not in STUDIES:
         raise KeyError(f"study: unknown {name!r}; known: {', '.join(STUDIES)}")
     spec = STUDIES[name]
+    scenario = study_variants.scenario_for(variant, name, spec.scenario)
     base = QUICK if quick else FULL
     own = spec.quick if quick else spec.full
     episodes = episodes or own.get("episodes", base["episodes"])
@@ -310,15 +319,16 @@ def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: i
         if v.same_as:  # shown from the variant it equals
             continue
         for s in range(seeds):
-            configs.append(TrainConfig(spec.scenario, v.team, episodes=episodes, seed=s, reward=v.reward,
-                                       learner=lp, preset=f"{name}:{v.label}").validate())
+            configs.append(TrainConfig(scenario, v.team, episodes=episodes, seed=s, reward=v.reward, learner=lp,
+                                       preset=f"{name}:{v.label}" + ("" if variant == study_variants.DEFAULT
+                                                                     else f"@{variant}")).validate())
             labels.append(f"{v.label}/s{s}")
             variants.append(v.label)
     # The trivial policies run on the same trials once per variant: the yardstick a learned team must beat.
     p = pipeline.make_plan(name, configs, replace(spec.eval, trials=trials), labels=labels, variants=variants,
                            baselines=BASELINES_SHOWN, baselines_once=True)
     return StudyPlan(p.name, p.groups, p.baselines, p.order, quick=quick, spec=spec, episodes=episodes,
-                     seeds=seeds, trials=trials)
+                     seeds=seeds, trials=trials, variant=variant, scenario=scenario)
 
 
 ProgressFn = pipeline.ProgressFn  # (episodes done, total)
@@ -341,6 +351,7 @@ def _scores(stats: dict[str, dict], key: str = "mean") -> dict:
 
 def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
     spec = p.spec
+    scenario = p.scenario or spec.scenario
     by_variant = p.by_variant()
     stats = {v: variant_stats([results[lab]["trials"] for lab in labs]) for v, labs in by_variant.items()}
     curves = {v: [results[lab]["curve"] for lab in labs] for v, labs in by_variant.items()}
@@ -368,7 +379,9 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
         "episodes": p.episodes, "seeds": p.seeds, "trials": p.trials,
         "protocol": {k: getattr(p.groups[0].eval, k) for k in ("trials", "heavy", "auxiliary", "sudden_event",
                                                                 "deadline")},
-        "scenario": spec.scenario.name, "variants": variants,
+        "scenario": scenario.name, "horizon": scenario.horizon, "variant": p.variant, "variants": variants,
+        # can the question be asked: the centralised full-information policy on this scenario and protocol
+        "reference": study_reference(scenario, {v.label: v.team for v in spec.variants}, p.groups[0].eval),
     }
     return {"studies": {name: study}, "claims": [c.evaluate(stats, curves) for c in spec.claims]}
 

@@ -131,6 +131,42 @@ def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str, str]]:
              "yes" if c["agrees"] else "no", c["note"]) for c in claims]
 
 
+def reference_line(s: dict) -> str | None:
+    """Can the study's question be asked: its reference's completion rates against the criterion."""
+    ref = s.get("reference")
+    if not ref:
+        return None
+    tr, ev = ref["train"], ref["eval"]
+    what = "" if ev["policy"] == "optimum" else ", heuristic, no bound"
+    return (f"Reference ({ev['policy']}: a centralised full-information policy{what}"
+            f"; team {ref['variant']}): completes {tr['completion_rate']:.1%} of trials in training and "
+            f"{ev['completion_rate']:.1%} in evaluation (criterion >= {ref['criterion']:.0%}: "
+            f"{'met' if ref['meets'] else 'NOT met'}); score {tr['score']:.3f} / {ev['score']:.3f}.")
+
+
+def robustness_rows(rob: dict) -> tuple[list[str], list[list[str]]]:
+    """(header, rows): one row per claim, its verdict under every variant ("=" marks a variant that left
+    the study's runs unchanged), then the lowest reference completion rate per variant over the studies."""
+    names = rob["variants"]
+    rows = []
+    for c in rob["claims"]:
+        per = rob["studies"].get(c.get("study"), {})
+        same = {v: bool(per.get(v, {}).get("same_runs_as")) for v in names}
+        rows.append([c["id"]] + [c["verdicts"][v] + (" (=)" if same[v] else "") for v in names])
+    worst = []
+    for v in names:
+        refs = [per[v]["reference"] for per in rob["studies"].values()]
+        lo = min(min(r["train"], r["eval"]) for r in refs)
+        worst.append(f"{lo:.0%}" + ("" if all(r["meets"] for r in refs) else " (below 80%)"))
+    rows.append(["reference completion, lowest"] + worst)
+    return ["claim", *names], rows
+
+
+ROBUST_NOTE = ("Each claim's verdict under each modelling variant (core/study_variants.py, core/variants.py); "
+               "(=): the variant changes nothing this claim's study uses, so its runs are the default's. The last "
+               "row: the lowest completion rate of the reference over the studies (training or evaluation). "
+               "Defaults are not chosen by this table.")
+
 VERDICT_NOTE = ("*verdict*: agrees / contradicts when the deciding comparison's 95% CIs are separated, else "
                 "inconclusive; *estimates*: whether the point estimates alone agree.")
 
@@ -146,6 +182,13 @@ def markdown(results: dict) -> str:
     for cid, st, verdict, ok, note in claim_rows(results["claims"]):
         lines.append(f"| {cid} | {st} | **{verdict}** | {ok} | {note} |")
     lines += ["", VERDICT_NOTE]
+    rob = results.get("robustness")
+    if rob:
+        head, rows = robustness_rows(rob)
+        lines += ["", "## Robustness: every claim under every modelling variant", "",
+                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines += ["", ROBUST_NOTE, ""] + [f"- `{v}`: {d}" for v, d in rob["descriptions"].items()]
     for name, s in results["studies"].items():
         lines += ["", f"## {s['figure']} ({name}): {s['title']}", "",
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
@@ -164,6 +207,9 @@ def markdown(results: dict) -> str:
         same = [v for v in s["variants"] if v.get("same_as")]
         if same:
             lines += [""] + [f"*{s['x_label']} = {v['x']}*: {v['note']}." for v in same]
+        ref = reference_line(s)
+        if ref:
+            lines += ["", f"Scenario `{s.get('scenario')}`. {ref}"]
         lines += ["", "*completion-only*: the same discounted system score with `system_w = 0` (reward only with "
                   "every demand at 0), on the same trials; *mean score* gives partial credit (the scenario's "
                   "`system_w`)."]
@@ -184,6 +230,17 @@ def html_report(results: dict) -> str:
         for c, s, vd, ok, n in claim_rows(results["claims"]))
     parts.append(f"<h2>Claims</h2><table><tr><th>id</th><th>paper's claim</th><th>verdict</th><th>estimates</th>"
                  f"<th>our measurement</th></tr>{rows}</table><p>{html.escape(VERDICT_NOTE.replace('*', ''))}</p>")
+    rob = results.get("robustness")
+    if rob:
+        head, rrows = robustness_rows(rob)
+        th = "".join(f"<th scope='col'>{html.escape(x)}</th>" for x in head)
+        body = "".join("<tr><th scope='row'>" + html.escape(r[0]) + "</th>" + "".join(
+            f"<td class='{cls.get(x.split(' ')[0], '')}'>{html.escape(x)}</td>" for x in r[1:]) + "</tr>"
+            for r in rrows)
+        desc = "".join(f"<li><code>{html.escape(v)}</code>: {html.escape(d)}</li>"
+                       for v, d in rob["descriptions"].items())
+        parts.append(f"<h2>Robustness: every claim under every modelling variant</h2><table><tr>{th}</tr>{body}"
+                     f"</table><p>{html.escape(ROBUST_NOTE)}</p><ul>{desc}</ul>")
     first = True
     for name, s in results["studies"].items():
         parts.append(f"<h2>{html.escape(s['figure'])} ({name}): {html.escape(s['title'])}</h2>"
@@ -191,6 +248,9 @@ def html_report(results: dict) -> str:
                      f"</p>")
         parts += [f"<p>{html.escape(s['x_label'])} = {html.escape(str(v['x']))}: {html.escape(v['note'])}.</p>"
                   for v in s["variants"] if v.get("same_as")]
+        ref = reference_line(s)
+        if ref:
+            parts.append(f"<p>Scenario {html.escape(str(s.get('scenario')))}. {html.escape(ref)}</p>")
         for fig in figures_for(name, s):
             fig.update_layout(template="plotly_white", height=420, margin={"t": 60})
             parts.append(fig.to_html(full_html=False, include_plotlyjs=False, default_width="100%"))

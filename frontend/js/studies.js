@@ -9,6 +9,7 @@ import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
 import { FRACTION_HELP, fractionText, hasFraction, isHeuristic, orderedBaselines, policyName, potentialText } from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 import { replaceParams } from "./state/url.js";
+import { referenceNote, robustnessCard, verdictBadge } from "./study_claims.js";
 
 const ACTIVE = new Set(["queued", "running"]);
 const CURVES_FIRST = /^fig4|^fig7/;
@@ -82,12 +83,16 @@ export function mount(root, { params }) {
   const seeds = h("input", { type: "number", id: "study-seeds", min: 1, max: 10, placeholder: "default", dataset: { field: "seeds" } });
   const trials = h("input", { type: "number", id: "study-trials", min: 1, placeholder: "default", dataset: { field: "trials" } });
   const about = h("div", { class: "small muted", id: "study-about" });
+  // modelling variants to run the study under as well (the robustness table); "default" always runs
+  const variantBox = h("div", { class: "stack", style: { gap: "4px" } });
+  const variantSet = h("fieldset", { class: "field", id: "study-variants" },
+    h("legend", {}, "Also under modelling variants (robustness table)"), variantBox);
   const launchBtn = h("button", { type: "button", class: "btn primary", id: "launch-study" }, icon("play"), "Run study");
   const msg = h("div", { role: "alert" });
   const f = (labelText, inp) => h("div", { class: "field" }, h("label", { for: inp.id }, labelText), inp);
   const form = card("Run a study", { id: "study-form", body: h("div", { class: "card-b stack", style: { gap: "12px" } },
     f("Study", studySel), about,
-    h("label", { class: "check" }, quick, "Quick (reduced episodes and trials)"),
+    h("label", { class: "check" }, quick, "Quick (reduced episodes and trials)"), variantSet,
     h("div", { class: "fields", style: { gridTemplateColumns: "1fr 1fr 1fr" } }, f("Episodes", episodes), f("Seeds", seeds), f("Trials", trials)),
     launchBtn, msg) });
   const listBox = h("div", { class: "study-list", id: "study-list" });
@@ -98,6 +103,10 @@ export function mount(root, { params }) {
   function paintAbout() {
     const s = presets && presets.studies.find((x) => x.name === studySel.value);
     about.textContent = s ? `${s.title}. Variants: ${s.variants.join(", ")}; scenario ${s.scenario}.` : "";
+    const mv = ((s && s.modelling_variants) || []).filter((v) => v.name !== "default");
+    variantSet.hidden = !mv.length;
+    fill(variantBox, ...mv.map((v) => h("label", { class: "check small", title: v.description },
+      h("input", { type: "checkbox", value: v.name, dataset: { variant: v.name } }), `${v.name}: ${v.description}`)));
   }
   studySel.addEventListener("change", paintAbout);
 
@@ -106,6 +115,8 @@ export function mount(root, { params }) {
     for (const el of form.querySelectorAll(".field-error")) el.remove();
     fill(msg);
     const body = { kind: "study", study: studySel.value, quick: quick.checked };
+    const chosen = [...variantBox.querySelectorAll("input:checked")].map((i) => i.value);
+    if (chosen.length) body.variants = chosen;
     for (const [k, inp] of [["episodes", episodes], ["seeds", seeds], ["trials", trials]]) {
       if (inp.value.trim() !== "") body[k] = Number(inp.value);
       else if (inp.validity.badInput) body[k] = inp.value;
@@ -207,6 +218,7 @@ export function mount(root, { params }) {
       blocks.push(...studyBlocks(st.job_id, name, study));
     }
     blocks.push(claimsCard(st.job_id, res.claims || []));
+    if (res.robustness) blocks.push(robustnessCard(res.robustness));
     fill(content, ...blocks);
   }
 
@@ -221,7 +233,7 @@ export function mount(root, { params }) {
         + `${study.trials} evaluation trials each on scenario ${study.scenario}`
         + `${p.heavy ? "; heavy initial demands" : ""}${p.auxiliary ? "; auxiliary houses on in evaluation" : ""}`
         + `${p.sudden_event ? `; sudden event at step ${p.sudden_event}` : ""}${p.deadline ? `; failure if not done by step ${p.deadline}` : ""}.`
-        + " Bars and points: mean with 95% CI."),
+        + " Bars and points: mean with 95% CI.", referenceNote(study)),
     });
     const curves = vs.some((v) => v.curve) ? curvesCard(name, study) : null;
     const hist = vs.some((v) => v.histogram) ? histCard(name, study) : null;
@@ -346,18 +358,6 @@ export function mount(root, { params }) {
     return card(`${study.figure}: results by ${study.x_label}`, { id: `sweep-${name}`, sub: "95% CI",
       actions: csv,
       body: [h("div", { class: "card-b grid three", style: { gap: "8px" } }, els), baselinesTable(name, study)] });
-  }
-
-  // Three-valued verdict: agrees / contradicts when the deciding comparison's 95% CIs are separated, else
-  // inconclusive (the theme's warn colours). Results from before the verdict fall back to the yes/no.
-  function verdictBadge(c) {
-    const v = c.verdict || (c.agrees ? "agrees" : "contradicts");
-    const cls = { agrees: "yes", contradicts: "no" }[v];
-    const style = cls ? {} : { background: "var(--warn-soft)", color: "var(--warn)" };
-    const why = { agrees: "the deciding comparison agrees beyond its 95% CIs",
-      contradicts: "the deciding comparison contradicts the claim beyond its 95% CIs",
-      inconclusive: "the deciding comparison's 95% CIs overlap" }[v] || "";
-    return h("span", { class: `pill plain ${cls || ""} verdict`, style, title: why, "data-verdict": v }, v);
   }
 
   function claimsCard(jobId, claims) {

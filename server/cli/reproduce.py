@@ -9,7 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from core import studies
+from core import robustness, studies, study_variants
+from core.specs import SpecError
 
 from ..progress import Progress
 from ..report import write_report
@@ -25,6 +26,8 @@ def add_parser(sub):
     p.add_argument("--episodes", type=int, help="override training episodes per run")
     p.add_argument("--seeds", type=int, help="override seeds per variant")
     p.add_argument("--trials", type=int, help="override evaluation trials per run")
+    p.add_argument("--variants", help="comma-separated modelling variants to run every study under as well, "
+                   f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
     p.add_argument("--out", type=Path, required=True)
@@ -48,8 +51,12 @@ def selected(only: str | None) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     names = selected(args.only)
     quick = bool(args.quick)
-    plans = {n: studies.plan(n, quick, episodes=args.episodes, seeds=args.seeds, trials=args.trials)
-             for n in names}
+    try:
+        variants = study_variants.parse(args.variants) if args.variants else None
+    except SpecError as e:
+        raise SystemExit(f"htlab reproduce: --variants: {e}") from None
+    plans = {n: robustness.plan(n, quick, variants=variants, episodes=args.episodes, seeds=args.seeds,
+                                trials=args.trials) for n in names}
     # Studies with identical runs (Fig. 7 and 8 share theirs) are trained once.
     unique: dict[tuple, str] = {}
     for n, p in plans.items():
@@ -57,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
     total = sum(plans[n].total_episodes for n in unique.values())
     bar = Progress(total, f"reproduce ({'quick' if quick else 'full'})")
     t0 = time.monotonic()
+    load0 = os.getloadavg()
     runner = executor(args)
     cache: dict[tuple, dict] = {}
     results = {"claims": [], "studies": {}}
+    tables = []
     for n in names:
         key = plan_key(plans[n])
         if key not in cache:
@@ -70,13 +79,20 @@ def run(args: argparse.Namespace) -> int:
                 last[0] = done
 
             cache[key] = runner(plans[n], progress)
-        s = studies.summarize(n, plans[n], cache[key])
+        s = plans[n].summary(cache[key])
         results["studies"].update(s["studies"])
         results["claims"].extend(s["claims"])
+        if s.get("robustness"):
+            tables.append(s["robustness"])
     bar.close()
     results["claims"].sort(key=lambda c: int(c["id"][1:]))
+    if variants:
+        results["robustness"] = robustness.merge(tables)
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
-                       "machine": machine(), "executor": args.executor, "studies": names}
+                       "machine": machine(), "executor": args.executor, "studies": names,
+                       "variants": variants or [study_variants.DEFAULT],
+                       # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
+                       "load": {"start": list(load0), "end": list(os.getloadavg())}}
     write_report(results, args.out)
     verdicts = [c.get("verdict", "agrees" if c["agrees"] else "contradicts") for c in results["claims"]]
     print(f"{verdicts.count('agrees')}/{len(verdicts)} claims agree, {verdicts.count('inconclusive')} "
@@ -87,8 +103,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def plan_key(p: studies.StudyPlan) -> tuple:
-    return tuple((tuple(g.configs), g.eval) for g in p.groups)
+def plan_key(p) -> tuple:
+    return robustness.runs_key(p)
 
 
 def executor(args):

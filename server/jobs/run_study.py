@@ -34,10 +34,10 @@ def job_plan(ctx: JobContext) -> tuple[pipeline.Plan, bool]:
     job's own configs, whose runs sharing a variant are its seeds."""
     plan = ctx.job["plan"]
     if plan.get("study"):
-        from core import studies
+        from core import robustness  # a named study, under its modelling variants if any
 
         quick = bool(plan.get("quick", True))
-        return studies.plan(plan["study"], quick, **plan.get("plan_kw", {})), quick
+        return robustness.plan(plan["study"], quick, **plan.get("plan_kw", {})), quick
     runs = [ctx.run(rid) for rid in ctx.job["run_ids"]]
     labels = [r["label"] for r in runs]
     variants = plan.get("variants", {})

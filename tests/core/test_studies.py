@@ -25,6 +25,15 @@ def test_tiny_study_end_to_end(name):
         opt = v["baselines"]["optimum"]
         if v["potential"]["method"] == "exact":
             assert max(v["mean"], v["baselines"]["stay"]["mean"]) <= opt["ci95"][1] + 1e-9
+        # the completion-only score beside the partial-credit one: never above it (partial credit only adds)
+        for x in (v, *v["baselines"].values()):
+            assert 0.0 <= x["completion_score"] <= x["mean"] + 1e-9
+    ref = study["reference"]
+    assert set(ref["train"]) >= {"policy", "completion_rate", "score"} and set(ref["eval"]) >= set(ref["train"])
+    assert ref["variant"] in [v.label for v in studies.STUDIES[name].variants]
+    # its evaluation view is the optimum baseline beside that variant, on the same trials
+    opt = next(v for v in study["variants"] if v["label"] == ref["variant"])["baselines"]["optimum"]
+    assert ref["eval"]["score"] == pytest.approx(opt["mean"], abs=1e-12)
     ids = [c["id"] for c in out["claims"]]
     assert ids == ([CLAIMS[name]] if CLAIMS[name] else [])
     for c in out["claims"]:
@@ -171,3 +180,102 @@ def test_completion_reward_is_the_system_reward_with_system_w_0():
     sys_r, comp_r = tr.buf_rew[:n, :tr.buf_size].numpy(), tr.buf_rew[n:2 * n, :tr.buf_size].numpy()
     assert ((sys_r > 0) & (sys_r < 1)).any() and (sys_r >= 1).any()  # both partial credit and completions occur
     np.testing.assert_array_equal(comp_r, (sys_r >= 1).astype(np.float32))
+
+
+@pytest.mark.parametrize("quick", [True, False])
+@pytest.mark.parametrize("name", list(studies.STUDIES))
+def test_every_study_uses_a_scenario_its_reference_completes(name, quick):
+    """Issue 13: a centralised full-information policy completes >= 80% of trials by the deadline, in the
+    training view and in the evaluation view, at the study's own trial counts."""
+    from core.study_reference import REFERENCE_MIN, study_reference
+
+    p = studies.plan(name, quick)
+    ref = study_reference(p.scenario, {v.label: v.team for v in p.spec.variants}, p.groups[0].eval)
+    assert ref["train"]["trials"] == ref["eval"]["trials"] == p.trials
+    for view in ("train", "eval"):
+        assert ref[view]["completion_rate"] >= REFERENCE_MIN, (name, view, ref[view])
+    assert ref["meets"]
+
+
+def test_the_study_reference_is_the_team_it_completes_least_often(monkeypatch):
+    from core import study_reference as sr
+    from core.presets import fig4_team
+
+    rates = {1: (0.95, 0.9), 2: (0.99, 0.7)}  # by the team's first fire capability (nh1: 1, nh0: 2)
+    seen = []
+
+    def fake(scenario, team, ec):
+        seen.append(team.agents[0].fire)
+        tr, ev = rates[team.agents[0].fire]
+        return {v: {"policy": "optimum", "completion_rate": r, "score": 0.0} for v, r in (("train", tr), ("eval", ev))}
+
+    monkeypatch.setattr(sr, "reference", fake)
+    teams = {"nh0": fig4_team(0), "nh1": fig4_team(1), "nh3": fig4_team(3)}
+    ref = sr.study_reference(studies.DISASTER_RELIEF, teams, studies.EvalConfig(trials=10))
+    assert seen == [2, 1]  # nh3 has nh0's capabilities: checked once
+    assert ref["variant"] == "nh0" and ref["eval"]["completion_rate"] == 0.7 and not ref["meets"]
+    assert ref["teams"] == {"nh0": {"train": 0.99, "eval": 0.7}, "nh1": {"train": 0.95, "eval": 0.9}}
+    assert sr.meets({"train": {"completion_rate": 0.8}, "eval": {"completion_rate": 0.8}})
+    assert not sr.meets({"train": {"completion_rate": 0.79}, "eval": {"completion_rate": 1.0}})
+
+
+def test_fig5_runs_on_the_calibrated_horizon_and_the_paper_s_is_a_variant():
+    from core import study_variants
+    from core.presets import DISASTER_RELIEF_AUX
+
+    for name in ("fig5a", "fig5b"):
+        assert studies.plan(name).scenario.horizon == 90
+        old = studies.plan(name, variant="fig5-h30")
+        assert old.scenario == DISASTER_RELIEF_AUX
+        assert {c.scenario.horizon for g in old.groups for c in g.configs} == {30}
+    assert study_variants.scenario_for("fig5-h30", "fig4a", studies.DISASTER_RELIEF) is studies.DISASTER_RELIEF
+    from core.specs import SpecError
+
+    with pytest.raises(SpecError, match="variants"):
+        study_variants.parse("default,nonesuch")
+    assert study_variants.parse("last_known,default,last_known") == ["default", "last_known"]
+
+
+def test_robustness_table_has_every_claim_under_every_variant():
+    from core import robustness
+
+    p = robustness.plan("fig4a", True, seeds=3, variants="last_known,fig5-h30")
+    by = p.by_variant()
+    # fig5-h30 changes nothing Fig. 4a uses: its runs are the default's, not trained again
+    assert p.runs_of == {"default": "default", "last_known": "last_known", "fig5-h30": "default"}
+    assert set(by) == {"nh0", "nh1", "nh2", "last_known:nh0", "last_known:nh1", "last_known:nh2"}
+    means = {"nh0": 1.0, "nh1": 2.0, "nh2": 1.5, "last_known:nh0": 3.0, "last_known:nh1": 2.0, "last_known:nh2": 1.5}
+    out = p.summary(fake_results(p, means))
+    assert out["studies"]["fig4a"]["variant"] == "default" and out["claims"][0]["verdict"] == "agrees"
+    rob = out["robustness"]
+    assert rob["variants"] == ["default", "last_known", "fig5-h30"] and set(rob["descriptions"]) == set(rob["variants"])
+    (c1,) = rob["claims"]
+    assert c1["id"] == "C1" and c1["study"] == "fig4a"
+    assert c1["verdicts"] == {"default": "agrees", "last_known": "contradicts", "fig5-h30": "agrees"}
+    assert c1["estimates"] == {"default": True, "last_known": False, "fig5-h30": True}
+    rows = rob["studies"]["fig4a"]
+    assert [rows[v]["same_runs_as"] for v in rob["variants"]] == [None, None, "default"]
+    for r in rows.values():
+        assert set(r["reference"]) == {"train", "eval", "policy", "meets"} and r["horizon"] == 30
+    merged = robustness.merge([rob, {**rob, "claims": [{**c1, "id": "C0", "study": "x"}], "studies": {"x": rows}}])
+    assert [c["id"] for c in merged["claims"]] == ["C0", "C1"] and set(merged["studies"]) == {"fig4a", "x"}
+
+
+def test_c5_verdict_on_constructed_stds():
+    """C5: high b_th best, above 'full', and the per-seed std falling with b_th (Spearman, p < 0.05)."""
+    keys = [f"bth{b:g}" for b in studies.FIG6_BTH]
+    falling = {k: _st(1 + i, 0.9 + i, 1.1 + i, std=2.0 - 0.2 * i) for i, k in enumerate(keys)}
+    check = studies.high_threshold_best(("bth0.9", "bth0.99"), "full")
+    _, ok, v, _ = check({**falling, "full": _st(0, -0.1, 0.1)}, {})
+    assert (ok, v) == (True, "agrees")
+    flat = {k: {**x, "std": [1.0, 1.2, 0.9, 1.1, 1.05, 0.95][i]} for i, (k, x) in enumerate(falling.items())}
+    assert check({**flat, "full": _st(0, -0.1, 0.1)}, {})[2] == "inconclusive"  # Spearman -0.2: no trend
+    # 'full' clearly above the high thresholds: contradicts whatever the std does
+    assert check({**falling, "full": _st(20, 19.9, 20.1)}, {})[1:3] == (False, "contradicts")
+
+
+def test_c2_onset_is_inconclusive_when_no_team_learns_above_the_random_level():
+    stats = {k: _st(m, m - 0.01, m + 0.01) for k, m in (("nh0", 1.0), ("nh1", 2.0), ("nh2", 1.5), ("nh3", 0.5))}
+    flat = {k: [_curve(np.full(100, 0.3))] * 3 for k in stats}
+    vals, ok, v, note = studies.best_and_later_onset("nh1", ("nh0", "nh3"), ("nh1", "nh2"))(stats, flat)
+    assert v == "inconclusive" and vals["random_level"] == pytest.approx(0.3)

@@ -74,3 +74,51 @@ def test_the_report_shows_the_three_valued_verdict_and_the_same_team_note():
     assert "| C3 | s | **contradicts** | no |" in md and "| C9 | old | **contradicts** | no |" in md
     page = html_report(res)
     assert "<td class='mid'>inconclusive</td>" in page and "<td class='ok'>agrees</td>" in page
+
+
+def test_a_study_job_under_variants_carries_reproduce_s_robustness_table(client, settings):
+    from core import robustness
+
+    kw = {"episodes": 8, "seeds": 1, "trials": 16, "variants": ["last_known"]}
+    job = client.post("/api/jobs", json={"kind": "study", "study": "fig4a", "quick": True, **kw}).json()
+    assert len(job["run_ids"]) == 6  # the default's 3 runs and the variant's 3
+    assert drain(settings) == ["succeeded"]
+    got = client.get(f"/api/studies/{job['id']}").json()["results"]
+    plan = robustness.plan("fig4a", True, **kw)
+    ref = plan.summary(studies.run(plan))
+    _same(got["robustness"], ref["robustness"])
+    _same(got["claims"], ref["claims"])
+    assert got["robustness"]["variants"] == ["default", "last_known"]
+    bad = client.post("/api/jobs", json={"kind": "study", "study": "fig4a", "variants": ["nonesuch"]})
+    assert bad.status_code == 422
+    presets = client.get("/api/presets").json()["studies"]
+    fig6 = next(s for s in presets if s["name"] == "fig6")["modelling_variants"]
+    assert {"default", "heavy_training"} <= {v["name"] for v in fig6}
+    assert "heavy_training" not in {v["name"] for v in next(s for s in presets if s["name"] == "fig4a")
+                                    ["modelling_variants"]}
+
+
+def test_the_report_shows_the_robustness_table_and_the_reference():
+    from server.report import html_report, markdown
+
+    ref = {"train": {"policy": "optimum", "completion_rate": 0.97, "score": 9.0},
+           "eval": {"policy": "heuristic", "completion_rate": 0.85, "score": 6.0}, "variant": "noisy0",
+           "criterion": 0.8, "meets": True}
+    rob = {"variants": ["default", "v"], "descriptions": {"default": "d", "v": "the v"},
+           "claims": [{"id": "C3", "study": "fig5a", "statement": "s", "verdicts": {"default": "agrees",
+                                                                                    "v": "inconclusive"},
+                       "estimates": {"default": True, "v": True}}],
+           "studies": {"fig5a": {"default": {"same_runs_as": None, "reference": {"train": 0.97, "eval": 0.85,
+                                                                                 "meets": True}},
+                                 "v": {"same_runs_as": "default", "reference": {"train": 0.97, "eval": 0.5,
+                                                                              "meets": False}}}}}
+    study = {"figure": "Fig. 5a", "title": "t", "episodes": 1, "seeds": 1, "trials": 1, "protocol": {},
+             "x_label": "x", "variants": [], "scenario": "sc", "reference": ref}
+    res = {"meta": {"quick": True, "code_version": "x", "elapsed_s": 1.0, "machine": "m"}, "claims": [],
+           "studies": {"fig5a": study}, "robustness": rob}
+    md = markdown(res)
+    assert "| claim | default | v |" in md and "| C3 | agrees | inconclusive (=) |" in md
+    assert "| reference completion, lowest | 85% | 50% (below 80%) |" in md
+    assert "completes 97.0% of trials in training and 85.0% in evaluation" in md and "met" in md
+    page = html_report(res)
+    assert "<td class='mid'>inconclusive (=)</td>" in page and "Robustness" in page

@@ -30,14 +30,18 @@ def health(request: Request, storage: StorageDep):
 
 def _studies() -> list[dict]:
     try:
-        from core import studies
+        from core import studies, study_variants
     except ModuleNotFoundError:
         return []
+    known = study_variants.available()
     out = []
     for name, s in studies.STUDIES.items():
         out.append({"name": name, "title": s.title, "figure": getattr(s, "figure", ""),
                     "x_label": getattr(s, "x_label", ""),
                     "variants": [v.label for v in getattr(s, "variants", ())],
+                    # the modelling variants that change something this study uses (POST a job's `variants`)
+                    "modelling_variants": [{"name": k, "description": v["description"]} for k, v in known.items()
+                                           if v["studies"] is None or name in v["studies"]],
                     "scenario": getattr(getattr(s, "scenario", None), "name", None)})
     return out
 
