@@ -136,6 +136,7 @@ export const csvUrl = {
   studySummary: (jobId) => `/api/studies/${jobId}/summary.csv`,
   studyClaims: (jobId) => `/api/studies/${jobId}/claims.csv`,
   sweep: (jobId, chart) => `/api/sweeps/${jobId}/${chart}.csv`,
+  search: (jobId, table) => `/api/searches/${jobId}/${table}.csv`,
 };
 
 /** Run details (config) never change for a run id: cache them for the page's life. */

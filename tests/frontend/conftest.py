@@ -34,9 +34,10 @@ def trained(server):
 
 @pytest.fixture(scope="session")
 def fig4a_study(server):
-    """A finished tiny Fig. 4a study job (its id): the views that need a study open it by id."""
+    """A finished tiny Fig. 4a study job (its id): the views that need a study open it by id. Under the variant
+    fig5-h30 as well, which changes nothing Fig. 4a uses (no extra runs): the page shows its robustness table."""
     job = server.post("/api/jobs", {"kind": "study", "study": "fig4a", "quick": True, "episodes": 20, "seeds": 1,
-                                    "trials": 30})
+                                    "trials": 30, "variants": ["fig5-h30"]})
     done = server.wait_job(job["id"], timeout=240)
     assert done["status"] == "succeeded", done
     return done["id"]

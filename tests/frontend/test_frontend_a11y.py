@@ -85,6 +85,7 @@ def open_view(page, view: str, trained: list[int], study: int):
     elif view == "studies":
         page.goto(f"{base}/#/studies?job={study}")
         page.wait_for_selector("#claims-table tbody tr", timeout=30000)
+        page.wait_for_selector("#robustness-table tbody tr")  # the fixture ran under a variant too
         charts_drawn(page, 5)
     elif view == "model":
         page.goto(f"{base}/#/model?preset=fig4-nh1")
