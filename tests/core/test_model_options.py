@@ -62,9 +62,10 @@ def _reference(inp, t, inert, opts, assumed, b, i):
 
 @settings(max_examples=40, deadline=None)
 @given(s=scenarios(max_houses=4, max_levels=5), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
-       sharp=st.booleans(), k=st.integers(0, len(OPTIONS) - 1))
-def test_batched_update_equals_reference_under_every_option(s, n, seed, sharp, k):
+       sharp=st.booleans(), k=st.integers(0, len(OPTIONS) - 1), floor=st.sampled_from([0.0, 1e-3, 0.2]))
+def test_batched_update_equals_reference_under_every_option(s, n, seed, sharp, k, floor):
     r = np.random.default_rng(seed)
+    s = scenario_from_dict({**to_dict(s), "observation": {**to_dict(s.observation), "floor": floor}})
     inp, t = random_inputs(r, s, 2, n, sharp)
     inert, opts, assumed = inert_of(s), OPTIONS[k], _assumed(r, 2, n, s.houses)
     out = _batched(inp, t, inert, opts, assumed)
