@@ -82,7 +82,8 @@ class AgentSpec:
 
     theta: noisy-rational inverse temperature of Eq. 7 (None = rational, argmax).
     b_th: belief reward threshold, a task counts as done when P(level 0) >= b_th.
-    u: uniform prior added to the predicted belief before evidence (Sec. III-B3).
+    u: uniform prior added to the predicted belief before evidence (Sec. III-B3); its form and
+       scope are the scenario's `u_form` / `u_scope` (for "mixture", a forgetting rate per step).
     w: partial-credit weight of the belief reward (Eq. 6).
     """
 
