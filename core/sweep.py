@@ -329,6 +329,13 @@ def _rate(per_seed: list[float]) -> dict:
     return s
 
 
+def _at_least(s: dict, lo: float) -> dict:
+    """An interval clipped to where the values live (a completion step is >= 1)."""
+    if s["ci95"]:
+        s["ci95"] = [max(lo, s["ci95"][0]), s["ci95"][1]]
+    return s
+
+
 def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
     """A point's statistics across its seeds: per seed the trials' mean (score, failure rate, completion
     step of the completed trials, potential fraction), then a t-interval across seeds; the failure rate
@@ -341,7 +348,7 @@ def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
         "score": stats.mean_summary([float(t.score.mean()) for t in trials]),
         "failure_rate": _rate([float(t.failed.mean()) for t in trials]),
         "failure_pooled": stats.proportion_summary(np.concatenate([t.failed for t in trials])),
-        "completion_step": stats.mean_summary(comp),
+        "completion_step": _at_least(stats.mean_summary(comp), 1.0),
         "completed": _rate([float((t.completion_step >= 0).mean()) for t in trials]),
         "potential_fraction": stats.mean_summary([_opt(r.get("potential_fraction")) for r in reports]),
         "seed_scores": [float(t.score.mean()) for t in trials],

@@ -23,6 +23,7 @@ const VIEWS = {
   compare: { mod: compare, title: "Compare", nav: "compare" },
   studies: { mod: studies, title: "Studies", nav: "studies" },
   sweep: { mod: sweep, title: "Sweep", nav: "sweep" },
+  search: { mod: search, title: "Design search", nav: "search" },
   model: { mod: model, title: "Model", nav: "model" },
 };
 

@@ -160,17 +160,24 @@ function heat(el, z, g, fmt, { zmin, zmax } = {}) {
 function gridCards(id, res, sub) {
   const g = res.grid;
   const score = chartCard(`Score by ${g.x_label} and ${g.y_label}`, "sweep-score", "score", id,
-    "Download the scores, baselines and potential as CSV", `${sub}; the CIs are in the table below`);
+    "Download the scores, baselines and potential as CSV", `${sub}; colours from the random baseline to the optimum; the CIs are in the table below`);
   const failure = chartCard("Failure rate", "sweep-failure", "failure", id, "Download the failure rates as CSV", "mean across seeds");
   const completion = chartCard("First completion step", "sweep-completion", "completion", id, "Download the completion steps as CSV",
     "mean across seeds, over the trials that completed");
   const frac = chartCard("Share of the potential", "sweep-fraction", "score", id, "Download the scores and potential fractions as CSV",
     FRACTION_HELP);
+  // the score's colours span random to the optimum (the baselines' means over the points), so a colour says
+  // where a point sits between them, not how far from its neighbours; the share of the potential spans 0..1
+  const bases = (k) => res.points.map((p) => (p.baselines && p.baselines[k] ? p.baselines[k].mean : null)).filter(Number.isFinite);
+  const flat = (z) => z.flat().filter(Number.isFinite);
+  const span = (z, a, b) => ({ zmin: Math.min(a, ...flat(z)), zmax: Math.max(b, ...flat(z)) });
+  const rand = bases("random");
+  const opt = bases("optimum");
   setTimeout(() => {
-    heat(score.el, g.z.score, g, ".3f");
+    heat(score.el, g.z.score, g, ".3f", rand.length && opt.length ? span(g.z.score, Math.min(...rand), Math.max(...opt)) : {});
     heat(failure.el, g.z.failure_rate, g, ".1%", { zmin: 0, zmax: 1 });
     heat(completion.el, g.z.completion_step, g, ".1f");
-    heat(frac.el, g.z.potential_fraction, g, ".1%");
+    heat(frac.el, g.z.potential_fraction, g, ".1%", span(g.z.potential_fraction, 0, 1));
   });
   return [h("div", { class: "grid two" }, score.card, frac.card), h("div", { class: "grid two" }, failure.card, completion.card)];
 }

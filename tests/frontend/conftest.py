@@ -43,6 +43,33 @@ def fig4a_study(server):
     return done["id"]
 
 
+@pytest.fixture(scope="session")
+def tiny_sweep(server):
+    """A finished tiny sweep job (its id): a 2 x 2 grid (agent 0's theta x every agent's b_th) x 2 seeds."""
+    job = server.post("/api/jobs", {"kind": "sweep", "preset": "fig4-nh1", "episodes": 16, "trials": 20, "seeds": 2,
+                                    "config": {"scenario": {"horizon": 10}}, "name": "grid",
+                                    "vary": [{"field": "theta", "agents": [0], "values": [0.5, 5]},
+                                             {"field": "b_th", "values": [0.5, 0.9]}]})
+    done = server.wait_job(job["id"], timeout=240)
+    assert done["status"] == "succeeded", done
+    return done["id"]
+
+
+SEARCH_BODY = {"kind": "search", "team_size": 3, "ranges": {"fire": [0, 5], "rescue": [0, 5]},
+               "fixed": {"sensing": 2, "comm": 2}, "budget": {"mean": {"fire": 2, "rescue": 2}}, "horizon": 3,
+               "top": 2, "random": 1, "seeds": 2, "episodes": 16, "trials": 20}
+
+
+@pytest.fixture(scope="session")
+def tiny_search(server):
+    """A finished tiny design search job (its id): the paper's 3-agent space with mean fire and rescue 2 (109
+    compositions ranked by potential at horizon 3), the top 2 and 1 random trained in 2 rungs."""
+    job = server.post("/api/jobs", SEARCH_BODY)
+    done = server.wait_job(job["id"], timeout=240)
+    assert done["status"] == "succeeded", done
+    return done["id"]
+
+
 def poll_js(page, expression, *, arg=None, timeout=None, polling=None):
     """page.wait_for_function, polled with page.evaluate: wait_for_function evals its predicate inside the page,
     which the server's Content-Security-Policy (no 'unsafe-eval') refuses; evaluate goes through the debugger."""

@@ -21,7 +21,7 @@ expect = pytest.importorskip("playwright.sync_api").expect
 REPO = Path(__file__).resolve().parents[2]
 AXE = Path(os.environ.get("HTLAB_AXE") or REPO / "node_modules" / "axe-core" / "axe.min.js")
 THEMES = ["light", "dark"]
-VIEWS = ["compose", "jobs", "runs", "run", "replay", "compare", "studies", "model"]
+VIEWS = ["compose", "jobs", "runs", "run", "replay", "compare", "studies", "model", "sweep"]
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +86,10 @@ def open_view(page, view: str, trained: list[int], study: int):
         page.goto(f"{base}/#/studies?job={study}")
         page.wait_for_selector("#claims-table tbody tr", timeout=30000)
         page.wait_for_selector("#robustness-table tbody tr")  # the fixture ran under a variant too
+        charts_drawn(page, 5)
+    elif view == "sweep":  # the tiny_sweep fixture's grid: heatmaps with cell labels, curves, the table
+        page.goto(f"{base}/#/sweep/{page.sweep_job}")
+        page.wait_for_selector("#sweep-table tbody tr", timeout=30000)
         charts_drawn(page, 5)
     elif view == "model":
         page.goto(f"{base}/#/model?preset=fig4-nh1")
@@ -186,8 +190,9 @@ def hover_first_point(page):
 @pytest.mark.parametrize("theme", THEMES)
 @pytest.mark.parametrize("view", VIEWS)
 def test_view_has_no_serious_axe_violation_and_readable_chart_text(themed_page, axe_source, trained, study,
-                                                                     view, theme):
+                                                                     tiny_sweep, view, theme):
     page = themed_page
+    page.sweep_job = tiny_sweep
     open_view(page, view, trained, study)
     assert page.evaluate("document.documentElement.dataset.theme") == theme
     shot(page, f"a11y-{view}-{theme}")

@@ -99,7 +99,8 @@ export function launchCard(ctx) {
       h("dt", {}, "Scenario"), h("dd", {}, `${sc.houses} houses${sc.auxiliary ? ` + ${sc.auxiliary} aux` : ""}, horizon ${sc.horizon}`
         + `${sc.initial === "heavy" ? ", heavy" : ""}${sc.sudden_event ? `, event @${sc.sudden_event}` : ""}`),
       h("dt", {}, "Training"), h("dd", {}, `${tr.episodes} episodes, ${tr.reward} reward`),
-      h("dt", {}, "Seeds"), h("dd", {}, seedsText(tr.seeds, tr.seed)),
+      h("dt", {}, "Seeds"), h("dd", {}, sweepSize(state) ? `${seedsText(tr.seeds, tr.seed).replace(/ \(\d+ jobs\)$/, "")} per point`
+        : seedsText(tr.seeds, tr.seed)),
       h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate || sweepSize(state) ? `${tr.trials} trials after training` : "none"),
       ...sweepPlan(state));
   }

@@ -1,0 +1,112 @@
+"""Sweeps as a new user makes them: from the composer, vary θ of agent 0 over 4 values x 2 seeds (tiny episodes),
+read the run count in the Launch box, launch one sweep job, and the Sweep view shows its charts with the server's
+numbers; a bad value is refused at its row; a two-field sweep draws heatmaps; the Jobs view links to it."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from dash_helpers import shot
+
+pytestmark = pytest.mark.browser
+expect = pytest.importorskip("playwright.sync_api").expect
+
+
+def compose_tiny(page):
+    page.goto(f"{page.base}/#/compose")
+    page.wait_for_selector("#team-table tbody tr")
+    page.select_option("#preset-select", "fig4-nh1")
+    page.click("#load-preset")
+    page.fill('[data-field="scenario.horizon"]', "10")
+    page.fill('[data-field="episodes"]', "16")
+    page.fill('[data-field="seeds"]', "2")
+    page.fill('[data-field="evaluation.trials"]', "20")
+
+
+def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(page, server):
+    compose_tiny(page)
+    page.click("#vary-add")
+    # the first field offered is θ of agent 1 (index 0) over 0.5, 1, 2, 5
+    expect(page.locator("#vary-field-0")).to_have_value("theta")
+    expect(page.locator("#vary-agents-0")).to_have_value("0")
+    page.fill("#vary-values-0", "0.5, 1, 2, 5")
+    expect(page.locator("#vary-rows .hint")).to_have_text("4 values: 0.5, 1, 2, 5")
+    expect(page.locator("#sweep-runs")).to_have_text("4 points × 2 seeds = 8 runs, one job")
+    expect(page.locator("#sweep-eta")).to_have_text(re.compile(r"^about \d+ (s|min)$"))
+    expect(page.locator("#launch-train")).to_have_text("Launch sweep (8 runs)")
+    # a range says the same: 0.5:5:4 is 0.5, 2, 3.5, 5
+    page.fill("#vary-values-0", "0.5:5:4")
+    expect(page.locator("#vary-rows .hint")).to_have_text("4 values: 0.5, 2, 3.5, 5")
+    page.fill("#vary-values-0", "0.5, 1, 2, 5")
+    shot(page, "sweep-composer", at="#launch-card")
+
+    page.click("#launch-train")
+    page.wait_for_function("/^#\\/sweep\\/\\d+$/.test(location.hash)")
+    job_id = int(page.evaluate("location.hash").split("/")[-1])
+    job = server.get(f"/api/jobs/{job_id}")
+    assert job["kind"] == "sweep" and len(job["run_ids"]) == 8
+    assert job["request"]["vary"] == [{"field": "theta", "agents": [0], "values": [0.5, 1, 2, 5]}]
+    assert job["request"]["seeds"] == 2 and job["request"]["episodes"] == 16
+    assert server.wait_job(job_id, timeout=240)["status"] == "succeeded"
+
+    page.wait_for_selector("#sweep-score .main-svg", timeout=60000)
+    page.wait_for_selector("#sweep-curves .main-svg", timeout=30000)
+    res = server.get(f"/api/sweeps/{job_id}")["results"]
+    # the chart draws the server's numbers: team means with their CIs, the baselines and the potential beside
+    data = page.evaluate("""() => document.querySelector('#sweep-score').data.map(t => ({name: t.name, x: t.x, y: t.y,
+        plus: t.error_y ? t.error_y.array : null}))""")
+    team = data[0]
+    assert team["x"] == ["0.5", "1", "2", "5"]
+    assert team["y"] == [p["score"]["mean"] for p in res["points"]]
+    assert team["plus"] == pytest.approx([p["score"]["ci95"][1] - p["score"]["mean"] for p in res["points"]])
+    names = [t["name"] for t in data]
+    assert any(n.startswith("optimum") for n in names) and "random" in names
+    opt = next(t for t in data if t["name"].startswith("optimum"))
+    assert opt["y"] == [p["baselines"]["optimum"]["mean"] for p in res["points"]]
+    rows = page.locator("#sweep-table tbody tr")
+    expect(rows).to_have_count(4)
+    expect(rows.first.locator("th")).to_have_text("theta[0]=0.5")
+    # a CSV beside every chart, from the server
+    for chart in ("score", "failure", "completion", "curves"):
+        link = page.locator(f"#sweep-{chart}-card a.csv")
+        expect(link).to_have_attribute("href", f"/api/sweeps/{job_id}/{chart}.csv")
+    with page.expect_download() as dl:
+        page.locator("#sweep-score-card a.csv").click()
+    assert dl.value.suggested_filename == f"htlab-sweep-job{job_id}-score.csv"
+    shot(page, "sweep-view")
+    shot(page, "sweep-view-curves", at="#sweep-curves-card")
+
+    # reachable from the Jobs view
+    page.goto(f"{page.base}/#/jobs?job={job_id}")
+    link = page.locator(f'#jobs-table tr[data-job="{job_id}"] a', has_text="Results")
+    expect(link).to_have_attribute("href", f"#/sweep/{job_id}")
+    link.click()
+    page.wait_for_selector("#sweep-score .main-svg", timeout=30000)
+
+
+def test_a_bad_value_is_refused_at_its_row(page):
+    page.watch.allow("422")
+    compose_tiny(page)
+    page.click("#vary-add")
+    page.fill("#vary-values-0", "0.5, -1")
+    page.click("#launch-train")
+    err = page.locator('.field-error[data-error-for="vary[0].values"]')
+    expect(err).to_contain_text("theta must be a number in [0.0, 1000000.0], got -1.0")
+    expect(page.locator("#vary-values-0")).to_be_focused()
+    expect(page.locator("#vary-values-0")).to_have_attribute("aria-invalid", "true")
+    assert page.evaluate("location.hash") == "#/compose"
+    page.fill("#vary-values-0", "0.5, 1")  # typing clears it
+    expect(err).to_have_count(0)
+
+
+def test_a_grid_sweep_draws_heatmaps(page, tiny_sweep):
+    page.goto(f"{page.base}/#/sweep/{tiny_sweep}")
+    page.wait_for_selector("#sweep-score .main-svg", timeout=30000)
+    z = page.evaluate("document.querySelector('#sweep-score').data[0].z")
+    res = page.context.request.get(f"{page.base}/api/sweeps/{tiny_sweep}").json()["results"]
+    assert z == res["grid"]["z"]["score"] and len(z) == 2 and len(z[0]) == 2
+    expect(page.locator("#sweep-table tbody tr")).to_have_count(4)
+    shot(page, "sweep-grid")
+    page.goto(f"{page.base}/#/sweep")
+    expect(page.locator(f'#sweep-jobs a[href="#/sweep/{tiny_sweep}"]')).to_be_visible()
