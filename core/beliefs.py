@@ -34,6 +34,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from . import kernels
 from .belief_predict import (  # noqa: F401 - the predict step (its own module); names kept here
     _Derived,
     _grouped_matmul,
@@ -115,6 +116,9 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
     assumed [B, i, j] is the house of sender j's last header receiver i heard (-1: none), and
     senders not heard this step are counted there in the prediction."""
     dv = derived(tables)
+    chosen = {k: v for k, v in (("u_form", u_form), ("u_scope", u_scope), ("unheard", unheard)) if v != DEFAULTS[k]}
+    if kernels.dispatch_ok(**chosen):  # the compiled kernel (core/kernels.py); options only when not the default
+        return kernels.update_lm(lm, assign, caps, u, known, lik, tables, dv, inert)
     D, L, p, R = lm.shape
     B, n = assign.shape
     M = p * R

@@ -334,6 +334,8 @@ def step(state: EnvState, actions: np.ndarray, params: EnvParams) -> tuple[EnvSt
             np.take(f.lik_table[d], col[pairs, d], axis=1, out=out[d])
         return out
 
+    lik.table, lik.col = f.lik_table, col  # the compiled belief update (core/kernels.py) reads these directly
+
     cached = state.belief_lm
     lm = cached[1] if cached is not None and cached[0] is state.belief else B_.to_lm(state.belief)
     last = None

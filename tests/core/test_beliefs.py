@@ -2,16 +2,31 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+import pytest
 from core_strategies import scenarios
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core import beliefs
+from core import beliefs, kernels
 from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
 from core.reference import Message, reference_belief_update
 from core.specs import CommParams, ObservationParams, ScenarioSpec
 from core.tables import CORRUPTED, FIRE, INTACT, RESCUE, build_tables
+
+
+@pytest.fixture(autouse=True, scope="module")
+def numpy_reference():
+    """These tests hold the numpy reference path to the loop reference; tests/core/test_kernels.py holds
+    the compiled kernel (the default path) to both."""
+    old = os.environ.get(kernels.ENV)
+    os.environ[kernels.ENV] = "numpy"
+    yield
+    os.environ.pop(kernels.ENV)
+    if old is not None:
+        os.environ[kernels.ENV] = old
 
 
 def random_inputs(r: np.random.Generator, s: ScenarioSpec, B: int, n: int, sharp: bool = False):

@@ -1,0 +1,130 @@
+"""The compiled belief update (core/kernels.py) equals the numpy reference (core/beliefs.py) to 1e-10,
+and HTLAB_KERNELS=numpy selects the reference."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from core_strategies import scenarios, teams
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_beliefs import batched, inert_of, random_inputs, reference
+
+from core import beliefs, env, kernels, presets, rng
+
+
+def _with(path: str, f, *a):
+    """f(*a) on the given path: "kernel" (the default) or "numpy" (HTLAB_KERNELS=numpy)."""
+    old = os.environ.get(kernels.ENV)
+    if path == "numpy":
+        os.environ[kernels.ENV] = "numpy"
+    else:
+        os.environ.pop(kernels.ENV, None)
+    try:
+        assert kernels.enabled() == (path == "kernel")
+        return f(*a)
+    finally:
+        os.environ.pop(kernels.ENV, None)
+        if old is not None:
+            os.environ[kernels.ENV] = old
+
+
+def test_numba_is_there_and_the_env_var_selects_the_path(monkeypatch):
+    assert kernels.HAVE_NUMBA  # a dependency (pyproject.toml): the kernel must not silently be skipped
+    monkeypatch.delenv(kernels.ENV, raising=False)
+    assert kernels.enabled() and kernels.dispatch_ok()
+    assert not kernels.dispatch_ok(some_future_option=1)  # an option it does not know: the numpy path
+    monkeypatch.setenv(kernels.ENV, "numpy")
+    assert not kernels.enabled() and not kernels.dispatch_ok()
+
+
+@settings(max_examples=60, deadline=None)
+@given(s=scenarios(), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1), sharp=st.booleans())
+def test_kernel_equals_numpy_on_random_inputs(s, n, seed, sharp):
+    r = np.random.default_rng(seed)
+    inp, t = random_inputs(r, s, 3, n, sharp)
+    inert = inert_of(s)
+    ref = _with("numpy", batched, inp, t, inert)
+    out = _with("kernel", batched, inp, t, inert)
+    assert out.shape == ref.shape
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+
+
+@settings(max_examples=25, deadline=None)
+@given(s=scenarios(max_houses=4, max_levels=5), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
+       sharp=st.booleans())
+def test_kernel_equals_the_loop_reference(s, n, seed, sharp):
+    r = np.random.default_rng(seed)
+    inp, t = random_inputs(r, s, 2, n, sharp)
+    inert = inert_of(s)
+    out = _with("kernel", batched, inp, t, inert)
+    for b in range(2):
+        for i in range(n):
+            np.testing.assert_allclose(out[b, i], reference(inp, t, inert, b, i), rtol=0, atol=1e-10)
+
+
+def test_kernel_takes_the_fallbacks_as_numpy_does():
+    """u = 0 and reports that rule out every level the prediction allows, or contradict each other."""
+    s = presets.DISASTER_RELIEF
+    r = np.random.default_rng(7)
+    inp, t = random_inputs(r, s, 64, 4, sharp=True)
+    inp["u"][:] = 0.0
+    inp["heard"][:] = True
+    inp["assign"][:] = 0  # every report about one house
+    inert = inert_of(s)
+    ref = _with("numpy", batched, inp, t, inert)
+    out = _with("kernel", batched, inp, t, inert)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(out.sum(-1), 1.0, atol=1e-9)
+
+
+def _episode(scenario, team, path: str, B: int = 16, seed: int = 3):
+    params = env.make_params(scenario, team, B)
+    state = env.reset(rng.seed_keys(seed, np.arange(B)), params)
+    out = []
+    for t in range(scenario.horizon):
+        u = rng.uniform(rng.derive(state.keys, 99, t), 0, (params.n,))
+        actions = np.minimum((u * scenario.houses).astype(np.int64), scenario.houses - 1)
+        state, info = _with(path, env.step, state, actions, params)
+        out.append((state.levels.copy(), state.belief.copy(), info.belief_reward.copy()))
+    return out
+
+
+@settings(max_examples=8, deadline=None)
+@given(s=scenarios(max_houses=5, max_levels=5), team=teams(max_agents=4))
+def test_whole_episodes_of_the_env_agree(s, team):
+    """env.step on either path: the same true states (they never read beliefs) and beliefs within 1e-10."""
+    for (lv_k, b_k, _), (lv_n, b_n, _) in zip(_episode(s, team, "kernel"), _episode(s, team, "numpy"), strict=True):
+        np.testing.assert_array_equal(lv_k, lv_n)
+        np.testing.assert_allclose(b_k, b_n, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["disaster-relief", "disaster-relief-aux", "firefighting-classic"])
+def test_preset_episodes_agree(name):
+    p = presets.get_preset(name)
+    for (lv_k, b_k, r_k), (lv_n, b_n, r_n) in zip(_episode(p.scenario, p.team, "kernel", B=64),
+                                                  _episode(p.scenario, p.team, "numpy", B=64), strict=True):
+        np.testing.assert_array_equal(lv_k, lv_n)
+        np.testing.assert_allclose(b_k, b_n, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(r_k, r_n, rtol=0, atol=1e-12)
+
+
+def test_update_lm_direct_call_equals_numpy():
+    """kernels.update_lm itself (not through the dispatch) against beliefs.update_lm forced to numpy."""
+    s = presets.DISASTER_RELIEF_AUX
+    r = np.random.default_rng(11)
+    inp, t = random_inputs(r, s, 5, 3)
+    B, n = inp["assign"].shape
+    known = inp["heard"] | np.eye(n, dtype=bool)
+    lik_pairs = r.random((B * n * n, s.demands, s.levels))
+
+    def lik(pairs):
+        return lik_pairs[pairs].transpose(1, 2, 0)
+
+    lm = beliefs.to_lm(inp["belief"])
+    args = (lm, inp["assign"], inp["caps"], inp["u"], known, lik, t, inert_of(s))
+    ref = _with("numpy", beliefs.update_lm, *args)
+    out = kernels.update_lm(*args[:7], beliefs.derived(t), args[7])
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
