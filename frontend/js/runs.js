@@ -192,8 +192,9 @@ export function mount(root, { params }) {
     const total = res ? res.total : 0;
     const pages = Math.max(1, Math.ceil(total / size));
     const first = total ? (page - 1) * size + 1 : 0;
-    count.textContent = `${first}–${first ? first + list.length - 1 : 0} of ${total}`;
-    fill(pageText, `Page ${page} of ${pages}`);
+    const say = (el, text) => { if (el.textContent !== text) el.textContent = text; }; // a live region speaks changes only
+    say(count, `${first}–${first ? first + list.length - 1 : 0} of ${total}`);
+    say(pageText, `Page ${page} of ${pages}`);
     prevBtn.disabled = page <= 1;
     nextBtn.disabled = page >= pages;
     empty.hidden = list.length > 0 || !res;
