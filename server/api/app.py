@@ -144,7 +144,8 @@ def _install_middleware(app: FastAPI, settings: Settings) -> None:
         from starlette.middleware.cors import CORSMiddleware
 
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
-                           allow_methods=["GET", "POST", "PATCH", "DELETE"], allow_headers=["Authorization", "Content-Type"],
+                           allow_methods=["GET", "POST", "PATCH", "DELETE"],
+                           allow_headers=["Authorization", "Content-Type"],
                            expose_headers=["Content-Disposition", "Retry-After"], allow_credentials=False,
                            max_age=600)
     app.add_middleware(security.SecurityHeadersMiddleware,
