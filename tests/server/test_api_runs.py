@@ -133,3 +133,27 @@ def test_edit_of_a_missing_run_is_404(client, made):
     r = client.patch("/api/runs/999", json={"tags": ["x"]})
     assert r.status_code == 404 and r.json()["field"] == "run_id"
     assert client.patch("/api/runs/0", json={"tags": ["x"]}).json()["field"] == "run_id"
+
+
+def test_a_tag_edit_is_a_write_for_the_token_and_cors(storage, settings, made):
+    """PATCH passes the same gates as every write: the API token, and CORS only for configured origins."""
+    import dataclasses
+
+    from server_helpers import TestClient
+
+    from server.api.app import create_app
+
+    lab = "https://lab.example.org"
+    with TestClient(create_app(storage=storage, settings=dataclasses.replace(
+            settings, cors_origins=(lab,), token="s3cret-token-for-tests"))) as c:
+        assert c.patch(f"/api/runs/{made[0]}", json={"tags": ["x"]}).status_code == 401
+        pre = c.options(f"/api/runs/{made[0]}", headers={
+            "Origin": lab, "Access-Control-Request-Method": "PATCH",
+            "Access-Control-Request-Headers": "authorization, content-type"})
+        assert pre.status_code == 200 and "PATCH" in pre.headers["access-control-allow-methods"]
+        auth = {"Authorization": "Bearer s3cret-token-for-tests", "Origin": lab}
+        r = c.patch(f"/api/runs/{made[0]}", json={"tags": ["x"]}, headers=auth)
+        assert r.status_code == 200 and r.json()["tags"] == ["x"]
+        evil = c.patch(f"/api/runs/{made[0]}", json={"tags": ["y"]}, headers={**auth, "Origin": "https://evil.example"})
+        assert evil.status_code == 403
+    assert storage.get_run(made[0])["tags"] == ["x"]
