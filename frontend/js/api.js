@@ -125,6 +125,9 @@ export const api = {
   studies: () => request("GET", "/api/studies"),
   study: (jobId) => request("GET", `/api/studies/${jobId}`),
   sweep: (jobId) => request("GET", `/api/sweeps/${jobId}`),
+  search: (jobId) => request("GET", `/api/searches/${jobId}`),
+  /** What a search body would do: admissible compositions counted by the server, the rungs of stage two. */
+  searchPreview: (body) => request("POST", "/api/searches/preview", body),
 };
 
 /** Server-made CSV files (header row, one row per record, a meaningful file name). */

@@ -8,6 +8,7 @@ import * as replay from "./replay.js";
 import * as run from "./run.js";
 import * as runs from "./runs.js";
 import { parseHash } from "./state/url.js";
+import * as search from "./search.js";
 import * as studies from "./studies.js";
 import * as sweep from "./sweep.js";
 import * as theme from "./theme.js";
