@@ -307,7 +307,7 @@ def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: i
     if name not in STUDIES:
         raise KeyError(f"study: unknown {name!r}; known: {', '.join(STUDIES)}")
     spec = STUDIES[name]
-    scenario = study_variants.scenario_for(variant, name, spec.scenario)
+    scenario = study_variants.scenario_for(variant, name, spec.scenario, [v.team for v in spec.variants])
     base = QUICK if quick else FULL
     own = spec.quick if quick else spec.full
     episodes = episodes or own.get("episodes", base["episodes"])

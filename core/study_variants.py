@@ -9,9 +9,15 @@ how much each verdict depends on the choice.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from . import variants as model_variants
 from .presets import DISASTER_RELIEF_AUX
-from .specs import ScenarioSpec, SpecError
+from .specs import ScenarioSpec, SpecError, TeamSpec
+
+# Fields of the uniform prior: with u = 0 for every agent the prior step is the identity under every form
+# ((b + 0) / (1 + 0) and e^0 b + 0) and scope, so a variant changing only these changes nothing.
+U_FIELDS = {"u_form", "u_scope"}
 
 DEFAULT = "default"
 FIG5_H30 = "fig5-h30"
@@ -41,11 +47,18 @@ def parse(names: str | list[str]) -> list[str]:
     return [DEFAULT] + [n for i, n in enumerate(given) if n != DEFAULT and n not in given[:i]]
 
 
-def scenario_for(variant: str, study: str, scenario: ScenarioSpec) -> ScenarioSpec:
+def scenario_for(variant: str, study: str, scenario: ScenarioSpec, teams: list[TeamSpec] = ()) -> ScenarioSpec:
+    """The study's scenario under the variant. With the study's `teams`, a variant that only changes the
+    uniform prior's form or scope returns the scenario itself when no agent has u > 0 (an exact identity),
+    so those runs are not trained again."""
     if variant == DEFAULT:
         return scenario
     if variant == FIG5_H30:
         return DISASTER_RELIEF_AUX if study in FIG5_STUDIES else scenario
     if variant not in available():
         raise SpecError("variant", f"must be among {', '.join(available())}, got {variant!r}")
-    return model_variants.apply(variant, scenario, study)
+    out = model_variants.apply(variant, scenario, study)
+    no_u = bool(teams) and all(a.u == 0 for t in teams for a in t.agents)
+    if no_u and replace(out, **{f: getattr(scenario, f) for f in U_FIELDS}) == scenario:
+        return scenario
+    return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -30,6 +31,8 @@ def add_parser(sub):
                    f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--merge", help="comma-separated output directories of earlier runs (of different studies, "
+                   "e.g. run side by side with --only): one report of them all; nothing is trained")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=run)
     return p
@@ -49,6 +52,12 @@ def selected(only: str | None) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.merge:
+        results = merge([json.loads((Path(d.strip()) / "results.json").read_text())
+                         for d in args.merge.split(",") if d.strip()])
+        write_report(results, args.out)
+        print(f"merged {len(results['meta']['parts'])} runs into {args.out}/report.html")
+        return 0
     names = selected(args.only)
     quick = bool(args.quick)
     try:
@@ -63,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         unique.setdefault(plan_key(p), n)
     total = sum(plans[n].total_episodes for n in unique.values())
     bar = Progress(total, f"reproduce ({'quick' if quick else 'full'})")
-    t0 = time.monotonic()
+    t0, started = time.monotonic(), time.time()
     load0 = os.getloadavg()
     runner = executor(args)
     cache: dict[tuple, dict] = {}
@@ -89,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if variants:
         results["robustness"] = robustness.merge(tables)
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
+                       "started_at": started, "finished_at": time.time(),
                        "machine": machine(), "executor": args.executor, "studies": names,
                        "variants": variants or [study_variants.DEFAULT],
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
@@ -101,6 +111,33 @@ def run(args: argparse.Namespace) -> int:
     for c in results["claims"]:
         print(f"  {c['id']}: {c.get('verdict', 'agrees' if c['agrees'] else 'contradicts')} - {c['note']}")
     return 0
+
+
+def merge(parts: list[dict]) -> dict:
+    """Runs of different studies as one: their studies, claims and robustness tables; the wall time from the
+    first start to the last end (parts may have run side by side), each part's meta kept."""
+    metas = [r["meta"] for r in parts]
+    if len({m["quick"] for m in metas}) != 1:
+        raise SystemExit("htlab reproduce: --merge: the runs mix --quick and --full")
+    out: dict = {"claims": [], "studies": {}}
+    for r in parts:
+        clash = set(out["studies"]) & set(r["studies"])
+        if clash:
+            raise SystemExit(f"htlab reproduce: --merge: study {sorted(clash)[0]} is in more than one run")
+        out["studies"].update(r["studies"])
+        out["claims"] += r["claims"]
+    out["claims"].sort(key=lambda c: int(c["id"][1:]))
+    tables = [r["robustness"] for r in parts if r.get("robustness")]
+    if tables:
+        out["robustness"] = robustness.merge(tables)
+    timed = all("started_at" in m for m in metas)
+    wall = (max(m["finished_at"] for m in metas) - min(m["started_at"] for m in metas)) if timed else \
+        sum(m["elapsed_s"] for m in metas)
+    out["meta"] = {"quick": metas[0]["quick"], "code_version": " + ".join(dict.fromkeys(m["code_version"]
+                                                                                      for m in metas)),
+                   "elapsed_s": wall, "machine": metas[0]["machine"], "executor": metas[0].get("executor"),
+                   "studies": [n for m in metas for n in m["studies"]], "parts": metas}
+    return out
 
 
 def plan_key(p) -> tuple:

@@ -261,6 +261,15 @@ def test_robustness_table_has_every_claim_under_every_variant():
     assert [c["id"] for c in merged["claims"]] == ["C0", "C1"] and set(merged["studies"]) == {"fig4a", "x"}
 
 
+def test_a_uniform_prior_variant_is_not_rerun_where_no_agent_has_u():
+    from core import robustness
+
+    u_only = "u_additive,u_mixture,u_news"
+    assert set(robustness.plan("fig4a", True, variants=u_only).runs_of.values()) == {"default"}
+    fig8 = robustness.plan("fig8", True, variants=u_only).runs_of  # u > 0 there: each form is its own run
+    assert len({fig8["u_mixture"], fig8["u_news"], "default"}) == 3
+
+
 def test_c5_verdict_on_constructed_stds():
     """C5: high b_th best, above 'full', and the per-seed std falling with b_th (Spearman, p < 0.05)."""
     keys = [f"bth{b:g}" for b in studies.FIG6_BTH]

@@ -122,3 +122,23 @@ def test_the_report_shows_the_robustness_table_and_the_reference():
     assert "completes 97.0% of trials in training and 85.0% in evaluation" in md and "met" in md
     page = html_report(res)
     assert "<td class='mid'>inconclusive (=)</td>" in page and "Robustness" in page
+
+
+def test_reproduce_merges_runs_of_different_studies():
+    import pytest
+
+    from server.cli.reproduce import merge
+
+    def part(study, cid, start, end):
+        rob = {"variants": ["default"], "descriptions": {"default": "d"},
+               "claims": [{"id": cid, "study": study, "verdicts": {"default": "agrees"}}], "studies": {study: {}}}
+        meta = {"quick": False, "code_version": "v1", "elapsed_s": end - start, "started_at": start,
+                "finished_at": end, "machine": "m", "studies": [study]}
+        return {"claims": [{"id": cid}], "studies": {study: {"name": study}}, "robustness": rob, "meta": meta}
+
+    out = merge([part("fig6", "C5", 10.0, 70.0), part("fig4a", "C1", 0.0, 50.0)])  # side by side: wall 70 s
+    assert [c["id"] for c in out["claims"]] == ["C1", "C5"] and set(out["studies"]) == {"fig4a", "fig6"}
+    assert [c["id"] for c in out["robustness"]["claims"]] == ["C1", "C5"]
+    assert out["meta"]["elapsed_s"] == 70.0 and len(out["meta"]["parts"]) == 2 and out["meta"]["code_version"] == "v1"
+    with pytest.raises(SystemExit, match="more than one run"):
+        merge([part("fig6", "C5", 0, 1), part("fig6", "C5", 0, 1)])
