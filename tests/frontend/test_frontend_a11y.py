@@ -193,6 +193,7 @@ def test_view_has_no_serious_axe_violation_and_readable_chart_text(themed_page, 
                                                                      tiny_sweep, view, theme):
     page = themed_page
     page.sweep_job = tiny_sweep
+    page.search_job = tiny_search
     open_view(page, view, trained, study)
     assert page.evaluate("document.documentElement.dataset.theme") == theme
     shot(page, f"a11y-{view}-{theme}")

@@ -56,9 +56,14 @@ def api_ids(server, **params) -> tuple[list[int], int]:
 
 
 def test_filters_pages_and_selection_into_compare(page, server, trained, bulk):
+    asked = []
+    page.on("request", lambda req: asked.append(urllib.parse.urlsplit(req.url).path))
     page.goto(runs_url(page, tag="bulk"))
     rows = page.locator("#runs-table tbody tr")
     expect(rows).to_have_count(50)
+    # one request for the page of runs (and one for the filters' choices), none per run
+    assert "/api/runs" in asked and "/api/runs/facets" in asked
+    assert not [u for u in asked if re.fullmatch(r"/api/runs/\d+.*", u)], asked
     expect(page.locator("#runs-count")).to_have_text(f"1–50 of {BULK}")
     expect(page.locator("#runs-tag")).to_have_value("bulk")
     assert row_ids(page) == api_ids(server, tag="bulk", limit=50)[0]
@@ -94,6 +99,7 @@ def test_filters_pages_and_selection_into_compare(page, server, trained, bulk):
     expect(rows).to_have_count(total)
     assert sorted(row_ids(page)) == sorted(want) and total > 0
     shot(page, "runs-filtered")
+    assert not [u for u in asked if re.fullmatch(r"/api/runs/\d+.*", u)]
 
     # a selection outlives a change of filters; Compare opens the selected runs
     page.click("#runs-reset")
