@@ -35,6 +35,9 @@ def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(pag
     expect(page.locator("#sweep-runs")).to_have_text("4 points × 2 seeds = 8 runs, one job")
     expect(page.locator("#sweep-eta")).to_have_text(re.compile(r"^about \d+ (s|min)$"))
     expect(page.locator("#launch-train")).to_have_text("Launch sweep (8 runs)")
+    # the team table marks the input the sweep replaces: agent 1's theta, not agent 2's
+    expect(page.locator('[data-field="team.agents[0].theta"]')).to_have_class(re.compile(r"\bvaried\b"))
+    expect(page.locator('[data-field="team.agents[1].theta"]')).not_to_have_class(re.compile(r"\bvaried\b"))
     # a range says the same: 0.5:5:4 is 0.5, 2, 3.5, 5
     page.fill("#vary-values-0", "0.5:5:4")
     expect(page.locator("#vary-rows .hint")).to_have_text("4 values: 0.5, 2, 3.5, 5")

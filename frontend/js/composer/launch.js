@@ -4,7 +4,7 @@ import { api } from "../api.js";
 import { card, fill, h, icon, toast } from "../dom.js";
 import { go } from "../state/url.js";
 import { CAPS, teamStats } from "./state.js";
-import { sweepSize, varyBody } from "./vary.js";
+import { markVaried, sweepSize, varyBody } from "./vary.js";
 
 // A sweep's time estimate: training episodes over a measured throughput, plus the evaluations. Measured on the
 // 2-core development machine (shared, nice'd), fig4-nh1 (3 agents, 3 houses, horizon 30), default learner,
@@ -93,6 +93,7 @@ export function launchCard(ctx) {
     const tr = state.training;
     const sc = state.scenario;
     const st = teamStats(state.agents);
+    markVaried(ctx);
     fill(plan,
       h("dt", {}, "Team"), h("dd", {}, `${st.n} agents, ${st.homogeneous ? "homogeneous" : "heterogeneous"}`
         + `${state.preset ? ` (${state.preset}${state.modified ? ", modified" : ""})` : ""}`),

@@ -66,6 +66,28 @@ export function sweepSize(state) {
   return { points: rows.reduce((n, r) => n * Math.max(1, parseValues(r.field, r.text).values.length), 1), fields: rows.length };
 }
 
+/** Mark the composer's inputs a sweep varies (a dashed outline, and a title with the values), so the team
+ *  table and the settings show which of their values the sweep replaces. */
+export function markVaried(ctx) {
+  for (const el of ctx.root.querySelectorAll(".varied")) {
+    el.classList.remove("varied");
+    el.removeAttribute("title");
+  }
+  const rows = (ctx.state && ctx.state.sweep && ctx.state.sweep.vary) || [];
+  for (const r of rows) {
+    const { values } = parseValues(r.field, r.text);
+    const names = !AGENT_FIELDS.has(r.field) ? [r.field === "episodes" ? "episodes" : `scenario.${r.field}`]
+      : (r.agents === "all" || r.agents === undefined ? ctx.state.agents.map((_, k) => k) : [Number(r.agents)])
+        .map((k) => `team.agents[${k}].${r.field}`);
+    for (const name of names) {
+      const el = ctx.root.querySelector(`[data-field="${CSS.escape(name)}"]`);
+      if (!el) continue;
+      el.classList.add("varied");
+      el.title = `varied by the sweep over ${values.map((x) => (x === null ? "off" : x)).join(", ") || "no values yet"}`;
+    }
+  }
+}
+
 function defaultText(field) {
   return { theta: "0.5, 1, 2, 5", b_th: "0.5:0.9:3", u: "0, 0.01, 0.1", w: "0, 0.4, 0.8", horizon: "10, 20, 30",
     houses: "2, 3, 4", discount: "0.9, 0.95, 0.99", episodes: "200, 500", "comm.channel": "all, ring, none" }[field] || "1, 2, 3";
