@@ -313,7 +313,8 @@ function scatterCard(id, res) {
     plot(el, traces, { xaxis: { title: { text: "potential (exact optimum)" } }, yaxis: { title: { text: `learned score, ${rungText(res, 0)}` } },
       margin: { t: 16 }, uirevision: "search-scatter" });
   });
-  return card("How learnable each design is", { id: "search-scatter-card", sub: `${rho}; ${rungText(res, 0)}, the budget every trained one had`,
+  return card("How learnable each design is", { id: "search-scatter-card",
+    sub: `${rho} over ${sc.points.length} compositions; ${rungText(res, 0)}, the budget every trained one had`,
     actions: link, body: h("div", { class: "card-b" }, el) });
 }
 
@@ -361,7 +362,7 @@ function tableCard(id, res) {
     h("td", { class: "num" }, r.stage ? `${r.stage} of ${res.rungs.length}` : "—"),
     h("td", { class: "num" }, score(r)),
     h("td", { class: "num" }, r.failure_rate === null ? "—" : pct(r.failure_rate, 1)),
-    h("td", {}, h("button", { type: "button", class: "btn sm ghost", "aria-label": `Open #${r.rank} ${r.label} in the composer`,
+    h("td", {}, h("button", { type: "button", class: "btn sm ghost", "aria-label": `Open in composer: #${r.rank} ${r.label}`,
       onclick: () => openInComposer(res, r) }, "Open in composer"))));
   return card("Every composition by potential", { id: "search-table-card",
     sub: "learned score: mean over seeds at the last rung reached, 95% CI across seeds below; the best trained row is highlighted",
