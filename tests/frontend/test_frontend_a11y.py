@@ -21,7 +21,7 @@ expect = pytest.importorskip("playwright.sync_api").expect
 REPO = Path(__file__).resolve().parents[2]
 AXE = Path(os.environ.get("HTLAB_AXE") or REPO / "node_modules" / "axe-core" / "axe.min.js")
 THEMES = ["light", "dark"]
-VIEWS = ["compose", "jobs", "runs", "run", "replay", "compare", "studies", "model", "sweep"]
+VIEWS = ["compose", "jobs", "runs", "run", "replay", "compare", "studies", "model", "sweep", "search-new", "search"]
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +91,13 @@ def open_view(page, view: str, trained: list[int], study: int):
         page.goto(f"{base}/#/sweep/{page.sweep_job}")
         page.wait_for_selector("#sweep-table tbody tr", timeout=30000)
         charts_drawn(page, 5)
+    elif view == "search-new":  # composing a search: the form and the server's count before launch
+        page.goto(f"{base}/#/search")
+        page.wait_for_selector("#search-admissible", timeout=30000)
+    elif view == "search":  # the tiny_search fixture: the ranked table, the scatter and the Pareto chart
+        page.goto(f"{base}/#/search/{page.search_job}")
+        page.wait_for_selector("#search-table tbody tr", timeout=30000)
+        charts_drawn(page, 2)
     elif view == "model":
         page.goto(f"{base}/#/model?preset=fig4-nh1")
         page.wait_for_selector("#model-initial .main-svg", timeout=30000)
@@ -190,7 +197,7 @@ def hover_first_point(page):
 @pytest.mark.parametrize("theme", THEMES)
 @pytest.mark.parametrize("view", VIEWS)
 def test_view_has_no_serious_axe_violation_and_readable_chart_text(themed_page, axe_source, trained, study,
-                                                                     tiny_sweep, view, theme):
+                                                                     tiny_sweep, tiny_search, view, theme):
     page = themed_page
     page.sweep_job = tiny_sweep
     page.search_job = tiny_search
