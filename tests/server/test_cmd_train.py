@@ -31,7 +31,7 @@ def test_train_then_evaluate(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "team" in printed and "random" in printed and "stay" in printed
     rows = read_csv(out / "evaluation.csv")
-    assert len(rows) == 50 and list(rows[0]) == ["trial", "score", "completion_step", "failed"]
+    assert len(rows) == 50 and list(rows[0]) == ["trial", "score", "completion_step", "failed", "completion_score"]
     summary = json.loads((out / "evaluation.json").read_text())
     assert summary["protocol"]["sudden_event"] == 5 and set(summary["baselines"]) == set(ALL_BASELINES)
     assert summary["team"]["trials"] == 50
