@@ -1,4 +1,4 @@
-"""SQL of the `runs` table."""
+"""SQL of the `runs` table, and the listing: filters, sorts and each run's brief built from its config in SQL."""
 
 from __future__ import annotations
 
@@ -9,13 +9,6 @@ from typing import Any
 from .rows import dumps, to_dict
 
 JSON_FIELDS = ("tags", "config", "summary")
-SORTS = {
-    "id": "runs.id", "created_at": "runs.created_at", "updated_at": "runs.updated_at", "preset": "runs.preset",
-    "label": "runs.label", "status": "runs.status", "seed": "runs.seed",
-    "score": "json_extract(runs.summary, '$.mean_score')",
-    "failure_rate": "json_extract(runs.summary, '$.failure_rate')",
-    "final_score": "json_extract(runs.summary, '$.score_last20')",
-}
 
 
 def insert(c: sqlite3.Connection, *, job_id: int | None, label: str, preset: str, tags: list[str], config: dict,
@@ -63,7 +56,14 @@ BRIEF = ("json_object('team', json_object('key', " + TEAM_KEY + ", 'name', json_
          "'reward', json_extract(runs.config, '$.reward'), 'episodes', json_extract(runs.config, '$.episodes'))")
 LIST_COLUMNS = ("id, job_id, label, preset, tags, seed, code_version, status, episodes_done, episodes_total, "
                 "checkpoint_dir, checkpoint_episode, summary, error, created_at, updated_at, " + BRIEF + " AS brief")
-SORTS.update({"team": TEAM_KEY, "scenario": SCENARIO_KEY, "episodes": "runs.episodes_done"})
+SORTS = {
+    "id": "runs.id", "created_at": "runs.created_at", "updated_at": "runs.updated_at", "preset": "runs.preset",
+    "label": "runs.label", "status": "runs.status", "seed": "runs.seed",
+    "score": "json_extract(runs.summary, '$.mean_score')",
+    "failure_rate": "json_extract(runs.summary, '$.failure_rate')",
+    "final_score": "json_extract(runs.summary, '$.score_last20')",
+    "team": TEAM_KEY, "scenario": SCENARIO_KEY, "episodes": "runs.episodes_done",
+}
 
 
 def _like(text: str) -> str:

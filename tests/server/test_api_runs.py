@@ -157,3 +157,9 @@ def test_a_tag_edit_is_a_write_for_the_token_and_cors(storage, settings, made):
         evil = c.patch(f"/api/runs/{made[0]}", json={"tags": ["y"]}, headers={**auth, "Origin": "https://evil.example"})
         assert evil.status_code == 403
     assert storage.get_run(made[0])["tags"] == ["x"]
+
+
+def test_the_api_sorts_are_the_storage_sorts():
+    from server.api.schemas.runs import RUN_SORTS
+
+    assert set(RUN_SORTS) == set(run_sql.SORTS)
