@@ -109,9 +109,16 @@ def select(c: sqlite3.Connection, *, sort: str = "-id", limit: int = 100, offset
     col = SORTS[sort.lstrip("-")]
     order = f"{col} IS NULL, {col} {'DESC' if desc else 'ASC'}, runs.id {'DESC' if desc else 'ASC'}"
     total = c.execute(f"SELECT COUNT(*) FROM runs {cond}", args).fetchone()[0]
+    # The page's ids first, then its rows: a sorter holds whole result rows, so selecting the columns (and
+    # the brief) in the sorting query would build them for every matching run, not just the page's.
+    ids = [r[0] for r in c.execute(f"SELECT id FROM runs {cond} ORDER BY {order} LIMIT ? OFFSET ?",
+                                   (*args, limit, offset))]
+    if not ids:
+        return [], int(total)
     cols = LIST_COLUMNS if brief else "*"
-    rows = c.execute(f"SELECT {cols} FROM runs {cond} ORDER BY {order} LIMIT ? OFFSET ?", (*args, limit, offset))
-    return [to_dict(r, (*JSON_FIELDS, "brief")) for r in rows], int(total)
+    rows = c.execute(f"SELECT {cols} FROM runs WHERE id IN ({', '.join('?' * len(ids))})", ids)
+    by_id = {r["id"]: to_dict(r, (*JSON_FIELDS, "brief")) for r in rows}
+    return [by_id[i] for i in ids], int(total)
 
 
 def facets(c: sqlite3.Connection) -> dict[str, list[dict]]:
