@@ -10,7 +10,7 @@ export const DEFAULT_TRAINING = { episodes: 500, seeds: 1, seed: 0, reward: "bel
 
 // Used only until /api/presets answers; the inputs are drawn again with the served limits then.
 const FALLBACK = { episodes: [1, 100000], trials: [1, 100000], capability: [0, 5], agents: [1, 16], houses: [1, 32],
-  auxiliary: [0, 31], horizon: [1, 500], seeds: [1, 10] };
+  auxiliary: [0, 31], horizon: [1, 500], seeds: [1, 10], sweep_values: [1, 16], sweep_fields: [1, 2] };
 const FALLBACK_FIELDS = { theta: [0, 1e6], b_th: [0, 1], u: [0, 100], w: [0, 1], discount: [0, 1], step: [1, 500], name: 64 };
 
 /** Every bound of the composer's inputs from the served `limits` (its [lo, hi] pairs, and the per-field

@@ -6,8 +6,7 @@
 import { card, fill, h, icon, nextId } from "../dom.js";
 import { CAP_LABEL, CAPS } from "./state.js";
 
-export const MAX_FIELDS = 2; // core/sweep.py MAX_DIMS
-export const MAX_VALUES = 16; // core/sweep.py MAX_VALUES
+// How many fields and values: GET /api/presets `limits` (sweep_fields, sweep_values), read into ctx.bounds.
 
 export const FIELD_GROUPS = [
   ["Each agent (or one)", [...CAPS.map((k) => [k, `${CAP_LABEL[k]} capability`]), ["theta", "θ, inverse temperature"],
@@ -23,14 +22,14 @@ const RANGE = /^\s*(-?\d*\.?\d+(?:e[-+]?\d+)?)\s*:\s*(-?\d*\.?\d+(?:e[-+]?\d+)?)
 
 /** The values a row's text means: a list, or lo:hi:n evenly spaced. {values, error}: the error is the
  *  browser's only check (the count, the form); the ranges are the server's. */
-export function parseValues(field, text) {
+export function parseValues(field, text, most = 16) {
   const s = String(text || "").trim();
   if (!s) return { values: [], error: "list some values, e.g. 0.5, 1, 2, 5, or a range lo:hi:n" };
   const m = s.match(RANGE);
   let values;
   if (m) {
     const [a, b, n] = [Number(m[1]), Number(m[2]), Number(m[3])];
-    if (n < 1 || n > MAX_VALUES) return { values: [], error: `a range lo:hi:n takes n in 1..${MAX_VALUES}` };
+    if (n < 1 || n > most) return { values: [], error: `a range lo:hi:n takes n in 1..${most}` };
     values = Array.from({ length: n }, (_, k) => (n === 1 ? a : a + ((b - a) * k) / (n - 1)));
     values = values.map((v) => Number(v.toPrecision(12)));
     if (INT_FIELDS.has(field) && values.some((v) => !Number.isInteger(v))) {
@@ -44,7 +43,7 @@ export function parseValues(field, text) {
     });
   }
   if (!values.length) return { values: [], error: "list some values" };
-  if (values.length > MAX_VALUES) return { values, error: `at most ${MAX_VALUES} values, got ${values.length}` };
+  if (values.length > most) return { values, error: `at most ${most} values, got ${values.length}` };
   return { values, error: null };
 }
 
@@ -137,7 +136,7 @@ export function varyCard(ctx) {
     const agentField = h("div", { class: "field" }, h("label", { for: agentSel.id }, "Of"), agentSel);
     const paintRow = () => {
       agentField.hidden = !AGENT_FIELDS.has(r.field);
-      const { values: v, error } = parseValues(r.field, r.text);
+      const { values: v, error } = parseValues(r.field, r.text, ctx.bounds.sweep_values[1]);
       preview.textContent = error || `${v.length} value${v.length === 1 ? "" : "s"}: ${v.map((x) => (x === null ? (r.field === "theta" ? "rational" : "off") : x)).join(", ")}`;
       preview.classList.toggle("warn-text", Boolean(error));
     };
@@ -179,13 +178,13 @@ export function varyCard(ctx) {
     for (const r of rs) if (AGENT_FIELDS.has(r.field) && r.agents !== "all" && !(Number(r.agents) < ctx.state.agents.length)) r.agents = "all";
     fill(list, ...(rs.length ? rs.map(row) : [h("p", { class: "small faint", style: { margin: 0 } },
       "Nothing varied: Launch trains the team above.")]));
-    addBtn.disabled = rs.length >= MAX_FIELDS;
+    addBtn.disabled = rs.length >= ctx.bounds.sweep_fields[1];
     addBtn.lastChild.textContent = rs.length ? "Vary a second field (grid)" : "Vary a field";
   }
 
   addBtn.addEventListener("click", () => {
     const rs = rows();
-    if (rs.length >= MAX_FIELDS) return;
+    if (rs.length >= ctx.bounds.sweep_fields[1]) return;
     const field = rs.length ? "b_th" : "theta";
     rs.push({ field, agents: field === "theta" ? 0 : "all", text: defaultText(field) });
     render();

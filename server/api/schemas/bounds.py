@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from core import sweep
 from core.bounds import Bound, trace_bounds
 from core.evaluation import EvalConfig
 from core.learner import REWARDS, LearnerParams, TrainConfig
@@ -49,5 +50,7 @@ def limits() -> dict:
         "houses": sc["houses"].pair(), "horizon": sc["horizon"].pair(), "levels": sc["levels"].pair(),
         "auxiliary": sc["auxiliary"].pair(), "seeds": [1, MAX_STUDY_SEEDS],
         "num_envs": BOUNDS["learner"]["num_envs"].pair(),
+        # a sweep job: values per varied field, and fields varied (two make a grid); core/sweep.py's bounds
+        "sweep_values": sweep.SWEEP_BOUNDS["values"].pair(), "sweep_fields": sweep.SWEEP_BOUNDS["vary"].pair(),
     }
     return {**pairs, "bounds": {sec: {k: b.as_dict() for k, b in table.items()} for sec, table in BOUNDS.items()}}
