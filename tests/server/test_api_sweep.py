@@ -110,3 +110,5 @@ def test_the_openapi_document_carries_the_sweep_constraints(client):
     job = doc["SweepJobCreate"]["properties"]
     assert (job["vary"]["minItems"], job["vary"]["maxItems"]) == (1, sweep.MAX_DIMS)
     assert job["seeds"]["maximum"] == sweep.MAX_SEEDS and job["kind"]["const"] == "sweep"
+    limits = client.get("/api/presets").json()["limits"]  # what the composer's Sweep card reads
+    assert limits["sweep_values"] == [1, sweep.MAX_VALUES] and limits["sweep_fields"] == [1, sweep.MAX_DIMS]
