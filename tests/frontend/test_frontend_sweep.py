@@ -88,6 +88,25 @@ def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(pag
     page.wait_for_selector("#sweep-score .main-svg", timeout=30000)
 
 
+def test_a_settings_field_switched_to_vary_makes_a_grid(page):
+    compose_tiny(page)
+    page.click("#vary-add")  # theta of agent 1 over 0.5, 1, 2, 5
+    page.click('[data-vary="scenario.horizon"]')  # the Scenario card's Horizon, switched to vary
+    expect(page.locator("#vary-field-1")).to_have_value("horizon")
+    expect(page.locator("#vary-values-1")).to_be_focused()
+    expect(page.locator("#vary-agents-1")).to_be_hidden()  # a scenario field has no agents
+    page.fill("#vary-values-1", "10, 20, 30")
+    expect(page.locator("#sweep-runs")).to_have_text("12 points × 2 seeds = 24 runs, one job")
+    expect(page.locator('[data-field="scenario.horizon"]')).to_have_class(re.compile(r"\bvaried\b"))
+    page.click('[data-vary="episodes"]')  # a third field: refused, two make a grid
+    expect(page.locator("#toasts")).to_contain_text("at most 2 fields")
+    expect(page.locator(".vary-row")).to_have_count(2)
+    shot(page, "sweep-composer-grid", at="#sweep-card")
+    page.click('button[aria-label="Stop varying field 1"]')
+    expect(page.locator("#vary-field-0")).to_have_value("horizon")
+    expect(page.locator("#sweep-runs")).to_have_text("3 points × 2 seeds = 6 runs, one job")
+
+
 def test_a_bad_value_is_refused_at_its_row(page):
     page.watch.allow("422")
     compose_tiny(page)

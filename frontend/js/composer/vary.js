@@ -3,7 +3,7 @@
 // a list of values ("0.5, 1, 2, 5") or a range ("0.5:5:4": 4 values from 0.5 to 5). A second field makes a grid.
 // With a field varied, Launch submits one sweep job (points x seeds, trained stacked); the server checks every
 // value against the field's bounds and its 422 is shown at the row it names.
-import { card, fill, h, icon, nextId } from "../dom.js";
+import { card, fill, h, icon, nextId, toast } from "../dom.js";
 import { CAP_LABEL, CAPS } from "./state.js";
 
 // How many fields and values: GET /api/presets `limits` (sweep_fields, sweep_values), read into ctx.bounds.
@@ -133,9 +133,13 @@ export function varyCard(ctx) {
     F[`vary[${i}].field`] = fieldSel;
     F[`vary[${i}].agents`] = agentSel;
     F[`vary[${i}].values`] = values;
-    const agentField = h("div", { class: "field" }, h("label", { for: agentSel.id }, "Of"), agentSel);
+    const whole = h("span", { class: "vary-whole muted small" });
+    const agentField = h("div", { class: "field" }, h("label", { for: agentSel.id }, "Of"), agentSel, whole);
     const paintRow = () => {
-      agentField.hidden = !AGENT_FIELDS.has(r.field);
+      const agent = AGENT_FIELDS.has(r.field);
+      agentSel.hidden = !agent;
+      whole.hidden = agent;
+      whole.textContent = r.field === "episodes" ? "every run's training" : "the scenario";
       const { values: v, error } = parseValues(r.field, r.text, ctx.bounds.sweep_values[1]);
       preview.textContent = error || `${v.length} value${v.length === 1 ? "" : "s"}: ${v.map((x) => (x === null ? (r.field === "theta" ? "rational" : "off") : x)).join(", ")}`;
       preview.classList.toggle("warn-text", Boolean(error));
@@ -181,6 +185,28 @@ export function varyCard(ctx) {
     addBtn.disabled = rs.length >= ctx.bounds.sweep_fields[1];
     addBtn.lastChild.textContent = rs.length ? "Vary a second field (grid)" : "Vary a field";
   }
+
+  /** A settings field's "vary" switch: that field becomes the next varied one (or its row gets focus). */
+  ctx.varyField = (field) => {
+    const rs = rows();
+    let i = rs.findIndex((r) => r.field === field);
+    if (i < 0) {
+      if (rs.length >= ctx.bounds.sweep_fields[1]) {
+        toast(`A sweep varies at most ${ctx.bounds.sweep_fields[1]} fields: stop varying one in the Sweep card first`, "err");
+        list.scrollIntoView({ block: "nearest" });
+        return;
+      }
+      rs.push({ field, agents: "all", text: defaultText(field) });
+      i = rs.length - 1;
+      render();
+      changed();
+    }
+    const inp = list.querySelector(`#vary-values-${i}`);
+    if (inp) {
+      inp.scrollIntoView({ block: "center" });
+      inp.focus();
+    }
+  };
 
   addBtn.addEventListener("click", () => {
     const rs = rows();
