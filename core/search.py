@@ -313,7 +313,7 @@ def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str
     points = [{"rank": t["rank"], "label": t["label"], "potential": t["potential"], "score": m["score"],
                "score_ci95": m["score_ci95"], "failure_rate": m["failure_rate"], "cost": t["cost"],
                "selected": t["selected"], "pareto": f} for (t, m), f in zip(pts, front, strict=True)]
-    return {
+    return _finite({
         "space": space.to_dict(), "stage_one": info,
         "rungs": [{"rung": r, "seeds": s, "episodes": e,
                    "candidates": sum(1 for h in history.values() if len(h) > r)} for r, (s, e) in enumerate(budgets)],
@@ -324,7 +324,18 @@ def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str
                    "front": [q["rank"] for q in points if q["pareto"]]},
         "best": next((t["rank"] for t in sorted(trained, key=lambda t: (-t["stage"], -(t["score"] or -math.inf)))),
                      None),
-    }
+    })
+
+
+def _finite(x):
+    """Strict JSON: a NaN or infinity (an interval of one trial) becomes None, tuples lists."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    return x
 
 
 def run(space: SearchSpace, train: TrainFn | None = None, on_progress: ProgressFn | None = None) -> dict:

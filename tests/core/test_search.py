@@ -191,3 +191,26 @@ def test_required_fields():
         with pytest.raises(SpecError) as e:
             SearchSpace.from_dict({x: v for x, v in BASE.items() if x != k})
         assert e.value.field == k
+
+
+def test_beyond_the_exact_budget_the_heuristic_is_labelled():
+    # 3^8 joint actions: more than the exact solver enumerates
+    space = SearchSpace.from_dict({"team_size": 8, "ranges": {"fire": [1, 2]}, "fixed": {"rescue": 2},
+                                   "budget": {"mean": {"fire": 1.5}}, "horizon": 2, "potential_trials": 10})
+    rows, info = search.stage_one(space)
+    assert len(rows) == 1 and info["methods"] == ["heuristic"]
+    assert rows[0]["method"] == "heuristic" and len(rows[0]["potential_ci95"]) == 2
+
+
+def test_results_are_strict_json():
+    import json
+
+    space = SearchSpace.from_dict({"team_size": 2, "ranges": {"fire": [0, 3], "rescue": [0, 3]}, "horizon": 3,
+                                   "budget": {"mean": {"fire": 1.5, "rescue": 1.5}}, "top": 2, "random": 0,
+                                   "seeds": 1, "rungs": 1})
+    rows, info = search.stage_one(space)
+    sel = search.select(space, rows)
+    hist = search.halving(space, [c for c, _ in sel], lambda r, s, e, comps: {c: [_trials(1.0, 1)] for c in comps})
+    res = search.results(space, rows, sel, hist, info)
+    json.dumps(res, allow_nan=False)  # one trial: its interval does not exist, and is null
+    assert res["ranked"][0]["score_ci95"] is None and res["scatter"]["spearman"] is None
