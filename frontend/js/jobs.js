@@ -17,6 +17,7 @@ export function subject(job) {
   if (job.kind === "study") return r.study ? `${r.study}${r.quick ? " (quick)" : ""}` : r.name || "custom study";
   if (job.kind === "evaluate") return `run #${r.run_id ?? job.run_id}`;
   if (job.kind === "sweep") return `${r.name || r.preset || "sweep"}: ${(r.vary || []).map((v) => v.field).join(" × ")}`;
+  if (job.kind === "search") return `design search: ${r.team_size} agents, ${Object.keys(r.ranges || { fire: 0, rescue: 0 }).join(" and ")} varied`;
   const team = r.label || r.preset || (r.config && r.config.team && r.config.team.name) || "custom";
   const seed = r.seed ?? (r.config ? r.config.seed : undefined);
   return seed !== undefined && seed !== null ? `${team} · seed ${seed}` : team;
@@ -120,8 +121,8 @@ export function mount(root, { params }) {
     } else if (job.cancel_requested && ACTIVE.has(job.status)) {
       out.push(h("span", { class: "small muted" }, "cancelling…"));
     }
-    if (job.kind === "sweep") {
-      out.push(h("a", { class: "btn sm ghost", href: `#/sweep/${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
+    if (job.kind === "sweep" || job.kind === "search") {
+      out.push(h("a", { class: "btn sm ghost", href: `#/${job.kind}/${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
     } else if (job.kind === "study") {
       out.push(h("a", { class: "btn sm ghost", href: `#/studies?job=${job.id}`, onclick: (e) => e.stopPropagation() }, "Results"));
     } else if (job.run_id) {
@@ -248,6 +249,9 @@ export function mount(root, { params }) {
     if (job.kind === "sweep") {
       fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/sweep/${job.id}` },
         job.status === "succeeded" ? "Open the sweep's charts →" : "The sweep's charts appear in its Sweep view when it finishes →")));
+    } else if (job.kind === "search") {
+      fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/search/${job.id}` },
+        job.status === "succeeded" ? "Open the search's ranked table and charts →" : "The ranking and charts appear in its Search view when it finishes →")));
     } else if (job.kind === "study") {
       fill(extra, h("div", { class: "card-f" }, h("a", { href: `#/studies?job=${job.id}` },
         job.status === "succeeded" ? "Open the study's figures and claims →" : "The figures appear on the Studies page when the study finishes →")));
