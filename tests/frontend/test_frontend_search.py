@@ -62,6 +62,10 @@ def test_compose_preview_launch_and_results(page, server):
         assert resp.ok and resp.text().startswith("rank,label")
     shot(page, "search-results")
     shot(page, "search-table", at="#search-table-card")
+    page.goto(f"{page.base}/#/jobs?job={jid}")  # the Jobs view links the search's results
+    expect(page.locator(f'#jobs-table a[href="#/search/{jid}"]')).to_be_visible()
+    page.goto(f"{page.base}/#/search/{jid}")
+    expect(rows).to_have_count(admissible, timeout=30000)
     first = res["ranked"][0]
     page.locator('#search-table tbody tr[data-rank="1"] button').click()
     page.wait_for_url(re.compile(r"#/compose$"))
