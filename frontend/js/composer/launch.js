@@ -8,9 +8,11 @@ import { markVaried, sweepSize, varyBody } from "./vary.js";
 
 // A sweep's time estimate: training episodes over a measured throughput, plus the evaluations. Measured on the
 // 2-core development machine (shared, nice'd), fig4-nh1 (3 agents, 3 houses, horizon 30), default learner,
-// one torch thread: 8 runs stacked trained 1600 episodes in 12.4 s (129 episodes/s; a single run 34/s), and
-// evaluating a run beside its baselines and the optimum took ~2 ms per trial. Episodes cost in proportion to
-// the horizon and the agents; a worker trains one sweep at a time, so more workers do not shorten one sweep.
+// one torch thread: 8 runs stacked trained 1600 episodes in 12.4 s wall (129 episodes/s; a single run 34/s);
+// 12 runs x 400 episodes took 23.1 s of CPU (208 episodes/s) but 90 s wall under a load of 13 on 2 cores.
+// Evaluating a run beside its baselines and the optimum took ~2 ms per trial. 120 episodes/s is the stacked
+// rate of a quiet machine, rounded down; a busy one is slower. Episodes cost in proportion to the horizon
+// and the agents; a worker trains one sweep at a time, so more workers do not shorten one sweep.
 export const EPISODES_PER_SECOND = 120; // stacked, 3 agents, horizon 30
 export const EVAL_SECONDS_PER_TRIAL = 0.002; // per run: the team, random, stay, worst and the optimum
 
