@@ -91,16 +91,19 @@ export function mount(root, { params }) {
   const empty = emptyState("No runs match", "Change or clear the filters.");
   empty.hidden = true;
 
-  function paintHead() {
-    const [dir, key] = sort.startsWith("-") ? ["descending", sort.slice(1)] : ["ascending", sort];
-    fill(headRow, h("th", { class: "c" }, allBox), ...COLUMNS.map((c) => h("th", {
-      scope: "col", class: c.num ? "num" : "", "aria-sort": c.sort === key ? dir : "none", title: c.title || null,
-    }, h("button", { type: "button", class: "sort", dataset: { sort: c.sort }, onclick: () => {
+  // The header is built once (a sort button keeps its focus); aria-sort tells the order of the rows shown,
+  // so it changes when the server's sorted page arrives, not on the click.
+  const heads = COLUMNS.map((c) => h("th", { scope: "col", class: c.num ? "num" : "", "aria-sort": "none", title: c.title || null },
+    h("button", { type: "button", class: "sort", dataset: { sort: c.sort }, onclick: () => {
+      const key = sort.replace(/^-/, "");
       sort = key === c.sort ? (sort.startsWith("-") ? c.sort : `-${c.sort}`) : (c.num ? `-${c.sort}` : c.sort);
       page = 1;
-      paintHead();
       changed();
-    } }, c.label))));
+    } }, c.label)));
+  fill(headRow, h("th", { class: "c" }, allBox), ...heads);
+  function paintSort(shown) {
+    const [dir, key] = shown.startsWith("-") ? ["descending", shown.slice(1)] : ["ascending", shown];
+    COLUMNS.forEach((c, i) => heads[i].setAttribute("aria-sort", c.sort === key ? dir : "none"));
   }
 
   const csv = csvButton(() => ({
@@ -205,6 +208,7 @@ export function mount(root, { params }) {
       fill(empty, h("strong", {}, "No runs match"), h("span", {}, "Change or clear the filters."));
     }
     table.hidden = list.length === 0;
+    if (res) paintSort(res.sort);
     const nodes = list.map((r) => {
       const sig = JSON.stringify([r, selected.has(r.id)]);
       if (rowSig.get(r.id) !== sig || !rowEl.has(r.id)) {
@@ -250,7 +254,7 @@ export function mount(root, { params }) {
       await load();
       return;
     }
-    res = fresh;
+    res = { ...fresh, sort: query.sort };
     facets = fc;
     paintFilters();
     render();
@@ -309,7 +313,7 @@ export function mount(root, { params }) {
     changed();
   });
 
-  paintHead();
+  paintSort(sort);
   paintFilters();
   const stop = poll(load, () => (res && res.items.some((r) => ACTIVE.has(r.status)) ? 2000 : 8000));
   return () => {
