@@ -141,7 +141,11 @@ export function mount(root, { params }) {
     replaceParams({ ...f, sort: sort === "-id" ? null : sort, page: page > 1 ? page : null, size: size === 50 ? null : size, sel: [...selected] });
   }
 
+  let filterSig = null;
   function paintFilters() {
+    const sig = JSON.stringify([facets, f]);
+    if (sig === filterSig) return; // a poll that changed nothing leaves an open menu alone
+    filterSig = sig;
     const n = (x) => ` (${x.count})`;
     // a value from a shared link stays selectable even when no run carries it (any more)
     const keep = (list, k) => (f[k] && !list.some((x) => x.key === f[k]) ? [option(f[k], f[k], f[k])] : []);
