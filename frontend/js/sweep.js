@@ -205,7 +205,13 @@ function tableCard(id, res) {
   const pts = res.points;
   const only = pts.some((p) => p.completion_score);
   const cols = ["Point", "Score", ...(only ? ["Completion-only"] : []), "Failure rate", "Completion step", "Of potential",
-    "Optimum", "Random", "Potential"];
+    "Optimum", "Random", "Potential", "Runs"];
+  const ids = Object.fromEntries((res.runs || []).map((r) => [r.label, r.run_id]));
+  const runsLink = (p) => {
+    const rs = p.runs.map((lab) => ids[lab]).filter(Boolean);
+    return rs.length ? h("a", { href: `#/compare?runs=${rs.join(",")}`, "aria-label": `compare ${rs.length} seeds of ${p.label}` },
+      `compare ${rs.length} seeds`) : "—";
+  };
   const stat = (s, d = 3) => (s && s.mean !== null && s.mean !== undefined ? [num(s.mean, d),
     s.ci95 ? h("div", { class: "small muted" }, ci(s.ci95, d)) : null] : "—");
   const rate = (s) => (s && s.mean !== null ? [pct(s.mean, 1), s.ci95 ? h("div", { class: "small muted" },
@@ -224,6 +230,7 @@ function tableCard(id, res) {
         h("td", { class: "num" }, stat(p.completion_step, 1)),
         h("td", { class: "num", title: FRACTION_HELP }, rate(p.potential_fraction)),
         h("td", { class: "num" }, base(p, "optimum")), h("td", { class: "num" }, base(p, "random")),
-        h("td", { class: "small muted" }, potentialText(p.potential, { prefix: false }) || "—")))))),
+        h("td", { class: "small muted" }, potentialText(p.potential, { prefix: false }) || "—"),
+        h("td", { class: "small" }, runsLink(p))))))),
   });
 }

@@ -70,6 +70,10 @@ def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(pag
     rows = page.locator("#sweep-table tbody tr")
     expect(rows).to_have_count(4)
     expect(rows.first.locator("th")).to_have_text("theta[0]=0.5")
+    ids = {r["label"]: r["run_id"] for r in res["runs"]}
+    first = ",".join(str(ids[lab]) for lab in res["points"][0]["runs"])
+    expect(rows.first.get_by_role("link", name="compare 2 seeds of theta[0]=0.5")).to_have_attribute(
+        "href", f"#/compare?runs={first}")
     # a CSV beside every chart, from the server
     for chart in ("score", "failure", "completion", "curves"):
         link = page.locator(f"#sweep-{chart}-card a.csv")
