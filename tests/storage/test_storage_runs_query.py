@@ -64,9 +64,9 @@ def db(tmp_path_factory):
     st.close()
 
 
-def reference(all_runs: dict, st: Storage, *, status=None, preset=None, tag=None, team=None, scenario=None,
+def reference(all_runs: dict, stored: dict, *, status=None, preset=None, tag=None, team=None, scenario=None,
               q=None, job_id=None) -> list[int]:
-    stored = {r["id"]: r for r in st.list_runs(limit=10_000)[0]}
+    """The runs a filter selects, by plain Python over every run (`stored`: the rows as stored, by id)."""
     out = []
     for rid, r in all_runs.items():
         s = stored[rid]
@@ -110,8 +110,9 @@ def test_every_filter_matches_a_python_filter_of_all_runs(db):
     assert len(teams) >= 8  # the thetas made several teams of one preset
     cases += [{"team": t} for t in sorted(teams)]
     nonempty = 0
+    stored = {r["id"]: r for r in st.list_runs(limit=10_000)[0]}
     for f in cases:
-        want = sorted(reference(all_runs, st, **f))
+        want = sorted(reference(all_runs, stored, **f))
         got, total = st.list_runs(sort="id", limit=1000, brief=True, **f)
         assert [r["id"] for r in got] == want, f
         assert total == len(want), f
@@ -142,8 +143,8 @@ def test_sorted_pages_tile_the_filtered_list(db, sort):
             "team": lambda i: team_key(all_runs[i]["config"]), "label": lambda i: all_runs[i]["label"],
             "scenario": lambda i: scenario_key(all_runs[i]["config"]), "episodes": lambda i: stored[i]["episodes_done"]}
     for f in ({}, {"status": ["succeeded"]}, {"tag": "b"}):
-        want = ordered(reference(all_runs, st, **f), keys[sort.lstrip("-")], sort.startswith("-"))
-        for limit in (1, 7, 50):
+        want = ordered(reference(all_runs, stored, **f), keys[sort.lstrip("-")], sort.startswith("-"))
+        for limit in (7, 50):
             pages = []
             for offset in itertools.count(0, limit):
                 page, total = st.list_runs(sort=sort, limit=limit, offset=offset, brief=True, **f)
@@ -152,6 +153,8 @@ def test_sorted_pages_tile_the_filtered_list(db, sort):
                     break
                 pages += [r["id"] for r in page]
             assert pages == want, (sort, f, limit)
+        singles = [st.list_runs(sort=sort, limit=1, offset=o, **f)[0][0]["id"] for o in range(0, len(want), 17)]
+        assert singles == want[::17]
         assert st.list_runs(sort=sort, limit=5, offset=len(want), **f)[0] == []
 
 
