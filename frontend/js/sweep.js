@@ -53,7 +53,8 @@ export function mount(root, { arg }) {
     h("p", { id: "sweep-about" }, "")));
   const status = h("div", { class: "card-b stack", id: "sweep-status" });
   const content = h("div", { class: "stack", id: "sweep-content" });
-  root.append(head, card("Job", { body: status, actions: h("a", { class: "btn sm ghost", href: `#/jobs?job=${id}` }, "Open the job") }), content);
+  root.append(head, h("div", { class: "stack" },
+    card("Job", { body: status, actions: h("a", { class: "btn sm ghost", href: `#/jobs?job=${id}` }, "Open the job") }), content));
   let drawn = false;
 
   return poll(async () => {
