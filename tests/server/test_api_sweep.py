@@ -81,6 +81,8 @@ def test_sweep_before_and_without_results(client):
     ({"vary": [{"field": "theta", "values": list(range(17))}]}, "vary[0].values", "at most 16 items"),
     ({"vary": [{"field": "theta", "values": [0.5, -2]}]}, "vary[0].values[1]", "theta must be a number in [0.0"),
     ({"vary": [{"field": "horizon", "values": [501]}]}, "vary[0].values[0]", "horizon must be an integer in 1..500"),
+    ({"vary": [{"field": "theta", "values": [1, True]}]}, "vary[0].values[1]", "a number, a string or null, got True"),
+    ({"vary": [{"field": "theta", "values": ["x"]}]}, "vary[0].values[0]", "theta must be a finite number"),
     ({"vary": [{"field": "theta", "agents": [3], "values": [1]}]}, "vary[0].agents[0]", "the team has 3 agents"),
     ({"vary": [{"field": "theta", "agents": [99], "values": [1]}]}, "vary[0].agents[0]", "0..15"),
     ({"vary": [{"field": "theta", "agents": "some", "values": [1]}]}, "vary[0].agents", "\"all\""),

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictFloat, StrictInt, StrictStr, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
+from pydantic_core import PydanticCustomError
 
 from core import sweep
 from core.bounds import SpecError, _int
@@ -24,7 +25,17 @@ FieldChoice = Literal[tuple(sweep.FIELDS)]
 PresetChoice = Literal[tuple(PRESETS)]
 AgentIndex = IntIn(0, sweep.AGENTS_MAX - 1, "an agent's index in the team (0 = the first)")
 AgentList = Annotated[list[AgentIndex], Field(min_length=1, max_length=sweep.AGENTS_MAX)]
-Value = StrictInt | StrictFloat | StrictStr | None
+
+
+def _value(v: Any):
+    # one error naming the item (a union would report each branch); its range is the field's, checked by the core
+    if v is None or isinstance(v, str) or (isinstance(v, int | float) and not isinstance(v, bool)):
+        return v
+    raise PydanticCustomError("value_type", "must be a number, a string or null, got {got}", {"got": repr(v)})
+
+
+Value = Annotated[Any, BeforeValidator(_value),
+                  WithJsonSchema({"anyOf": [{"type": "number"}, {"type": "string"}, {"type": "null"}]})]
 
 
 def _field_text() -> str:
