@@ -13,14 +13,16 @@ const PAGE_SIZES = [25, 50, 100, 200];
 const COMPARE_MAX = 20; // what the compare view takes
 const FILTERS = ["q", "preset", "team", "scenario", "tag", "status"];
 
-/** A full config's team in short form (the run and compare pages; the list has the server's `team.text`). */
+/** A full config's team in short form, as the server's `team.text` of a listed run (server/api/present.py):
+ *  sensing and comm only where some agent's differs from 2. */
 export function teamText(config) {
   if (!config) return "";
   const ag = config.team.agents;
   const noisy = ag.filter((a) => a.theta !== null && a.theta !== undefined).length;
-  const f = ag.map((a) => a.fire).join("·");
-  const r = ag.map((a) => a.rescue).join("·");
-  return `${ag.length} agents · F ${f} · R ${r}${noisy ? ` · ${noisy} noisy` : ""}`;
+  const col = (k) => ag.map((a) => a[k]).join("·");
+  const bits = [`${ag.length} agent${ag.length === 1 ? "" : "s"}`, `F ${col("fire")}`, `R ${col("rescue")}`,
+    ...["sensing", "comm"].filter((k) => ag.some((a) => a[k] !== 2)).map((k) => `${k[0].toUpperCase()} ${col(k)}`)];
+  return [...bits, ...(noisy ? [`${noisy} noisy`] : [])].join(" · ");
 }
 
 export function scenarioText(config) {
