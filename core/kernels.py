@@ -39,7 +39,8 @@ def dispatch_ok(**options) -> bool:
     return enabled() and all(k in IMPLEMENTS and v in IMPLEMENTS[k] for k, v in options.items())
 
 
-_JITTED = ("_predict", "_predict_all", "_update_lm")  # compiled on first use (numba's import alone takes ~0.5 s)
+# compiled on first use (numba's import alone takes ~0.5 s)
+_JITTED = ("_predict", "_predict_all", "_update_lm", "_adam")
 _ready = False
 
 
@@ -245,3 +246,28 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
                tables.fire, dv.rescue_c, diag, bool(dv.rescue0_identity),
                np.ascontiguousarray(inert, dtype=np.bool_), out)
     return out
+
+
+# ---------------------------------------------------------------- Adam
+
+def _adam(p, g, m, v, w1, b2, omb2, bc2_sqrt, eps, neg_step):
+    """One Adam step in one pass, elementwise in float32, in the order of torch's foreach Adam: m.lerp_(g, w1);
+    v = v b2 + omb2 g g; p += neg_step m / (sqrt(v) / bc2_sqrt + eps). No fast-math, so an element's result
+    does not depend on where it sits in the array (vector body or scalar tail): stacked == alone, bit for bit."""
+    for q in range(p.shape[0]):
+        gq = g[q]
+        mq = m[q] + w1 * (gq - m[q])
+        vq = v[q] * b2 + omb2 * gq * gq
+        m[q] = mq
+        v[q] = vq
+        p[q] = p[q] + neg_step * mq / (np.sqrt(vq) / bc2_sqrt + eps)
+
+
+def adam(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, lr: float, beta1: float, beta2: float,
+         eps: float, step: float) -> None:
+    """In place on flat float32 arrays (views of the torch tensors); the scalars as torch's Adam forms them."""
+    if not _ready:
+        _compile()
+    f = np.float32
+    bc1, bc2 = 1.0 - beta1**step, 1.0 - beta2**step
+    _adam(p, g, m, v, f(1.0 - beta1), f(beta2), f(1.0 - beta2), f(bc2**0.5), f(eps), f(-(lr / bc1)))

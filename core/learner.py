@@ -38,7 +38,7 @@ from .learner_config import (  # noqa: F401  (re-exported: callers import them f
     stack_key,
 )
 from .policies import decide, epsilon_greedy
-from .qnet import StackedMLP
+from .qnet import StackedAdam, StackedMLP
 from .specs import ScenarioSpec
 
 S_ACT, S_REPLAY = 7001, 7002
@@ -136,16 +136,19 @@ class Trainer:
         self.online = make_net(self.lp, self.scenario, self.n, self.G, gens)
         self.target = make_net(self.lp, self.scenario, self.n, self.G)
         self.target.load_state_dict(self.online.state_dict())
-        # foreach: a few multi-tensor kernels per step instead of a loop of small ops. Not fused=True: the
-        # fused CPU kernel vectorises across the stacked networks, so a run's update would depend on its
-        # neighbours in the stack (bitwise), breaking "stacked == alone" (tests/core/test_learner.py).
-        self.opt = torch.optim.Adam(self.online.parameters(), lr=self.lp.lr, foreach=True)
-        M = self.lp.buffer_size
-        self.buf_obs = torch.zeros(self.G, M, self.obs_dim)
-        self.buf_next = torch.zeros(self.G, M, self.obs_dim)
-        self.buf_act = torch.zeros(self.G, M, dtype=torch.long)
-        self.buf_rew = torch.zeros(self.G, M)
-        self.buf_cont = torch.ones(self.G, M)  # 0 where the target must not bootstrap (the horizon)
+        # One compiled pass per parameter tensor (qnet.StackedAdam). Not torch's fused=True: that CPU kernel
+        # rounds an element differently by where it sits in the stacked tensor, so a run's update would depend
+        # on its neighbours in the stack (bitwise), breaking "stacked == alone" (tests/core/test_learner.py).
+        self.opt = StackedAdam(self.online.parameters(), lr=self.lp.lr)
+        M, F = self.lp.buffer_size, self.obs_dim
+        # One replay memory row per transition: [obs (F), next obs (F), action, reward, cont], so a minibatch
+        # of every network is one gather. cont is 0 where the target must not bootstrap (the horizon); the
+        # action is stored as a float (exact: houses < 2^24).
+        self.buf = torch.zeros(self.G, M, 2 * F + 3)
+        self._A, self._R, self._C = 2 * F, 2 * F + 1, 2 * F + 2
+        self.buf[..., self._C] = 1.0
+        self.buf_obs, self.buf_next = self.buf[..., :F], self.buf[..., F:2 * F]  # views
+        self.buf_rew, self.buf_cont = self.buf[..., self._R], self.buf[..., self._C]
         self.buf_ptr = 0
         self.buf_size = 0
         self._group_offset = torch.arange(self.G)[:, None] * M  # row of network g's memory in the flat buffers
@@ -153,6 +156,11 @@ class Trainer:
         self.updates = 0
         self.env_steps = 0
         self.curves: list[list[dict]] = [[] for _ in configs]
+
+    @property
+    def buf_act(self) -> torch.Tensor:
+        """[G, M] int64 actions of the replay memory (a copy)."""
+        return self.buf[..., self._A].long()
 
     def q_values(self, x: np.ndarray | env.EnvState, net: StackedMLP | None = None) -> np.ndarray:
         return q_values(net or self.online, x, self.K, self.n)
@@ -208,17 +216,15 @@ class Trainer:
         """Append E transitions to every network's memory (inputs already grouped, [G, E, obs]);
         cont 0 marks the horizon's last step (no bootstrap under a finite horizon)."""
         E, M = self.E, self.lp.buffer_size
-        act = torch.from_numpy(to_groups(actions, self.K, self.n).astype(np.int64))
-        rew = torch.from_numpy(to_groups(reward, self.K, self.n).astype(np.float32))
+        tail = np.empty((self.G, E, 3), dtype=np.float32)
+        tail[..., 0] = to_groups(actions, self.K, self.n)
+        tail[..., 1] = to_groups(reward, self.K, self.n)
+        tail[..., 2] = cont
+        rows = torch.cat([x, x_next, torch.from_numpy(tail)], dim=-1)  # [G, E, 2F + 3]: the memory's rows
         start, done = self.buf_ptr, 0
         while done < E:  # contiguous slices of the ring buffer (two when it wraps)
             m = min(E - done, M - start)
-            sl, src = slice(start, start + m), slice(done, done + m)
-            self.buf_obs[:, sl] = x[:, src]
-            self.buf_next[:, sl] = x_next[:, src]
-            self.buf_act[:, sl] = act[:, src]
-            self.buf_rew[:, sl] = rew[:, src]
-            self.buf_cont[:, sl] = cont
+            self.buf[:, start:start + m] = rows[:, done:done + m]
             done += m
             start = (start + m) % M
         self.buf_ptr = (self.buf_ptr + E) % M
@@ -234,21 +240,24 @@ class Trainer:
         u = rng.uniform(rng.derive(keys, self.updates), 0, (bs,))
         idx = torch.from_numpy(np.minimum((u * self.buf_size).astype(np.int64), self.buf_size - 1))
         flat = (idx + self._group_offset).view(-1)  # network g samples only its own memory
-        shape = (self.G, bs)
-        obs = self.buf_obs.view(-1, self.obs_dim).index_select(0, flat).view(*shape, -1)
-        nxt = self.buf_next.view(-1, self.obs_dim).index_select(0, flat).view(*shape, -1)
-        act = self.buf_act.view(-1).index_select(0, flat).view(shape)
-        rew = self.buf_rew.view(-1).index_select(0, flat).view(shape)
-        cont = self.buf_cont.view(-1).index_select(0, flat).view(shape)
+        F = self.obs_dim
+        rows = self.buf.view(-1, self.buf.shape[-1]).index_select(0, flat).view(self.G, bs, -1)  # one gather
+        # contiguous copies: bmm's backward on a strided input takes a slow path (3x at 16 networks)
+        obs, nxt = rows[..., :F].contiguous(), rows[..., F:2 * F].contiguous()
+        act, rew, cont = rows[..., self._A].long(), rows[..., self._R], rows[..., self._C]
         with torch.no_grad():
             q_next = self.target(nxt)
-            if self.lp.target == "double":
-                best = self.online(nxt).argmax(-1, keepdim=True)
+            v_next = None if self.lp.target == "double" else q_next.max(-1).values
+        if v_next is None:  # Double DQN: the online network on both halves in one forward
+            q_both = self.online(torch.cat([obs, nxt], dim=1))
+            q_all = q_both[:, :bs]
+            with torch.no_grad():
+                best = q_both[:, bs:].detach().argmax(-1, keepdim=True)
                 v_next = q_next.gather(-1, best).squeeze(-1)
-            else:
-                v_next = q_next.max(-1).values
-            v_next = cont * v_next
-        q = self.online(obs).gather(-1, act[..., None]).squeeze(-1)
+        else:
+            q_all = self.online(obs)
+        v_next = cont * v_next
+        q = q_all.gather(-1, act[..., None]).squeeze(-1)
         if vdn:  # Q_tot = sum_i Q_i against mean_i r_i + gamma sum_i max Q_i'
             q = q.view(K, n, bs).sum(1)
             target = rew.view(K, n, bs).mean(1) + self.gamma * v_next.view(K, n, bs).sum(1)
@@ -296,18 +305,17 @@ class Trainer:
     # -- checkpoints: the full learner state of one run, sliced out of the stack
     def run_state(self, k: int) -> dict:
         sl = slice(k * self.n, (k + 1) * self.n)
-        opt_state = self.opt.state_dict()
         return {
             "online": [p.detach()[sl].clone() for p in self.online.parameters()],
             "target": [p.detach()[sl].clone() for p in self.target.parameters()],
             "adam": [
-                {key: (v[sl].clone() if v.dim() > 0 else v.clone()) for key, v in opt_state["state"][i].items()}
-                for i in range(len(list(self.online.parameters()))) if i in opt_state["state"]
+                {key: (v[sl].clone() if v.dim() > 0 else v.clone()) for key, v in self.opt.state[p].items()}
+                for p in self.online.parameters() if p in self.opt.state
             ],
             "buffer": {
                 "obs": self.buf_obs[sl, : self.buf_size].clone(),
                 "next": self.buf_next[sl, : self.buf_size].clone(),
-                "act": self.buf_act[sl, : self.buf_size].clone(),
+                "act": self.buf[sl, : self.buf_size, self._A].long(),
                 "rew": self.buf_rew[sl, : self.buf_size].clone(),
                 "cont": self.buf_cont[sl, : self.buf_size].clone(),
                 "ptr": self.buf_ptr,
@@ -329,21 +337,17 @@ class Trainer:
                 p[sl] = v
         params = list(self.online.parameters())
         if st["adam"]:
-            if not self.opt.state:
-                # Materialise Adam's state tensors so they can be sliced into.
-                for p in params:
-                    self.opt.state[p] = {"step": torch.tensor(0.0), "exp_avg": torch.zeros_like(p),
-                                         "exp_avg_sq": torch.zeros_like(p)}
             for p, s in zip(params, st["adam"], strict=True):
+                state = self.opt._state(p)  # materialised, so it can be sliced into
                 for key, v in s.items():
                     if v.dim() > 0:
-                        self.opt.state[p][key][sl] = v
+                        state[key][sl] = v
                     else:
-                        self.opt.state[p][key] = v.clone()
+                        state[key] = v.clone()
         b = st["buffer"]
         size = b["size"]
         self.buf_obs[sl, :size], self.buf_next[sl, :size] = b["obs"], b["next"]
-        self.buf_act[sl, :size], self.buf_rew[sl, :size] = b["act"], b["rew"]
+        self.buf[sl, :size, self._A], self.buf_rew[sl, :size] = b["act"].to(self.buf.dtype), b["rew"]
         if "cont" in b:  # checkpoints written before the finite horizon always bootstrapped
             self.buf_cont[sl, :size] = b["cont"]
         self.buf_ptr, self.buf_size = b["ptr"], size

@@ -46,3 +46,52 @@ class StackedMLP(torch.nn.Module):
         for w, b in hidden:
             x = torch.relu_(torch.baddbmm(b, x, w))
         return torch.baddbmm(b_out, x, w_out)
+
+
+class StackedAdam:
+    """Adam (torch.optim.Adam's algorithm and defaults, no weight decay) over stacked parameters, each
+    parameter tensor updated in one compiled pass (core/kernels.adam) instead of torch's ~8 foreach kernels,
+    each a pass over memory (docs/performance.md: Adam was a third of a stacked round). The update of an
+    element never depends on its neighbours, so a network's update is the same alone or stacked.
+    HTLAB_KERNELS=numpy (or no numba): the same formula with torch's in-place ops, in torch's foreach order.
+
+    `state[p]` holds "step" (a 0-d float tensor), "exp_avg" and "exp_avg_sq", as torch's Adam does, so
+    checkpoints keep their format."""
+
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.params = list(params)
+        self.lr, self.betas, self.eps = lr, betas, eps
+        self.state: dict[torch.Tensor, dict[str, torch.Tensor]] = {}
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def _state(self, p: torch.Tensor) -> dict[str, torch.Tensor]:
+        st = self.state.get(p)
+        if st is None:
+            st = self.state[p] = {"step": torch.tensor(0.0), "exp_avg": torch.zeros_like(p),
+                                  "exp_avg_sq": torch.zeros_like(p)}
+        return st
+
+    @torch.no_grad()
+    def step(self) -> None:
+        from . import kernels
+
+        b1, b2 = self.betas
+        compiled = kernels.enabled()
+        for p in self.params:
+            if p.grad is None:
+                continue
+            st = self._state(p)
+            st["step"] += 1.0
+            t = float(st["step"])
+            g, m, v = p.grad, st["exp_avg"], st["exp_avg_sq"]
+            if compiled and p.is_contiguous() and m.is_contiguous() and v.is_contiguous():
+                flat = lambda x: x.detach().contiguous().view(-1).numpy()  # noqa: E731 - views, no copy
+                kernels.adam(flat(p), flat(g), flat(m), flat(v), self.lr, b1, b2, self.eps, t)
+                continue
+            m.lerp_(g, 1 - b1)
+            v.mul_(b2).addcmul_(g, g, value=1 - b2)
+            denom = (v.sqrt() / (1 - b2**t) ** 0.5).add_(self.eps)
+            p.addcdiv_(m, denom, value=-(self.lr / (1 - b1**t)))

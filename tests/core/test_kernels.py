@@ -128,3 +128,31 @@ def test_update_lm_direct_call_equals_numpy():
     ref = _with("numpy", beliefs.update_lm, *args)
     out = kernels.update_lm(*args[:7], beliefs.derived(t), args[7])
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("path", ["kernel", "numpy"])
+def test_stacked_adam_follows_torch_adam(path):
+    """qnet.StackedAdam is torch's Adam (defaults, no weight decay) up to float32 rounding, on either path,
+    and the same update whether a block of parameters is alone or inside a larger tensor."""
+    import torch
+
+    from core.qnet import StackedAdam
+
+    gen = torch.Generator().manual_seed(0)
+    p0 = torch.randn(6, 33, 7, generator=gen)
+    grads = [torch.randn(6, 33, 7, generator=gen) for _ in range(40)]
+    ref = p0.clone().requires_grad_()
+    opt_ref = torch.optim.Adam([ref], lr=1e-2, foreach=True)
+    mine, part = p0.clone().requires_grad_(), p0[2:3].clone().requires_grad_()
+    opt, opt_part = StackedAdam([mine], lr=1e-2), StackedAdam([part], lr=1e-2)
+
+    def steps():
+        for g in grads:
+            for p, o, gg in ((ref, opt_ref, g), (mine, opt, g), (part, opt_part, g[2:3])):
+                p.grad = gg.clone()
+                o.step()
+
+    _with(path, steps)
+    torch.testing.assert_close(mine, ref, rtol=1e-5, atol=1e-6)
+    assert torch.equal(mine[2:3], part)  # the block's update does not depend on its neighbours
+    assert float(opt.state[mine]["step"]) == 40.0

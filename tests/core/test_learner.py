@@ -38,8 +38,10 @@ def test_stacked_runs_match_runs_trained_alone():
         assert [r["agent_belief_rewards"] for r in stacked.curves[k]] == \
             [r["agent_belief_rewards"] for r in alone.curves[0]]
         n = cfg.team.n
-        for ps, pa in zip(stacked.online.parameters(), alone.online.parameters(), strict=True):
-            torch.testing.assert_close(ps[k * n:(k + 1) * n], pa, rtol=1e-5, atol=1e-6)
+        for ps, pa in zip(stacked.online.parameters(), alone.online.parameters(), strict=True):  # bit for bit
+            assert torch.equal(ps[k * n:(k + 1) * n], pa)
+            for key in ("exp_avg", "exp_avg_sq"):
+                assert torch.equal(stacked.opt.state[ps][key][k * n:(k + 1) * n], alone.opt.state[pa][key])
 
 
 def test_same_seed_same_curve_and_evaluation():
