@@ -24,7 +24,7 @@ const NUMBERS = ["team_size", "top", "random", "seeds", "episodes", "trials", "h
 function defaults() {
   const attr = (mode, lo, hi, value, mean) => ({ mode, lo, hi, value, mean, cost: ["0", "1", "2", "3", "4", "5"] });
   return { team_size: "3", top: "4", random: "2", seeds: "3", episodes: "3000", trials: "1000", horizon: "",
-    preset: "disaster-relief", budget: "mean", total: "12",
+    preset: "disaster-relief", objective: "score", budget: "mean", total: "12",
     attrs: { fire: attr("vary", "0", "5", "2", "2"), rescue: attr("vary", "0", "5", "2", "2"),
       sensing: attr("fixed", "0", "5", "2", ""), comm: attr("fixed", "0", "5", "2", "") } };
 }
@@ -56,6 +56,7 @@ export function bodyOf(s) {
   }
   for (const k of NUMBERS.slice(1)) if (n(s[k]) !== undefined) body[k] = n(s[k]);
   if (s.preset) body.preset = s.preset;
+  if (s.objective && s.objective !== "score") body.objective = s.objective;
   return body;
 }
 
@@ -206,7 +207,11 @@ function composeView(root) {
         ...[["top", "Top K", "the best by potential trained"], ["random", "Random others", "trained as a check of the potential"],
           ["seeds", "Seeds", "of the last rung"], ["episodes", "Episodes", "per run of the last rung"],
           ["trials", "Evaluation trials", "per run"]].map(([k, t, hint]) =>
-          labelled(t, reg(k, bind(state, k, numIn(state[k], { min: k === "random" ? 0 : 1 }))), hint))),
+          labelled(t, reg(k, bind(state, k, numIn(state[k], { min: k === "random" ? 0 : 1 }))), hint)),
+        labelled("Objective", reg("objective", bind(state, "objective", h("select", {},
+          h("option", { value: "score", selected: state.objective !== "score_cost" }, "score"),
+          h("option", { value: "score_cost", selected: state.objective === "score_cost" }, "score and cost")))),
+        "score and cost: the top K from the potential-vs-cost front")),
       h("div", { class: "row" }, launch));
     schedule();
   }

@@ -92,3 +92,21 @@ def test_a_bad_range_is_marked_at_its_input(page):
     page.locator('#search-form [data-field="budget.mean.fire"]').fill("2")
     expect(page.locator("#search-admissible")).to_have_text("109")
     expect(page.locator("#search-launch")).to_be_enabled()
+
+
+def test_a_cost_budget_counts_what_the_server_counts(page, server):
+    page.goto(f"{page.base}/#/search")
+    expect(page.locator("#search-admissible")).to_be_visible()
+    page.get_by_label("a cost per level and a total").check()
+    page.locator('#search-form [data-field="objective"]').select_option("score_cost")
+    body = {"team_size": 3, "ranges": {"fire": [0, 5], "rescue": [0, 5]}, "fixed": {"sensing": 2, "comm": 2},
+            "budget": {"cost": {"fire": [0, 1, 2, 3, 4, 5], "rescue": [0, 1, 2, 3, 4, 5]}, "total": 6},
+            "objective": "score_cost"}
+    for total, shown in ((6, None), (9, "more than 500")):  # 9: more than enumerate_max, so sampled
+        page.locator('#search-form [data-field="budget.total"]').fill(str(total))
+        want = server.post("/api/searches/preview", {**body, "budget": {**body["budget"], "total": total}})
+        assert want["admissible"] == (None if shown else SearchSpace.from_dict(body).count())
+        expect(page.locator("#search-admissible")).to_have_text(shown or f"{want['admissible']:,}")
+    expect(page.locator("#search-preview")).to_contain_text("samples 200 of them with Optuna")
+    expect(page.locator('#search-attrs tr[data-attr="fire"] input[aria-label="Fire: cost of level 5"]')).to_have_value("5")
+    shot(page, "search-cost-budget")
