@@ -108,5 +108,6 @@ def test_a_cost_budget_counts_what_the_server_counts(page, server):
         assert want["admissible"] == (None if shown else SearchSpace.from_dict(body).count())
         expect(page.locator("#search-admissible")).to_have_text(shown or f"{want['admissible']:,}")
     expect(page.locator("#search-preview")).to_contain_text("samples 200 of them with Optuna")
-    expect(page.locator('#search-attrs tr[data-attr="fire"] input[aria-label="Fire: cost of level 5"]')).to_have_value("5")
+    level5 = page.locator('#search-attrs tr[data-attr="fire"] input[aria-label="Fire: cost of level 5"]')
+    expect(level5).to_have_value("5")
     shot(page, "search-cost-budget")
