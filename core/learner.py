@@ -129,6 +129,9 @@ class Trainer:
         self.net_keys = np.array([
             rng.derive(rng.seed_keys(c.seed, 1)[0], S_REPLAY, i) for c in configs for i in range(self.n)
         ], dtype=np.uint64)
+        # Independent: network g samples its own memory with its own key. VDN: a run's agents share
+        # the first agent's key, so they read the same joint transitions (the memories are in lockstep).
+        self.sample_keys = np.repeat(self.net_keys[::self.n], self.n) if self.lp.mixer == "vdn" else self.net_keys
         gens = []
         for c in configs:
             g = torch.Generator().manual_seed(c.seed)
@@ -234,10 +237,7 @@ class Trainer:
         """Algorithm 1 line 10 with Eq. 5: one minibatch step for every agent's own network."""
         bs, K, n = self.lp.batch_size, self.K, self.n
         vdn = self.lp.mixer == "vdn"
-        # Independent: network g samples its own memory with its own key. VDN: a run's agents share
-        # the first agent's key, so they read the same joint transitions (the memories are in lockstep).
-        keys = np.repeat(self.net_keys[::n], n) if vdn else self.net_keys
-        u = rng.uniform(rng.derive(keys, self.updates), 0, (bs,))
+        u = rng.uniform(rng.derive(self.sample_keys, self.updates), 0, (bs,))
         idx = torch.from_numpy(np.minimum((u * self.buf_size).astype(np.int64), self.buf_size - 1))
         flat = (idx + self._group_offset).view(-1)  # network g samples only its own memory
         F = self.obs_dim

@@ -67,10 +67,10 @@ def _task():
 
 
 def pieces(plan: pipeline.Plan, runs_per_task: int | None, cpus: float = 1.0) -> list[pipeline.Group]:
-    """The plan's runs cut into tasks, in plan order (None: `auto_runs_per_task` of the ray executor)."""
-    from .ray.cluster import auto_runs_per_task
+    """The plan's runs cut into tasks, in plan order (None: sized from the stacking curve, ray.cluster.task_size)."""
+    from .ray.cluster import task_size
 
-    return pipeline.split(plan, runs_per_task or (lambda g: auto_runs_per_task(len(g), cpus)))
+    return pipeline.split(plan, task_size([len(g) for g in plan.groups], cpus, runs_per_task))
 
 
 def run_plan_on_ray(plan: pipeline.Plan, progress=None, address: str | None = None,

@@ -288,10 +288,19 @@ def test_a_run_is_the_same_bit_for_bit_stacked_or_alone():
 def test_auto_split(monkeypatch):
     pytest.importorskip("ray")
     monkeypatch.delenv("HTLAB_RAY_RUNS_PER_TASK", raising=False)
-    from server.executors.ray import auto_runs_per_task, runs_per_task_option
+    from server.executors.ray import STACKING_CURVE, auto_runs_per_task, runs_per_task_option, stack_cost, task_size
 
-    assert [auto_runs_per_task(r, 2) for r in (1, 4, 8, 14, 100)] == [1, 1, 2, 4, 8]
-    assert auto_runs_per_task(14, 64) == 1 and auto_runs_per_task(500, 64) == 4
+    assert [stack_cost(s) for s in STACKING_CURVE] == pytest.approx(list(STACKING_CURVE.values()))  # the points
+    costs = [stack_cost(s) for s in range(1, 200)]
+    assert all(a < b for a, b in zip(costs, costs[1:], strict=False))  # a bigger stack takes longer,
+    assert all(b / (s + 2) <= a / (s + 1) + 1e-12 for s, (a, b) in enumerate(zip(costs, costs[1:], strict=False)))
+    # ... but costs no more per run
+    assert all(auto_runs_per_task(r, 64) == 1 for r in (1, 14, 64))  # a CPU for every run: a task each
+    assert [auto_runs_per_task(r, 2) for r in (4, 8, 14)] == [2, 4, 7]  # fewer CPUs: one stack per CPU
+    for runs, cpus in ((100, 2), (500, 8), (5000, 64)):  # many runs: stacks at or past the curve's flat end
+        s = auto_runs_per_task(runs, cpus)
+        assert 16 <= s <= 64 and -(-runs // s) >= cpus, (runs, cpus, s)
+    assert task_size([8, 6], 2) == 7 and task_size([8, 6], 2, 3) == 3  # the job's runs together; or fixed
     assert runs_per_task_option(None) is None and runs_per_task_option("3") == 3
     with pytest.raises(ValueError, match="integer >= 1 or auto"):
         runs_per_task_option("0")

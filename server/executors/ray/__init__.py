@@ -7,9 +7,9 @@ How it works (docs/scaling.md has the operator's view), module by module:
 * `cluster`: the server process is the Ray driver. With an address it connects to that cluster (`auto`,
   `HOST:6379`, `ray://HOST:10001`); without one it starts a local instance sized for a small machine
   (2 CPUs, no dashboard, a 200 MB object store). Ray's token authentication stays on. How many runs a task
-  stacks: auto gives one task per team x seed when the cluster has a CPU for every two of them, and
-  otherwise stacks just enough runs per task (up to 8) for about two tasks per CPU: a stacked run costs
-  much less than a task of its own (3x on a 2-core machine, docs/scaling.md). `HTLAB_RAY_RUNS_PER_TASK=N`
+  stacks (`task_size`): auto sizes tasks from the measured stacking curve (`STACKING_CURVE`): one task per
+  team x seed when the cluster has a CPU for each, else about one stack per CPU, as large as the curve
+  keeps cheaper than waves of smaller ones (up to 64; docs/scaling.md). `HTLAB_RAY_RUNS_PER_TASK=N`
   fixes it. Runs are stacking-invariant (randomness is counter-based and keyed by each run's seed), so
   every split gives the curves and evaluations the local executor gives.
 * `executor`: a dispatcher thread claims queued jobs from SQLite, up to `--workers` at once, and hands each
@@ -41,12 +41,21 @@ Imports `ray` at once on purpose: without the extra, `create_executor("ray")` re
 
 import ray  # noqa: F401  (first: without Ray, importing this package fails here, by name)
 
-from .cluster import auto_runs_per_task, cluster_cpus, connect, runs_per_task_option
+from .cluster import (
+                      STACKING_CURVE,
+                      auto_runs_per_task,
+                      cluster_cpus,
+                      connect,
+                      runs_per_task_option,
+                      stack_cost,
+                      task_size,
+)
 from .driver import JobDriver, Share, TaskFailed
 from .executor import RayExecutor
 from .mailbox import Inbox, Mailbox, Poster, epoch_of, new_mailbox
 from .tasks import TaskContext, failure_kind, run_share, task_error
 
-__all__ = ["Inbox", "JobDriver", "Mailbox", "Poster", "RayExecutor", "Share", "TaskContext", "TaskFailed",
+__all__ = ["STACKING_CURVE", "stack_cost", "task_size",
+           "Inbox", "JobDriver", "Mailbox", "Poster", "RayExecutor", "Share", "TaskContext", "TaskFailed",
            "auto_runs_per_task", "cluster_cpus", "connect", "epoch_of", "failure_kind", "new_mailbox", "run_share",
            "runs_per_task_option", "task_error"]

@@ -21,7 +21,7 @@ from ...jobs.context import JobContext, Stopper, StorageContext
 from ...jobs.units import Progress
 from ...versioning import code_version
 from ..outcome import Backoff, one_line, run_job
-from .cluster import auto_runs_per_task, cluster_cpus
+from .cluster import cluster_cpus, task_size
 from .mailbox import Inbox
 from .tasks import CHECKPOINT_FILES, failure_kind, share_task, task_error
 
@@ -112,9 +112,8 @@ class JobDriver:
     def farm_units(self, ctx: JobContext) -> dict[int, int]:
         """What `run_units` does, as one Ray task per share. Returns run_id -> eval_id of evaluated runs."""
         units = self.job["plan"]["units"]
-        cpus = cluster_cpus()
+        n = task_size([len(u["runs"]) for u in units], cluster_cpus(), self.ex.runs_per_task)
         for u in units:
-            n = self.ex.runs_per_task or auto_runs_per_task(len(u["runs"]), cpus)
             for i in range(0, len(u["runs"]), n):
                 chunk = u["runs"][i:i + n]
                 self.shares.append(Share(len(self.shares), chunk, [{"runs": chunk, "eval": u.get("eval")}]))
