@@ -89,3 +89,41 @@ def test_schema_documents_the_constraints(client):
     top = s["top"]["anyOf"][0]
     assert top["minimum"] == 1 and top["maximum"] == 64
     assert "SearchJobCreate" in str(doc["paths"]["/api/jobs"]["post"]["requestBody"])
+
+
+def test_a_requeued_search_reuses_its_runs_and_ends_the_same(client, settings, storage):
+    """Stopped after its first rung (a shutdown), the search plans the same rungs again on its next attempt:
+    the first rung's runs and evaluations are reused, nothing is trained twice, the summary is the same."""
+    import os
+
+    from server.jobs.context import Interrupted, StorageContext
+    from server.jobs.run_search import run
+    from server.jobs.units import run_units
+
+    ref_id = client.post("/api/jobs", json=SMALL).json()["id"]
+    assert drain(settings) == ["succeeded"]
+    jid = client.post("/api/jobs", json=SMALL).json()["id"]
+    job = storage.claim_job("test", os.getpid())
+    calls = []
+
+    def first_rung_only(ctx):
+        if calls:
+            raise Interrupted("shutting down")
+        calls.append(1)
+        return run_units(ctx)
+
+    with pytest.raises(Interrupted):
+        run(StorageContext(storage, job, settings), units=first_rung_only)
+    before = storage.get_job(jid)["run_ids"]
+    assert len(before) == 5  # rung 1's 3 candidates x 1 seed, and rung 2's 2 seeds added before it was stopped
+    evaluated = {e["run_id"]: e["id"] for e in storage.evaluations_for_job(jid)}
+    storage.requeue_job(jid, job["attempts"], "test: shutdown")
+    assert drain(settings) == ["succeeded"]
+    job = storage.get_job(jid)
+    assert job["run_ids"] == before  # the same runs: none added twice
+    assert all(storage.get_run(r)["status"] == "succeeded" for r in before)
+    again = {e["run_id"]: e["id"] for e in storage.evaluations_for_job(jid)}
+    assert all(again[r] == e for r, e in evaluated.items())  # the first rung's evaluations were kept
+    got, ref = (client.get(f"/api/searches/{i}").json()["results"] for i in (jid, ref_id))
+    strip = lambda res: [{k: v for k, v in r.items() if k != "run_ids"} for r in res["ranked"]]  # noqa: E731
+    assert strip(got) == strip(ref) and got["scatter"] == ref["scatter"]
