@@ -127,3 +127,17 @@ def test_a_requeued_search_reuses_its_runs_and_ends_the_same(client, settings, s
     got, ref = (client.get(f"/api/searches/{i}").json()["results"] for i in (jid, ref_id))
     strip = lambda res: [{k: v for k, v in r.items() if k != "run_ids"} for r in res["ranked"]]  # noqa: E731
     assert strip(got) == strip(ref) and got["scatter"] == ref["scatter"]
+
+
+def test_cancel_stops_stage_one(client, settings, storage):
+    import os
+
+    from server.jobs.context import Cancelled, StorageContext
+    from server.jobs.run_search import run
+
+    jid = client.post("/api/jobs", json=SMALL).json()["id"]
+    job = storage.claim_job("test", os.getpid())
+    assert client.post(f"/api/jobs/{jid}/cancel").status_code == 200
+    with pytest.raises(Cancelled):  # at the first potential's progress report
+        run(StorageContext(storage, job, settings))
+    assert storage.get_job(jid)["run_ids"] == [] and storage.get_study(jid) is None
