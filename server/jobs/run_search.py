@@ -21,15 +21,18 @@ STAGE_ONE_SHARE = 0.1  # of the progress bar; the rungs share the rest by their 
 
 
 class _Scaled:
-    """The job's context with progress mapped into [lo, hi] (a rung's share of the bar)."""
+    """The job's context with progress mapped into [lo, hi] (a rung's share of the bar) and the episodes of
+    the earlier rungs added to the rung's own count (the job's episodes_total holds every rung added)."""
 
-    def __init__(self, ctx: JobContext, lo: float, hi: float):
-        self._ctx, self._lo, self._hi = ctx, lo, hi
+    def __init__(self, ctx: JobContext, lo: float, hi: float, episodes_before: int):
+        self._ctx, self._lo, self._hi, self._before = ctx, lo, hi, episodes_before
 
     def __getattr__(self, name):
         return getattr(self._ctx, name)
 
     def progress(self, fraction: float, **kw) -> None:
+        if kw.get("episodes_done") is not None:
+            kw["episodes_done"] += self._before
         self._ctx.progress(self._lo + (self._hi - self._lo) * min(1.0, fraction), **kw)
 
 
@@ -46,6 +49,7 @@ class Rungs:
     def __init__(self, ctx: JobContext, space: SearchSpace, units, tags: list[str]):
         self.ctx, self.space, self.units, self.tags = ctx, space, units, tags
         self.runs: dict = {}
+        self.episodes_before = 0  # trained by the earlier rungs
         budgets = space.rung_budgets()
         cands = space.top + space.random
         sizes = [max(1, cands // space.eta**r) for r in range(len(budgets))]
@@ -66,7 +70,8 @@ class Rungs:
             have.update({lab: rid for (lab, _), rid in zip(new, ids, strict=True)})
         rids = [have[lab] for lab in labels]
         ctx.job["plan"]["units"] = [{"runs": rids, "eval": eval_to_dict(search.eval_config(self.space))}]
-        eval_ids = self.units(_Scaled(ctx, *self.share[min(r, len(self.share) - 1)]))
+        eval_ids = self.units(_Scaled(ctx, *self.share[min(r, len(self.share) - 1)], self.episodes_before))
+        self.episodes_before += sum(c.episodes for c in configs)
         by_label = dict(zip(labels, rids, strict=True))
         out = {}
         for c in comps:

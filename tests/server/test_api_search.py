@@ -45,6 +45,7 @@ def test_small_search_runs_to_the_end(client, settings):
     # every run the search trained belongs to the job: 3 candidates x 1 seed, then 1 x 2 seeds
     run_ids = [i for t in trained for ids in t["run_ids"] for i in ids]
     assert sorted(run_ids) == sorted(job["run_ids"]) and len(run_ids) == 5
+    assert job["episodes_done"] == job["episodes_total"] == 3 * 8 + 2 * 16  # every rung's runs, counted once
     runs = [client.get(f"/api/runs/{i}").json() for i in run_ids]
     assert all(x["status"] == "succeeded" for x in runs)
     assert len(res["scatter"]["points"]) == 3 and res["pareto"]["front"]
