@@ -75,19 +75,26 @@ def summarize(p: RobustPlan, results: dict[str, dict]) -> dict:
     return {**per[DEFAULT], "robustness": table(p.name, per, p.runs_of)}
 
 
-def table(study: str, per: dict[str, dict], runs_of: dict[str, str]) -> dict:
+NOT_RUN = "not run"
+
+
+def table(study: str, per: dict[str, dict | None], runs_of: dict[str, str]) -> dict:
     """{"variants", "descriptions", "claims": [{"id", "study", "statement", "verdicts", "estimates"}], "studies":
-    {study: {variant: {"scenario", "horizon", "same_runs_as", "reference": {"train", "eval", "meets"}}}}}."""
+    {study: {variant: {"scenario", "horizon", "same_runs_as", "reference": {"train", "eval", "meets"}}}}}.
+    A variant whose summary is None was not run for this study: its verdicts are "not run"."""
     known = study_variants.available()
     names = list(per)
     claims = []
     for c in per[DEFAULT]["claims"]:
-        by = {v: next(x for x in per[v]["claims"] if x["id"] == c["id"]) for v in names}
+        by = {v: None if per[v] is None else next(x for x in per[v]["claims"] if x["id"] == c["id"]) for v in names}
         claims.append({"id": c["id"], "study": study, "statement": c["statement"],
-                       "verdicts": {v: x["verdict"] for v, x in by.items()},
-                       "estimates": {v: x["agrees"] for v, x in by.items()}})
+                       "verdicts": {v: NOT_RUN if x is None else x["verdict"] for v, x in by.items()},
+                       "estimates": {v: None if x is None else x["agrees"] for v, x in by.items()}})
     rows = {}
     for v in names:
+        if per[v] is None:
+            rows[v] = {"scenario": None, "horizon": None, "same_runs_as": None, "reference": None}
+            continue
         s = per[v]["studies"][study]
         ref = s["reference"]
         rows[v] = {"scenario": s["scenario"], "horizon": s["horizon"],
@@ -96,6 +103,32 @@ def table(study: str, per: dict[str, dict], runs_of: dict[str, str]) -> dict:
                                  "policy": ref["eval"]["policy"], "meets": ref["meets"]}}
     return {"variants": names, "descriptions": {v: known[v]["description"] for v in names},
             "claims": claims, "studies": {study: rows}}
+
+
+def from_runs(default: dict, by_variant: dict[str, dict]) -> dict | None:
+    """The robustness table from separate runs (`htlab reproduce --variant NAME` each, merged): `default`'s
+    results and each variant's. A study a variant's run left out counts as the default's when the variant
+    changes nothing it uses (its scenario is the default's), else its claims are "not run"."""
+    def part(r: dict, study: str) -> dict:
+        ids = {x.id for x in studies.STUDIES[study].claims}
+        return {"studies": {study: r["studies"][study]}, "claims": [c for c in r["claims"] if c["id"] in ids]}
+
+    tables = []
+    for study in default["studies"]:
+        per: dict[str, dict | None] = {DEFAULT: part(default, study)}
+        runs_of = {DEFAULT: DEFAULT}
+        spec = studies.STUDIES[study]
+        for v, r in by_variant.items():
+            runs_of[v] = v
+            if study in r["studies"]:
+                per[v] = part(r, study)
+            elif study_variants.scenario_for(v, study, spec.scenario, [x.team for x in spec.variants]) \
+                    == spec.scenario:
+                per[v], runs_of[v] = per[DEFAULT], DEFAULT
+            else:
+                per[v] = None
+        tables.append(table(study, per, runs_of))
+    return merge(tables)
 
 
 def merge(tables: list[dict]) -> dict | None:

@@ -155,9 +155,9 @@ def robustness_rows(rob: dict) -> tuple[list[str], list[list[str]]]:
         rows.append([c["id"]] + [c["verdicts"][v] + (" (=)" if same[v] else "") for v in names])
     worst = []
     for v in names:
-        refs = [per[v]["reference"] for per in rob["studies"].values()]
-        lo = min(min(r["train"], r["eval"]) for r in refs)
-        worst.append(f"{lo:.0%}" + ("" if all(r["meets"] for r in refs) else " (below 80%)"))
+        refs = [per[v]["reference"] for per in rob["studies"].values() if per.get(v, {}).get("reference")]
+        lo = min((min(r["train"], r["eval"]) for r in refs), default=None)
+        worst.append("-" if lo is None else f"{lo:.0%}" + ("" if all(r["meets"] for r in refs) else " (below 80%)"))
     rows.append(["reference completion, lowest"] + worst)
     return ["claim", *names], rows
 

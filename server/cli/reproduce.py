@@ -31,6 +31,8 @@ def add_parser(sub):
                    f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--variant", help="run the studies under this one modelling variant instead of the "
+                   "defaults (runs of several variants side by side: --merge builds their robustness table)")
     p.add_argument("--merge", help="comma-separated output directories of earlier runs (of different studies, "
                    "e.g. run side by side with --only): one report of them all; nothing is trained")
     p.add_argument("--out", type=Path, required=True)
@@ -62,10 +64,14 @@ def run(args: argparse.Namespace) -> int:
     quick = bool(args.quick)
     try:
         variants = study_variants.parse(args.variants) if args.variants else None
+        one = study_variants.parse([args.variant])[-1] if args.variant else study_variants.DEFAULT
     except SpecError as e:
-        raise SystemExit(f"htlab reproduce: --variants: {e}") from None
-    plans = {n: robustness.plan(n, quick, variants=variants, episodes=args.episodes, seeds=args.seeds,
-                                trials=args.trials) for n in names}
+        raise SystemExit(f"htlab reproduce: {e}") from None
+    if variants and one != study_variants.DEFAULT:
+        raise SystemExit("htlab reproduce: --variant and --variants do not go together")
+    kw = {"episodes": args.episodes, "seeds": args.seeds, "trials": args.trials}
+    plans = {n: robustness.plan(n, quick, variants=variants, **kw) if variants
+             else studies.plan(n, quick, variant=one, **kw) for n in names}
     # Studies with identical runs (Fig. 7 and 8 share theirs) are trained once.
     unique: dict[tuple, str] = {}
     for n, p in plans.items():
@@ -100,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "started_at": started, "finished_at": time.time(),
                        "machine": machine(), "executor": args.executor, "studies": names,
-                       "variants": variants or [study_variants.DEFAULT],
+                       "variants": variants or [one], "variant": one,
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}
     write_report(results, args.out)
@@ -120,7 +126,12 @@ def merge(parts: list[dict]) -> dict:
     if len({m["quick"] for m in metas}) != 1:
         raise SystemExit("htlab reproduce: --merge: the runs mix --quick and --full")
     out: dict = {"claims": [], "studies": {}}
-    for r in parts:
+    by_variant: dict[str, list[dict]] = {}
+    for r in parts:  # runs under one modelling variant (--variant) go to the robustness table
+        v = r["meta"].get("variant", study_variants.DEFAULT)
+        if v != study_variants.DEFAULT:
+            by_variant.setdefault(v, []).append(r)
+    for r in (r for r in parts if r["meta"].get("variant", study_variants.DEFAULT) == study_variants.DEFAULT):
         clash = set(out["studies"]) & set(r["studies"])
         if clash:
             raise SystemExit(f"htlab reproduce: --merge: study {sorted(clash)[0]} is in more than one run")
@@ -128,8 +139,14 @@ def merge(parts: list[dict]) -> dict:
         out["claims"] += r["claims"]
     out["claims"].sort(key=lambda c: int(c["id"][1:]))
     tables = [r["robustness"] for r in parts if r.get("robustness")]
+    if tables and by_variant:
+        raise SystemExit("htlab reproduce: --merge: runs with --variants and runs with --variant do not go together")
     if tables:
         out["robustness"] = robustness.merge(tables)
+    if by_variant:
+        joined = {v: {"studies": {k: s for r in rs for k, s in r["studies"].items()},
+                      "claims": [c for r in rs for c in r["claims"]]} for v, rs in by_variant.items()}
+        out["robustness"] = robustness.from_runs(out, joined)
     timed = all("started_at" in m for m in metas)
     wall = (max(m["finished_at"] for m in metas) - min(m["started_at"] for m in metas)) if timed else \
         sum(m["elapsed_s"] for m in metas)
