@@ -142,3 +142,29 @@ def test_reproduce_merges_runs_of_different_studies():
     assert out["meta"]["elapsed_s"] == 70.0 and len(out["meta"]["parts"]) == 2 and out["meta"]["code_version"] == "v1"
     with pytest.raises(SystemExit, match="more than one run"):
         merge([part("fig6", "C5", 0, 1), part("fig6", "C5", 0, 1)])
+
+
+def test_reproduce_merges_runs_under_single_variants_into_the_robustness_table():
+    from server.cli.reproduce import merge
+
+    def run(variant, studies_claims):
+        ref = {"train": {"completion_rate": 1.0, "policy": "optimum"}, "eval": {"completion_rate": 0.9,
+                                                                                 "policy": "optimum"}, "meets": True}
+        return {"claims": [{"id": c, "statement": c, "verdict": v, "agrees": v == "agrees"}
+                           for _, c, v in studies_claims],
+                "studies": {s: {"scenario": f"sc-{variant}", "horizon": 30, "reference": ref}
+                            for s, _, _ in studies_claims},
+                "meta": {"quick": True, "code_version": "v", "elapsed_s": 1.0, "machine": "m", "variant": variant,
+                         "studies": [s for s, _, _ in studies_claims]}}
+
+    out = merge([run("default", [("fig4a", "C1", "agrees"), ("fig6", "C5", "inconclusive")]),
+                 run("heavy_training", [("fig6", "C5", "contradicts")]),
+                 run("last_known", [("fig6", "C5", "agrees")])])
+    assert set(out["studies"]) == {"fig4a", "fig6"} and [c["id"] for c in out["claims"]] == ["C1", "C5"]
+    rob = out["robustness"]
+    assert rob["variants"] == ["default", "heavy_training", "last_known"]
+    c1, c5 = rob["claims"]
+    # heavy_training changes nothing Fig. 4a uses: the default's verdict; last_known does, and was not run there
+    assert c1["verdicts"] == {"default": "agrees", "heavy_training": "agrees", "last_known": "not run"}
+    assert rob["studies"]["fig4a"]["heavy_training"]["same_runs_as"] == "default"
+    assert c5["verdicts"] == {"default": "inconclusive", "heavy_training": "contradicts", "last_known": "agrees"}
