@@ -292,14 +292,13 @@ def test_auto_split(monkeypatch):
 
     assert [stack_cost(s) for s in STACKING_CURVE] == pytest.approx(list(STACKING_CURVE.values()))  # the points
     costs = [stack_cost(s) for s in range(1, 200)]
-    assert all(a < b for a, b in zip(costs, costs[1:], strict=False))  # a bigger stack takes longer,
-    assert all(b / (s + 2) <= a / (s + 1) + 1e-12 for s, (a, b) in enumerate(zip(costs, costs[1:], strict=False)))
-    # ... but costs no more per run
+    assert all(a < b for a, b in zip(costs, costs[1:], strict=False))  # a bigger stack takes longer
     assert all(auto_runs_per_task(r, 64) == 1 for r in (1, 14, 64))  # a CPU for every run: a task each
     assert [auto_runs_per_task(r, 2) for r in (4, 8, 14)] == [2, 4, 7]  # fewer CPUs: one stack per CPU
-    for runs, cpus in ((100, 2), (500, 8), (5000, 64)):  # many runs: stacks at or past the curve's flat end
+    best_per_run = min(stack_cost(s) / s for s in range(1, 65))
+    for runs, cpus in ((100, 2), (500, 8), (5000, 64)):  # many runs: every CPU busy, stacks near the sweet spot
         s = auto_runs_per_task(runs, cpus)
-        assert 16 <= s <= 64 and -(-runs // s) >= cpus, (runs, cpus, s)
+        assert stack_cost(s) / s <= 1.2 * best_per_run and -(-runs // s) >= cpus, (runs, cpus, s)
     assert task_size([8, 6], 2) == 7 and task_size([8, 6], 2, 3) == 3  # the job's runs together; or fixed
     assert runs_per_task_option(None) is None and runs_per_task_option("3") == 3
     with pytest.raises(ValueError, match="integer >= 1 or auto"):

@@ -61,9 +61,9 @@ def runs_per_task_option(value: int | str | None = None) -> int | None:
 
 # The stacking curve (`htlab bench`, docs/performance.md "Stacking curve"): time of one training round of
 # s runs stacked in one Trainer on one core, as a multiple of one run's round (teams of 4 agents, 8 houses).
-# Per run it falls from 1 (alone) to about 0.28 (64 stacked), flat from 16 on. Measured after issue 16's
-# fused learner step, quick bench medians (docs/performance.md, "After").
-STACKING_CURVE: dict[int, float] = {1: 1.0, 4: 1.72, 16: 4.74, 64: 18.0}
+# Per run it falls from 1 (alone) to about 0.4 (64 stacked), nearly flat from 16 on. Measured after issue
+# 16's fused learner step: `htlab bench --quick`, median of 2 runs (docs/performance.md, "Fused step").
+STACKING_CURVE: dict[int, float] = {1: 1.0, 4: 2.0, 16: 5.9, 64: 25.5}
 MAX_STACK = max(STACKING_CURVE)  # auto never stacks more runs than this in one task (memory: ~50 MB a run)
 NEAR_BEST = 1.05  # sizes within 5% of the best estimate count as equal; the smallest (most tasks) wins
 
