@@ -1,12 +1,14 @@
-"""Compiled kernels (numba) for the env's hot loops; core/beliefs.py's numpy code stays the reference.
+"""Compiled kernels (numba): the belief update and the learner's Adam step.
 
 `update_lm` is Eq. 2 on a level-major belief `[D, L, p, R]`, the same function as
-`beliefs.update_lm` (tests/core/test_kernels.py: equal to 1e-10 on random inputs), computed
-agent by agent in one pass: every belief value is read once and written once, instead of
-passing through about fifteen numpy array operations (docs/performance.md, "What bounds each
-figure"). It implements the update of Algorithm 1 as the numpy code does by default; beliefs.py
-calls it through `dispatch_ok` only for the option values it implements and falls back to numpy
-for any other.
+`beliefs.update_lm`, whose numpy code stays the reference (tests/core/test_kernels.py: equal to
+1e-10 on random inputs), in two passes instead of about fifteen numpy array operations: the k = 0
+prediction of every column along contiguous rows, then agent by agent the columns it has news of
+(docs/performance.md). It implements the original model (beliefs.update_lm's default options);
+beliefs.py calls it through `dispatch_ok` only for the option values it implements and runs the
+numpy code for any other.
+
+`adam` is one Adam step in one pass over a parameter tensor (core/qnet.StackedAdam).
 
 HTLAB_KERNELS=numpy forces the numpy reference everywhere (read at each call, so tests can set
 it); without numba installed the reference is used as well. `cache=True`: numba compiles once
@@ -39,7 +41,7 @@ def dispatch_ok(**options) -> bool:
     return enabled() and all(k in IMPLEMENTS and v in IMPLEMENTS[k] for k, v in options.items())
 
 
-# compiled on first use (numba's import alone takes ~0.5 s)
+# compiled (or loaded from numba's cache) on first use: importing numba costs 0.2-0.5 s
 _JITTED = ("_predict", "_predict_all", "_update_lm", "_adam")
 _ready = False
 
