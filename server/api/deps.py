@@ -29,3 +29,11 @@ def found(row: dict | None, what: str, row_id: int) -> dict:
     if row is None:
         raise ApiError(404, f"{what} {row_id} not found", f"{what}_id")
     return row
+
+
+def job_of_kind(storage: Storage, job_id: int, kind: str) -> dict:
+    """The job `job_id` if it is of `kind` (a study, sweep or search is named by its job id), else the 404."""
+    job = storage.get_job(job_id)
+    if job is None or job["kind"] != kind:
+        raise ApiError(404, f"{kind} {job_id} not found (a {kind} is named by its job id)", "job_id")
+    return job

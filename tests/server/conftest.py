@@ -19,5 +19,6 @@ def client(storage, settings):
 # The shared fixtures and hook (tests/server/server_fixtures.py): pytest finds them by name here.
 pytest_configure = server_fixtures.pytest_configure
 one_torch_thread = server_fixtures.one_torch_thread
+ray_instance = server_fixtures.ray_instance
 settings = server_fixtures.settings
 storage = server_fixtures.storage

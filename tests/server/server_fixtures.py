@@ -30,3 +30,15 @@ def storage(settings):
     s = Storage(settings.db_path)
     yield s
     s.close()
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    """A local Ray instance for one test module (its own: address "local" never joins another's)."""
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():
+        ray.shutdown()
+    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
+             log_to_driver=False)
+    yield ray
+    ray.shutdown()

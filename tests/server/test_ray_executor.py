@@ -38,17 +38,6 @@ pytestmark = [pytest.mark.ray, pytest.mark.timeout(180)]
 HINT = "pip install 'htlab[ray]'"
 
 
-@pytest.fixture(scope="module")
-def ray_instance():
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        ray.shutdown()
-    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
-             log_to_driver=False)  # "local": never another test's instance on this machine
-    yield ray
-    ray.shutdown()
-
-
 def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client, settings):
     study, train = study_body(), train_body(24, seed=3, evaluation={"trials": 25})
     with RayApp(tmp_path, runs_per_task=2) as app:  # the 4 runs as 2 tasks of 2 stacked runs

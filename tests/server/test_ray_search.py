@@ -10,17 +10,6 @@ from test_api_search import SMALL
 pytestmark = [pytest.mark.ray, pytest.mark.timeout(240)]
 
 
-@pytest.fixture(scope="module")
-def ray_instance():
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        ray.shutdown()
-    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
-             log_to_driver=False)
-    yield ray
-    ray.shutdown()
-
-
 def _comparable(res: dict) -> dict:
     res = {k: v for k, v in res.items() if k != "stage_one"}  # its timings
     for r in res["ranked"]:

@@ -12,17 +12,6 @@ BODY = {"kind": "sweep", "preset": "fig4-nh1", "config": FAST, "episodes": 16, "
         "vary": [{"field": "theta", "agents": [0], "values": [0.5, 5]}]}
 
 
-@pytest.fixture(scope="module")
-def ray_instance():
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        ray.shutdown()
-    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
-             log_to_driver=False)
-    yield ray
-    ray.shutdown()
-
-
 def strip(results: dict) -> dict:
     """The summary without run ids (each database numbers its own) and the potential's value, compared apart."""
     out = {k: v for k, v in results.items() if k != "runs"}

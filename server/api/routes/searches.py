@@ -12,7 +12,7 @@ from fastapi import APIRouter, Path, Response
 
 from ... import search_csv
 from ...csvout import csv_response
-from ..deps import StorageDep
+from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.search import SearchPreviewIn, SearchPreviewPublic, SearchPublic
@@ -30,25 +30,19 @@ def search_preview(body: SearchPreviewIn):
     return preview(read_space(body))
 
 
-def _job(storage, job_id: int) -> dict:
-    job = storage.get_job(job_id)
-    if job is None or job["kind"] != "search":
-        raise ApiError(404, f"search {job_id} not found (a search is named by its job id)", "job_id")
-    return job
-
 
 @router.get("/{job_id}", response_model=SearchPublic, responses=ERRORS)
 def get_search(storage: StorageDep, job_id: Id):
     """The search's job state, and once it succeeded its results: `ranked` (every composition by potential,
     with the learned score of those trained), `scatter` (learned score vs potential, Spearman), `pareto`."""
-    job = _job(storage, job_id)
+    job = job_of_kind(storage, job_id, "search")
     st = storage.get_study(job_id)
     return {"job_id": job_id, "status": job["status"], "progress": job["progress"], "phase": job["phase"],
             "request": job["request"], "results": st["results"] if st else None}
 
 
 def _results(storage, job_id: int) -> dict:
-    job = _job(storage, job_id)
+    job = job_of_kind(storage, job_id, "search")
     st = storage.get_study(job_id)
     if st is None:
         raise ApiError(404, f"search {job_id} has no results yet (job {job['status']})", "job_id")

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Response
 
 from ...csvout import csv_response
-from ..deps import StorageDep
+from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..present import iso
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
@@ -28,10 +28,7 @@ def list_studies(storage: StorageDep, limit: Annotated[IntIn(1, 1000), Query()] 
 
 
 def _study(storage, job_id: int) -> tuple[dict, dict | None]:
-    job = storage.get_job(job_id)
-    if job is None or job["kind"] != "study":
-        raise ApiError(404, f"study {job_id} not found (a study is named by its job id)", "job_id")
-    return job, storage.get_study(job_id)
+    return job_of_kind(storage, job_id, "study"), storage.get_study(job_id)
 
 
 @router.get("/{job_id}", response_model=StudyPublic, responses=ERRORS)

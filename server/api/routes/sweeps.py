@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Response
 from core import sweep
 
 from ...csvout import csv_response
-from ..deps import StorageDep
+from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.sweeps import SweepPublic
@@ -21,19 +21,13 @@ Chart = Annotated[Literal[sweep.CHARTS], Path(description="score (and the baseli
 ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
 
 
-def _job(storage, job_id: int) -> dict:
-    job = storage.get_job(job_id)
-    if job is None or job["kind"] != "sweep":
-        raise ApiError(404, f"job_id: sweep {job_id} not found (a sweep is named by its job id)", "job_id")
-    return job
-
 
 @router.get("/{job_id}", response_model=SweepPublic, responses=ERRORS)
 def get_sweep(storage: StorageDep, job_id: Id):
     """The sweep's summary once its job succeeded (null before): per point the score, failure rate, completion
     step and potential fraction with 95% CIs across seeds, the baselines and potential beside it, learning curve
     bands, and the grid of a two-field sweep."""
-    job = _job(storage, job_id)
+    job = job_of_kind(storage, job_id, "sweep")
     st = storage.get_study(job_id)
     req = job["request"]
     return {"job_id": job_id, "name": req.get("name") or "sweep", "status": job["status"], "progress": job["progress"],
@@ -43,9 +37,9 @@ def get_sweep(storage: StorageDep, job_id: Id):
 @router.get("/{job_id}/{chart}.csv", responses=ERRORS, response_class=Response)
 def sweep_csv(storage: StorageDep, job_id: Id, chart: Chart):
     """One chart's numbers as CSV: one row per point (per point and episode for curves)."""
-    job = _job(storage, job_id)
+    job = job_of_kind(storage, job_id, "sweep")
     st = storage.get_study(job_id)
     if st is None:
-        raise ApiError(404, f"job_id: sweep {job_id} has no results yet (job {job['status']})", "job_id")
+        raise ApiError(404, f"sweep {job_id} has no results yet (job {job['status']})", "job_id")
     columns, rows = sweep.chart_rows(st["results"], chart)
     return csv_response(rows, f"htlab-sweep-job{job_id}-{chart}.csv", columns)
