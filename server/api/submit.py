@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import threading
 
-from core import checkpoint
+from core import checkpoint, pipeline
 from core.configs import build_config
 from core.evaluation import EvalConfig
-from core.learner import TrainConfig, config_from_dict, stack_key
+from core.learner import TrainConfig, config_from_dict
 from core.specs import SpecError
 from storage import Storage
 
@@ -68,6 +68,34 @@ def _run(cfg: TrainConfig, label: str, tags: list[str]) -> dict:
             "code_version": code_version(), "episodes_total": cfg.episodes}
 
 
+def plan_units(plan: pipeline.Plan, tags: list[str], *, field: str, max_episodes: int | None = None,
+               eval_for=None) -> tuple[list[dict], list[dict], int]:
+    """A plan's runs (new run rows) and units (each group's run indices and evaluation protocol), checked by
+    the work limits; `field` is named when the total is too large. `eval_for(group)` gives a group's
+    protocol where the plan has none (a custom study's default). A SpecError is the 422 naming its field."""
+    runs_new, units = [], []
+    try:
+        for g in plan.groups:
+            idx = []
+            for label, cfg in zip(g.labels, g.configs, strict=True):
+                if max_episodes is not None and cfg.episodes > max_episodes:
+                    raise SpecError("episodes", f"must be at most {max_episodes} per run, got {cfg.episodes}")
+                limits.check_config(cfg)
+                idx.append(len(runs_new))
+                runs_new.append(_run(cfg, label, tags))
+            if g.eval is None:
+                ec = eval_for(g)
+            else:
+                ec = g.eval.validate(g.configs[0].scenario)
+                limits.check_eval(ec, g.configs[0].scenario, g.configs[0].team.n, len(g.configs))
+            units.append({"runs": idx, "eval": eval_to_dict(ec)})
+        total = sum(r["episodes_total"] for r in runs_new)
+        limits.check_episodes(total, field)
+    except SpecError as e:
+        raise ApiError.from_spec(e) from None
+    return runs_new, units, total
+
+
 def submit_train(storage: Storage, settings: Settings, body: TrainJobCreate) -> dict:
     cfg = build_train_config(body)
     ec = build_eval(body.evaluation, cfg, prefix="evaluation")
@@ -111,21 +139,7 @@ def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) ->
         sp = robustness.plan(body.study, body.quick, **plan_kw)
     except SpecError as e:
         raise ApiError.from_spec(e) from None
-    runs_new, units = [], []
-    try:
-        for g in sp.groups:
-            idx = []
-            for label, cfg in zip(g.labels, g.configs, strict=True):
-                limits.check_config(cfg)
-                idx.append(len(runs_new))
-                runs_new.append(_run(cfg, label, body.tags))
-            ec = g.eval.validate(g.configs[0].scenario)
-            limits.check_eval(ec, g.configs[0].scenario, g.configs[0].team.n, len(g.configs))
-            units.append({"runs": idx, "eval": eval_to_dict(ec)})
-        total = sum(r["episodes_total"] for r in runs_new)
-        limits.check_episodes(total, "episodes")
-    except SpecError as e:
-        raise ApiError.from_spec(e) from None
+    runs_new, units, total = plan_units(sp, body.tags, field="episodes")
     plan = {"study": body.study, "quick": body.quick, "plan_kw": plan_kw, "units": units,
             "checkpoint_every": body.checkpoint_every}
     return storage.create_job("study", body.model_dump(exclude_none=True), plan=plan, runs_new=runs_new,
@@ -142,29 +156,22 @@ def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -
             label = f"{label}#{i}"
         seen.add(label)
         labels.append(label)
-    try:
-        limits.check_episodes(sum(c.episodes for c in cfgs))
-    except SpecError as e:
-        raise ApiError.from_spec(e) from None
-    groups: dict[tuple, list[int]] = {}
-    for i, cfg in enumerate(cfgs):
-        groups.setdefault(stack_key(cfg), []).append(i)
-    units = []
-    for idx in groups.values():
-        ec = build_eval(body.evaluation, cfgs[idx[0]], prefix="evaluation", teams=len(idx),
-                        default_trials=CUSTOM_STUDY_TRIALS)
-        units.append({"runs": idx, "eval": eval_to_dict(ec)})
-    runs_new = [_run(c, lab, body.tags) for c, lab in zip(cfgs, labels, strict=True)]
-    plan = {"name": body.name or "custom", "variants": dict(zip(labels, variants, strict=True)), "units": units,
-            "checkpoint_every": body.checkpoint_every}
-    return storage.create_job("study", body.model_dump(exclude_none=True), plan=plan, runs_new=runs_new,
-                              episodes_total=sum(c.episodes for c in cfgs), max_attempts=settings.max_attempts)
+    # the same grouping (core.learner.stack_key) every plan has; each group evaluated on the body's protocol
+    plan = pipeline.make_plan(body.name or "custom", cfgs, None, labels=labels, variants=variants)
+    runs_new, units, total = plan_units(
+        plan, body.tags, field="configs",
+        eval_for=lambda g: build_eval(body.evaluation, g.configs[0], prefix="evaluation", teams=len(g),
+                                      default_trials=CUSTOM_STUDY_TRIALS))
+    job_plan = {"name": body.name or "custom", "variants": dict(zip(labels, variants, strict=True)),
+                "units": units, "checkpoint_every": body.checkpoint_every}
+    return storage.create_job("study", body.model_dump(exclude_none=True), plan=job_plan, runs_new=runs_new,
+                              episodes_total=total, max_attempts=settings.max_attempts)
 
 
 def submit_sweep(storage: Storage, settings: Settings, body) -> dict:
     from .submit_sweep import submit_sweep as plan_and_create
 
-    return plan_and_create(storage, settings, body, _run)
+    return plan_and_create(storage, settings, body, plan_units)
 
 
 def submit_search(storage: Storage, settings: Settings, body) -> dict:

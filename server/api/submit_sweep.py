@@ -11,9 +11,7 @@ from core import sweep
 from core.specs import SpecError
 from storage import Storage
 
-from ..jobs.units import eval_to_dict
 from ..settings import Settings
-from . import limits
 from .errors import ApiError
 from .schemas.specs import MAX_EPISODES
 from .schemas.sweeps import SweepJobCreate
@@ -27,27 +25,10 @@ def plan_sweep(body: SweepJobCreate) -> tuple[sweep.SweepSpec, sweep.SweepPlan]:
         raise ApiError.from_spec(e) from None
 
 
-def submit_sweep(storage: Storage, settings: Settings, body: SweepJobCreate, run_record) -> dict:
-    """`run_record(cfg, label, tags)` is submit.py's row of a new run."""
+def submit_sweep(storage: Storage, settings: Settings, body: SweepJobCreate, plan_units) -> dict:
+    """`plan_units` is submit.py's: the plan's run rows and units, checked by the work limits."""
     spec, plan = plan_sweep(body)
-    runs_new, units, index = [], [], {}
-    try:
-        for g in plan.groups:
-            idx = []
-            for label, cfg in zip(g.labels, g.configs, strict=True):
-                if cfg.episodes > MAX_EPISODES:
-                    raise SpecError("episodes", f"must be at most {MAX_EPISODES} per run, got {cfg.episodes}")
-                limits.check_config(cfg)
-                index[label] = len(runs_new)
-                idx.append(len(runs_new))
-                runs_new.append(run_record(cfg, label, body.tags))
-            ec = g.eval.validate(g.configs[0].scenario)
-            limits.check_eval(ec, g.configs[0].scenario, g.configs[0].team.n, len(g.configs))
-            units.append({"runs": idx, "eval": eval_to_dict(ec)})
-        total = sum(r["episodes_total"] for r in runs_new)
-        limits.check_episodes(total, "vary")
-    except SpecError as e:
-        raise ApiError.from_spec(e) from None
+    runs_new, units, total = plan_units(plan, body.tags, field="vary", max_episodes=MAX_EPISODES)
     job_plan = {"sweep": spec.to_dict(), "units": units, "checkpoint_every": body.checkpoint_every}
     return storage.create_job("sweep", body.model_dump(exclude_none=True), plan=job_plan, runs_new=runs_new,
                               episodes_total=total, max_attempts=settings.max_attempts)

@@ -198,6 +198,8 @@ class StorageContext(JobContext):
 
     def add_runs(self, runs_new) -> list[int]:
         ids = self.storage.add_job_runs(self.job["id"], self.attempt, runs_new)
+        # as at submit (server/api/submit.py): a directory under a new id is a deleted database's leftover
+        self.files.delete_all(ids)
         self.job["run_ids"] = list(self.job["run_ids"]) + ids
         return ids
 
