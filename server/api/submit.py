@@ -175,7 +175,7 @@ def submit_sweep(storage: Storage, settings: Settings, body) -> dict:
 
 
 def submit_search(storage: Storage, settings: Settings, body) -> dict:
-    from .search_submit import submit_search as plan_and_create
+    from .submit_search import submit_search as plan_and_create
 
     return plan_and_create(storage, settings, body)
 

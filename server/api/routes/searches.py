@@ -16,7 +16,7 @@ from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.search import SearchPreviewIn, SearchPreviewPublic, SearchPublic
-from ..search_submit import preview, read_space
+from ..submit_search import preview, read_space
 
 router = APIRouter(prefix="/searches", tags=["searches"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="the search job's id")]
