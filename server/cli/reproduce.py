@@ -153,7 +153,7 @@ def merge(parts: list[dict]) -> dict:
     out["meta"] = {"quick": metas[0]["quick"], "code_version": " + ".join(dict.fromkeys(m["code_version"]
                                                                                       for m in metas)),
                    "elapsed_s": wall, "machine": metas[0]["machine"], "executor": metas[0].get("executor"),
-                   "studies": [n for m in metas for n in m["studies"]], "parts": metas}
+                   "studies": list(dict.fromkeys(n for m in metas for n in m["studies"])), "parts": metas}
     return out
 
 
