@@ -111,7 +111,9 @@ def test_studies_show_each_variant_beside_its_baselines_and_potential(page, serv
     expect(table.locator("tbody tr")).to_have_count(len(st["variants"]))
     for v in st["variants"]:
         row = table.locator(f'tr[data-variant="{v["label"]}"]')
-        expect(row.locator('td[data-col="optimum"]')).to_have_text(f"{v['baselines']['optimum']['mean']:.3f}")
+        # the partial-credit mean first; the completion-only score follows in the same cell
+        opt = v["baselines"]["optimum"]
+        expect(row.locator('td[data-col="optimum"]')).to_have_text(re.compile(rf"^{opt['mean']:.3f}"))
         expect(row.locator('td[data-col="potential"]')).to_have_text(pct(v["potential_fraction"]))
         expect(row).to_contain_text("exact")
 
