@@ -131,6 +131,19 @@ def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str, str]]:
              "yes" if c["agrees"] else "no", c["note"]) for c in claims]
 
 
+def run_lines(meta: dict) -> list[str]:
+    """The load the (shared) machine was under, and the parts of a merged run, one line each."""
+    def load(m: dict) -> str:
+        ld = m.get("load")
+        return "" if not ld else f"; load average {ld['start'][0]:.1f} at the start, {ld['end'][0]:.1f} at the end"
+
+    if meta.get("parts"):
+        return ["Run as parts side by side (`--merge`), wall time from the first start to the last end:", ""] + [
+            f"- {', '.join(m['studies'])} under `{m.get('variant', 'default')}`: {m['elapsed_s']:.0f} s, code "
+            f"{m['code_version']}{load(m)}" for m in meta["parts"]] + [""]
+    return [f"Load{load(meta)[6:]}.", ""] if meta.get("load") else []
+
+
 def reference_line(s: dict) -> str | None:
     """Can the study's question be asked: its reference's completion rates against the criterion."""
     ref = s.get("reference")
@@ -177,6 +190,7 @@ def markdown(results: dict) -> str:
         "# htlab reproduction report", "",
         f"Mode: {'quick' if meta['quick'] else 'full'}; code {meta['code_version']}; "
         f"{meta['elapsed_s']:.0f} s on {meta['machine']}.", "",
+        *run_lines(meta),
         "## Claims", "", "| id | paper's claim | verdict | estimates | our measurement |", "|---|---|---|---|---|",
     ]
     for cid, st, verdict, ok, note in claim_rows(results["claims"]):
