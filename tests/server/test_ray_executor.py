@@ -81,7 +81,7 @@ def test_run_plan_on_ray_equals_studies_run(ray_instance):
         for label, r in ref.items():
             g = got[label]
             assert g["curve"] == r["curve"], label
-            for f in ("score", "completion_step", "failed"):
+            for f in ("score", "completion_step", "failed", "completion_score"):
                 assert np.array_equal(getattr(g["trials"], f), getattr(r["trials"], f)), (label, f)
             assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
             for name, b in r.get("baselines", {}).items():
