@@ -241,7 +241,7 @@ export function mount(root, { params }) {
         for (const t of ev.trials) rows.push({ group: g.label, run_id: id, seed, eval_id: ev.eval_id, ...t });
       }
     }
-    return { name: `htlab-compare-${ids.join("-")}-trials.csv`, columns: ["group", "run_id", "seed", "eval_id", "trial", "score", "completion_step", "failed"], rows };
+    return { name: `htlab-compare-${ids.join("-")}-trials.csv`, columns: ["group", "run_id", "seed", "eval_id", "trial", "score", "completion_step", "failed", "completion_score"], rows };
   }
 
   function drawCurves() {

@@ -123,11 +123,12 @@ def test_evaluation_json_and_csv_agree(client, trained):
     r = client.get(f"/api/runs/{rid}/evaluation.csv")
     assert f'filename="htlab-run{rid}-eval{ev["eval_id"]}-trials.csv"' in r.headers["content-disposition"]
     rows = parse_csv(r.text)
-    assert list(rows[0]) == ["policy", "trial", "score", "completion_step", "failed"]
+    assert list(rows[0]) == ["policy", "trial", "score", "completion_step", "failed", "completion_score"]
     assert len(rows) == (1 + len(ALL_BASELINES)) * 40  # the team and each baseline
     team_rows = [x for x in rows if x["policy"] == "team"]
     for row, t in zip(team_rows, ev["trials"], strict=True):
         assert int(row["trial"]) == t["trial"] and num(row["score"]) == t["score"]
+        assert num(row["completion_score"]) == t["completion_score"]
         assert (row["completion_step"] == "" and t["completion_step"] is None) or \
             int(row["completion_step"]) == t["completion_step"]
         assert row["failed"] == ("true" if t["failed"] else "false")

@@ -159,9 +159,10 @@ def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
 
 @router.get("/{run_id}/evaluation.csv", responses=ERRORS, response_class=Response)
 def get_evaluation_csv(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
-    """One row per trial and policy: policy (team or a baseline), trial, score, completion_step, failed."""
+    """One row per trial and policy: policy (team or a baseline), trial, score, completion_step, failed,
+    completion_score (the score with system_w = 0; empty for evaluations stored before it was recorded)."""
     ev = _evaluation(storage, run_id, eval_id)
     order = ["team", *sorted(k for k in ev["trials"] if k != "team")]
     rows = [{"policy": p, **r} for p in order for r in ev["trials"].get(p, [])]
     return csv_response(rows, f"htlab-run{run_id}-eval{ev['id']}-trials.csv",
-                        ["policy", "trial", "score", "completion_step", "failed"])
+                        ["policy", "trial", "score", "completion_step", "failed", "completion_score"])
