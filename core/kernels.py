@@ -42,7 +42,7 @@ def dispatch_ok(**options) -> bool:
 
 
 # compiled (or loaded from numba's cache) on first use: importing numba costs 0.2-0.5 s
-_JITTED = ("_predict", "_predict_all", "_update_lm", "_adam")
+_JITTED = ("_predict", "_predict_all", "_times_reports", "_update_lm", "_adam")
 _ready = False
 
 
@@ -131,6 +131,15 @@ def _predict_all(lm, fire, u, inert, rescue0_identity, out, pnb):
                         out[d, m, h, r] = (out[d, m, h, r] + u[r]) / (1.0 + L * u[r])
 
 
+def _times_reports(v, lik, col, here, r, n, d, L):
+    """v[m] *= the likelihood of every report about the house (demand d), senders in order."""
+    for j in range(n):
+        if here[j]:
+            c = col[r * n + j, d]
+            for m in range(L):
+                v[m] *= lik[d, m, c]
+
+
 def _update_lm(lm, assign, caps, u, known, lik, col, fire, rescue_c, diag, rescue0_identity, inert, out):
     """The k = 0 prediction of every column (`_predict_all`), then agent by agent the columns it has
     news of (and, if the k = 0 rescue table is not the identity, every column's rescue) in full."""
@@ -194,11 +203,7 @@ def _update_lm(lm, assign, caps, u, known, lik, col, fire, rescue_c, diag, rescu
             for d in range(D):  # Bayes' rule with every report about the house, senders in order
                 for m in range(L):
                     v[m] = pred[d, m]
-                for j in range(n):
-                    if here[j]:
-                        c = col[r * n + j, d]
-                        for m in range(L):
-                            v[m] *= lik[d, m, c]
+                _times_reports(v, lik, col, here, r, n, d, L)
                 z = 0.0
                 for m in range(L):
                     z += v[m]
@@ -209,11 +214,7 @@ def _update_lm(lm, assign, caps, u, known, lik, col, fire, rescue_c, diag, rescu
                 # apply_evidence's fallbacks: the likelihood alone, or the prediction if it rules out all
                 for m in range(L):
                     fac[m] = 1.0
-                for j in range(n):
-                    if here[j]:
-                        c = col[r * n + j, d]
-                        for m in range(L):
-                            fac[m] *= lik[d, m, c]
+                _times_reports(fac, lik, col, here, r, n, d, L)
                 lz = 0.0
                 for m in range(L):
                     lz += fac[m]
