@@ -84,3 +84,12 @@ def test_cli_prints_the_same_potential(capsys):
     assert main(["potential", "--preset", "firefighting-classic", "--horizon", "3", "--trials", "20"]) == 0
     out = capsys.readouterr().out
     assert "exact" in out and "first decision" in out and f"{b['value']:.4f}" in out
+
+
+def test_in_request_trials_are_bounded_with_the_field_named(client):
+    """The potential is simulated in the request: more than 1000 trials is a 422, not a minutes-long request."""
+    r = client.get("/api/potential", params={"preset": "fig4-nh1", "trials": 1001})
+    assert r.status_code == 422 and r.json()["field"] == "trials", r.text
+    r = client.post("/api/potential", json={"preset": "fig4-nh1", "evaluation": {"trials": 1001}})
+    assert r.status_code == 422 and r.json()["field"] == "evaluation.trials", r.text
+    assert r.json()["detail"].startswith("evaluation.trials: ")
