@@ -13,6 +13,7 @@ from pathlib import Path
 from core import robustness, studies, study_variants
 from core.specs import SpecError
 
+from ..executors.processes import default_workers, run_plans
 from ..progress import Progress
 from ..report import write_report
 from ..versioning import code_version
@@ -31,6 +32,9 @@ def add_parser(sub):
                    f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--workers", type=workers_arg, default=None,
+                   help="worker processes for the local executor (default: one per CPU, "
+                   f"here {default_workers()}); 1 trains in this process")
     p.add_argument("--variant", help="run the studies under this one modelling variant instead of the "
                    "defaults (runs of several variants side by side: --merge builds their robustness table)")
     p.add_argument("--merge", help="comma-separated output directories of earlier runs (of different studies, "
@@ -38,6 +42,16 @@ def add_parser(sub):
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=run)
     return p
+
+
+def workers_arg(v: str) -> int:
+    try:
+        n = int(v)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {v!r}")
+    return n
 
 
 def machine() -> str:
@@ -77,24 +91,24 @@ def run(args: argparse.Namespace) -> int:
     for n, p in plans.items():
         unique.setdefault(plan_key(p), n)
     total = sum(plans[n].total_episodes for n in unique.values())
-    bar = Progress(total, f"reproduce ({'quick' if quick else 'full'})")
+    w = workers_of(args)
+    bar = Progress(total, f"reproduce ({'quick' if quick else 'full'}"
+                          f"{f', {w} worker processes' if w and w > 1 else ''})")
     t0, started = time.monotonic(), time.time()
     load0 = os.getloadavg()
     runner = executor(args)
-    cache: dict[tuple, dict] = {}
+    last = [0]
+
+    def progress(done, _total):
+        bar.update(done - last[0])
+        last[0] = done
+
+    trained = list(unique.values())
+    cache = dict(zip(unique, runner([plans[n] for n in trained], progress), strict=True))
     results = {"claims": [], "studies": {}}
     tables = []
     for n in names:
-        key = plan_key(plans[n])
-        if key not in cache:
-            last = [0]
-
-            def progress(done, _total, last=last):
-                bar.update(done - last[0])
-                last[0] = done
-
-            cache[key] = runner(plans[n], progress)
-        s = plans[n].summary(cache[key])
+        s = plans[n].summary(cache[plan_key(plans[n])])
         results["studies"].update(s["studies"])
         results["claims"].extend(s["claims"])
         if s.get("robustness"):
@@ -105,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         results["robustness"] = robustness.merge(tables)
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "started_at": started, "finished_at": time.time(),
-                       "machine": machine(), "executor": args.executor, "studies": names,
+                       "machine": machine(), "executor": args.executor, "workers": workers_of(args), "studies": names,
                        "variants": variants or [one], "variant": one,
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}
@@ -161,9 +175,28 @@ def plan_key(p) -> tuple:
     return robustness.runs_key(p)
 
 
+def workers_of(args) -> int | None:
+    return None if args.executor == "ray" else (args.workers or default_workers())
+
+
 def executor(args):
+    """plans, progress(done, total) -> each plan's results: on Ray (one plan after the other, each spread over
+    the cluster), on local worker processes (every plan's pieces sharing them), or in this process."""
     if args.executor == "ray":
         from ..executors.ray_study import run_plan_on_ray  # optional extra
 
-        return lambda plan, progress: run_plan_on_ray(plan, progress, address=args.ray_address)
-    return lambda plan, progress: studies.run(plan, progress)
+        return lambda plans, progress: one_by_one(
+            plans, progress, lambda plan, pr: run_plan_on_ray(plan, pr, address=args.ray_address))
+    workers = workers_of(args)
+    if workers > 1:
+        return lambda plans, progress: run_plans(plans, workers, progress)
+    return lambda plans, progress: one_by_one(plans, progress, studies.run)
+
+
+def one_by_one(plans, progress, run_one) -> list[dict]:
+    """Each plan run by `run_one(plan, progress)` in turn, the progress counted over all of them."""
+    total, before, out = sum(p.total_episodes for p in plans), 0, []
+    for p in plans:
+        out.append(run_one(p, lambda done, _t, before=before: progress(before + done, total)))
+        before += p.total_episodes
+    return out

@@ -1,0 +1,102 @@
+"""`htlab reproduce --workers N`: the plans' runs in N worker processes on this machine.
+
+`run_plans(plans, workers, progress)` returns, for each plan, what `core.pipeline.run(plan)` returns, value
+for value: the plans' groups are cut into pieces (`sizing.local_pieces`: each group whole when that keeps
+the processes busy, else cut into near-equal stacks) and every piece runs through
+`core.pipeline.run_group`, the code `pipeline.run` runs for a whole group, in a spawned process on one torch
+thread. Runs are stacking-invariant, so the cut and the order change no number
+(tests/server/test_processes.py). Pieces of different plans share the processes, so a short study does not
+wait for a long one to finish.
+
+Each process posts its episodes after every round to a queue, which feeds `progress(done, total)`. A piece
+that raises stops the whole run with its error (the other processes are terminated); so does a process
+that dies, and Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue as queue_mod
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+
+from core import pipeline
+
+from .sizing import local_pieces
+
+_posts = None  # in a worker process: the queue its pieces post progress to
+
+
+def default_workers() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _init(posts) -> None:
+    global _posts
+    import torch
+
+    torch.set_num_threads(1)  # small networks: the parallelism is the processes (as with Ray tasks)
+    _posts = posts
+
+
+def _run_piece(key: int, piece: pipeline.Group, baselines) -> dict[str, dict]:
+    done = [0]
+
+    def on_round(_trainer, rows) -> None:
+        done[0] += sum(len(r) for r in rows)
+        _posts.put((key, done[0]))
+
+    return pipeline.run_group(piece, pipeline.Hooks(on_round=on_round), baselines)
+
+
+def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: float = 0.2) -> list[dict[str, dict]]:
+    """Every plan's runs on `workers` processes -> one `pipeline.run` result per plan, in plan order."""
+    groups = [(i, g) for i, p in enumerate(plans) for g in p.groups]
+    pieces = [(groups[j][0], piece) for j, piece in local_pieces([g for _, g in groups], workers)]
+    total = sum(p.total_episodes for p in plans)
+    ctx = mp.get_context("spawn")  # torch and numba in a forked child are not safe
+    posts = ctx.Queue()
+    done = [0] * len(pieces)
+    out: list[dict] = [{} for _ in plans]
+    reported = 0
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(pieces))), mp_context=ctx,
+                               initializer=_init, initargs=(posts,))
+    try:
+        futures = {pool.submit(_run_piece, k, piece, plans[i].baselines): k for k, (i, piece) in enumerate(pieces)}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=tick, return_when=FIRST_COMPLETED)
+            _drain(posts, done)
+            for f in finished:
+                k = futures[f]
+                try:
+                    out[pieces[k][0]].update(f.result())
+                except BrokenProcessPool:
+                    raise RuntimeError(f"htlab reproduce: a worker process died running "
+                                       f"{', '.join(pieces[k][1].labels)}") from None
+                done[k] = sum(c.episodes for c in pieces[k][1].configs)
+            now = sum(done)
+            if progress is not None and now > reported:
+                progress(now, total)
+                reported = now
+    except BaseException:
+        for p in list(getattr(pool, "_processes", {}).values()):  # do not wait for running pieces
+            p.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return [{label: out[i][label] for g in p.groups for label in g.labels} for i, p in enumerate(plans)]
+
+
+def _drain(posts, done: list[int]) -> None:
+    while True:
+        try:
+            k, n = posts.get_nowait()
+        except queue_mod.Empty:
+            return
+        done[k] = max(done[k], n)
