@@ -380,10 +380,16 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
         "protocol": {k: getattr(p.groups[0].eval, k) for k in ("trials", "heavy", "auxiliary", "sudden_event",
                                                                 "deadline")},
         "scenario": scenario.name, "horizon": scenario.horizon, "variant": p.variant, "variants": variants,
-        # can the question be asked: the centralised full-information policy on this scenario and protocol
-        "reference": study_reference(scenario, {v.label: v.team for v in spec.variants}, p.groups[0].eval),
+        "reference": reference_of(p),
     }
     return {"studies": {name: study}, "claims": [c.evaluate(stats, curves) for c in spec.claims]}
+
+
+def reference_of(p: StudyPlan) -> dict:
+    """Can the question be asked: the centralised full-information policy on the study's scenario and
+    protocol (memoised: reproduce computes it beside the training, the summary reads it)."""
+    scenario = p.scenario or p.spec.scenario
+    return study_reference(scenario, {v.label: v.team for v in p.spec.variants}, p.groups[0].eval)
 
 
 def _team_brief(t: TeamSpec) -> list[dict]:

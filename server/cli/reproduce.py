@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -96,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                           f"{f', {w} worker processes' if w and w > 1 else ''})")
     t0, started = time.monotonic(), time.time()
     load0 = os.getloadavg()
-    runner = executor(args)
+    pieces: list[dict] = []  # local worker processes: what each piece took
+    runner = executor(args, pieces)
     last = [0]
 
     def progress(done, _total):
@@ -104,7 +106,10 @@ def run(args: argparse.Namespace) -> int:
         last[0] = done
 
     trained = list(unique.values())
+    warm = references_beside(list(plans.values())) if workers_of(args) not in (None, 1) else None
     cache = dict(zip(unique, runner([plans[n] for n in trained], progress), strict=True))
+    if warm is not None:
+        warm.join()
     results = {"claims": [], "studies": {}}
     tables = []
     for n in names:
@@ -120,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "started_at": started, "finished_at": time.time(),
                        "machine": machine(), "executor": args.executor, "workers": workers_of(args), "studies": names,
-                       "variants": variants or [one], "variant": one,
+                       "variants": variants or [one], "variant": one, "pieces": pieces,
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}
     write_report(results, args.out)
@@ -175,11 +180,26 @@ def plan_key(p) -> tuple:
     return robustness.runs_key(p)
 
 
+def references_beside(plans) -> threading.Thread:
+    """The studies' references (studies.reference_of, memoised) in a thread of this process while the worker
+    processes train, so the summaries find them ready. Only beside worker processes: in this process the
+    reference's one-thread torch section would change the training's thread count under it."""
+    def work() -> None:
+        for p in plans:
+            for sp in getattr(p, "plans", {p.name: p}).values():  # a robustness plan holds one per variant
+                if isinstance(sp, studies.StudyPlan):
+                    studies.reference_of(sp)
+
+    t = threading.Thread(target=work, name="htlab-references", daemon=True)
+    t.start()
+    return t
+
+
 def workers_of(args) -> int | None:
     return None if args.executor == "ray" else (args.workers or default_workers())
 
 
-def executor(args):
+def executor(args, pieces: list | None = None):
     """plans, progress(done, total) -> each plan's results: on Ray (one plan after the other, each spread over
     the cluster), on local worker processes (every plan's pieces sharing them), or in this process."""
     if args.executor == "ray":
@@ -189,7 +209,7 @@ def executor(args):
             plans, progress, lambda plan, pr: run_plan_on_ray(plan, pr, address=args.ray_address))
     workers = workers_of(args)
     if workers > 1:
-        return lambda plans, progress: run_plans(plans, workers, progress)
+        return lambda plans, progress: run_plans(plans, workers, progress, pieces_out=pieces)
     return lambda plans, progress: one_by_one(plans, progress, studies.run)
 
 

@@ -18,12 +18,13 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
 from core import pipeline
 
-from .sizing import local_pieces
+from .sizing import local_pieces, piece_cost
 
 _posts = None  # in a worker process: the queue its pieces post progress to
 
@@ -44,18 +45,21 @@ def _init(posts) -> None:
     _posts = posts
 
 
-def _run_piece(key: int, piece: pipeline.Group, baselines) -> dict[str, dict]:
+def _run_piece(key: int, piece: pipeline.Group, baselines) -> tuple[dict[str, dict], float]:
+    t0 = time.monotonic()
     done = [0]
 
     def on_round(_trainer, rows) -> None:
         done[0] += sum(len(r) for r in rows)
         _posts.put((key, done[0]))
 
-    return pipeline.run_group(piece, pipeline.Hooks(on_round=on_round), baselines)
+    return pipeline.run_group(piece, pipeline.Hooks(on_round=on_round), baselines), time.monotonic() - t0
 
 
-def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: float = 0.2) -> list[dict[str, dict]]:
-    """Every plan's runs on `workers` processes -> one `pipeline.run` result per plan, in plan order."""
+def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: float = 0.2,
+              pieces_out: list | None = None) -> list[dict[str, dict]]:
+    """Every plan's runs on `workers` processes -> one `pipeline.run` result per plan, in plan order.
+    `pieces_out` (a list) gets one entry per piece: its plan, runs, estimated cost and seconds taken."""
     groups = [(i, g) for i, p in enumerate(plans) for g in p.groups]
     pieces = [(groups[j][0], piece) for j, piece in local_pieces([g for _, g in groups], workers)]
     total = sum(p.total_episodes for p in plans)
@@ -75,10 +79,15 @@ def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: flo
             for f in finished:
                 k = futures[f]
                 try:
-                    out[pieces[k][0]].update(f.result())
+                    result, seconds = f.result()
                 except BrokenProcessPool:
                     raise RuntimeError(f"htlab reproduce: a worker process died running "
                                        f"{', '.join(pieces[k][1].labels)}") from None
+                i, piece = pieces[k]
+                out[i].update(result)
+                if pieces_out is not None:
+                    pieces_out.append({"plan": plans[i].name, "runs": len(piece), "first": piece.labels[0],
+                                       "estimate": piece_cost(piece), "seconds": round(seconds, 2)})
                 done[k] = sum(c.episodes for c in pieces[k][1].configs)
             now = sum(done)
             if progress is not None and now > reported:

@@ -62,10 +62,17 @@ def task_size(unit_sizes: list[int], cpus: float, runs_per_task: int | None = No
 
 
 # ------------------------------------------------------------------------------ local worker processes
+HOUSE_OFFSET = 2.5  # an agent-step costs about houses + 2.5 (below)
+NEAR_BEST_LOCAL = 1.01  # local pieces: within 1% of the best estimate (a minute of a 30-minute run)
+
+
 def run_cost(c) -> float:
-    """A run's training work in agent-steps (episodes x horizon x agents): what one round of it costs
-    grows with each, and the pieces of a plan differ in all three (Fig. 5: 90 steps, 4 agents)."""
-    return float(c.episodes * c.scenario.horizon * len(c.team.agents))
+    """A run's training work: episodes x horizon x agents agent-steps, each costing about houses + 2.5.
+    The per-house part is the belief (houses x demands x levels per agent, updated each step) and the
+    network input of that size; the constant is the rest of a step. Measured (docs/performance.md,
+    "reproduce"): one `reproduce --full` worker trained Fig. 5b (8 houses) at 24 800 agent-steps/s and the
+    3-house studies at 47 000: 1.9x, as (8 + 2.5) / (3 + 2.5) says."""
+    return float(c.episodes * c.scenario.horizon * len(c.team.agents) * (c.scenario.houses + HOUSE_OFFSET))
 
 
 def piece_cost(g: pipeline.Group) -> float:
@@ -90,12 +97,13 @@ def makespan(costs: list[float], workers: int) -> float:
 
 def local_pieces(groups: list[pipeline.Group], workers: int) -> list[tuple[int, pipeline.Group]]:
     """The groups cut for `workers` processes, as (index of the group, piece): the largest stack size s (at
-    most MAX_STACK) whose estimated wall time (`makespan` of the pieces' `piece_cost`) is within NEAR_BEST
-    of the best over every s, so a machine with a CPU per group runs each group whole and a large group is
-    cut only when that balances the processes. Longest first, the order to feed a pool in."""
+    most MAX_STACK) whose estimated wall time (`makespan` of the pieces' `piece_cost`) is within
+    NEAR_BEST_LOCAL of the best over every s (a piece more costs a process nothing: they are started once).
+    So a machine with a CPU per group runs each group whole, and a large group is cut only when that
+    balances the processes. Longest first, the order to feed a pool in."""
     biggest = min(MAX_STACK, max((len(g) for g in groups), default=1))
     cut = {s: [(i, p) for i, g in enumerate(groups) for p in even_parts(g, s)] for s in range(1, biggest + 1)}
     wall = {s: makespan([piece_cost(p) for _, p in ps], workers) for s, ps in cut.items()}
     low = min(wall.values())
-    s = max(s for s, v in wall.items() if v <= low * NEAR_BEST)
+    s = max(s for s, v in wall.items() if v <= low * NEAR_BEST_LOCAL)
     return sorted(cut[s], key=lambda ip: piece_cost(ip[1]), reverse=True)

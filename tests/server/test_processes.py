@@ -39,8 +39,11 @@ def test_worker_processes_give_the_numbers_of_one_process():
     refs = [pipeline.run(p) for p in plans]
     seen: list[tuple[int, int]] = []
     total = sum(p.total_episodes for p in plans)
-    got = run_plans(plans, 3, lambda done, t: seen.append((done, t)))  # 3 processes: fig4a is cut in two
-    assert len(sizing.local_pieces([g for p in plans for g in p.groups], 3)) > 2
+    took: list[dict] = []
+    got = run_plans(plans, 3, lambda done, t: seen.append((done, t)), pieces_out=took)  # fig4a is cut in two
+    cut = sizing.local_pieces([g for p in plans for g in p.groups], 3)
+    assert len(cut) > 2 and len(took) == len(cut) and all(t["seconds"] > 0 for t in took)
+    assert sorted(t["runs"] for t in took) == sorted(len(p) for _, p in cut)
     for g, r in zip(got, refs, strict=True):
         _equal(g, r)
     assert seen[-1] == (total, total) and all(t == total for _, t in seen)
@@ -76,11 +79,11 @@ def test_the_cut_covers_every_run_once_and_is_near_the_best(spec, workers):
                 assert p.labels == g.labels[start:start + len(p)]
     costs = [sizing.piece_cost(p) for _, p in cut]
     assert costs == sorted(costs, reverse=True)  # longest first
-    # no other uniform cut is more than NEAR_BEST faster by the same estimate
+    # no other uniform cut is more than NEAR_BEST_LOCAL faster by the same estimate
     wall = sizing.makespan(costs, workers)
     for s in range(1, max(len(g) for g in groups) + 1):
         other = [sizing.piece_cost(p) for g in groups for p in sizing.even_parts(g, s)]
-        assert wall <= sizing.makespan(other, workers) * sizing.NEAR_BEST + 1e-9
+        assert wall <= sizing.makespan(other, workers) * sizing.NEAR_BEST_LOCAL + 1e-9
     if workers == 1:  # one process: stacking is never dearer per run, so every group stays whole
         assert len(cut) == len(groups)
 

@@ -7,10 +7,10 @@ How it works (docs/scaling.md has the operator's view), module by module:
 * `cluster`: the server process is the Ray driver. With an address it connects to that cluster (`auto`,
   `HOST:6379`, `ray://HOST:10001`); without one it starts a local instance sized for a small machine
   (2 CPUs, no dashboard, a 200 MB object store). Ray's token authentication stays on. How many runs a task
-  stacks (`task_size`, from server/executors/sizing.py): auto sizes tasks from the measured stacking curve (`STACKING_CURVE`): one task per
-  team x seed when the cluster has a CPU for each, else about one stack per CPU, as large as the curve
-  keeps cheaper than waves of smaller ones (up to 64; docs/scaling.md). `HTLAB_RAY_RUNS_PER_TASK=N`
-  fixes it. Runs are stacking-invariant (randomness is counter-based and keyed by each run's seed), so
+  stacks (`task_size`, server/executors/sizing.py): auto sizes tasks from the measured stacking curve
+  (`STACKING_CURVE`): one task per team x seed when the cluster has a CPU for each, else about one stack
+  per CPU, as large as the curve keeps cheaper than waves of smaller ones (up to 64; docs/scaling.md).
+  `HTLAB_RAY_RUNS_PER_TASK=N` fixes it. Runs are stacking-invariant (randomness is counter-based and keyed by each run's seed), so
   every split gives the curves and evaluations the local executor gives.
 * `executor`: a dispatcher thread claims queued jobs from SQLite, up to `--workers` at once, and hands each
   to a `JobDriver` thread; it backs off, as a local worker does, while the database refuses writes.
