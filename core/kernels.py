@@ -55,7 +55,10 @@ def _compile() -> None:
 
     g = globals()
     for name in _JITTED:  # callees first: a jitted function resolves the others as globals
-        g[name] = numba.njit(cache=True, nogil=True)(g[name])
+        # error_model="numpy": a float division is IEEE's, with no zero check (the Python model raises
+        # ZeroDivisionError, a branch per division that kept LLVM from vectorising Adam's loop: 4.4x
+        # slower). Every division here has a non-zero denominator, so results are the same bit for bit.
+        g[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(g[name])
     _ready = True
 
 

@@ -14,10 +14,11 @@ from pathlib import Path
 from core import robustness, studies, study_variants
 from core.specs import SpecError
 
-from ..executors.processes import default_workers, run_plans
 from ..progress import Progress
 from ..report import write_report
 from ..versioning import code_version
+from .workers import add_workers, workers
+from .workers import run as run_workers
 
 
 def add_parser(sub):
@@ -33,9 +34,7 @@ def add_parser(sub):
                    f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--ray-address", help="Ray cluster address (with --executor ray)")
-    p.add_argument("--workers", type=workers_arg, default=None,
-                   help="worker processes for the local executor (default: one per CPU, "
-                   f"here {default_workers()}); 1 trains in this process")
+    add_workers(p, " for the local executor")
     p.add_argument("--variant", help="run the studies under this one modelling variant instead of the "
                    "defaults (runs of several variants side by side: --merge builds their robustness table)")
     p.add_argument("--merge", help="comma-separated output directories of earlier runs (of different studies, "
@@ -43,16 +42,6 @@ def add_parser(sub):
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=run)
     return p
-
-
-def workers_arg(v: str) -> int:
-    try:
-        n = int(v)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {v!r}")
-    return n
 
 
 def machine() -> str:
@@ -196,7 +185,7 @@ def references_beside(plans) -> threading.Thread:
 
 
 def workers_of(args) -> int | None:
-    return None if args.executor == "ray" else (args.workers or default_workers())
+    return None if args.executor == "ray" else workers(args.workers)
 
 
 def executor(args, pieces: list | None = None):
@@ -205,18 +194,6 @@ def executor(args, pieces: list | None = None):
     if args.executor == "ray":
         from ..executors.ray_study import run_plan_on_ray  # optional extra
 
-        return lambda plans, progress: one_by_one(
-            plans, progress, lambda plan, pr: run_plan_on_ray(plan, pr, address=args.ray_address))
-    workers = workers_of(args)
-    if workers > 1:
-        return lambda plans, progress: run_plans(plans, workers, progress, pieces_out=pieces)
-    return lambda plans, progress: one_by_one(plans, progress, studies.run)
-
-
-def one_by_one(plans, progress, run_one) -> list[dict]:
-    """Each plan run by `run_one(plan, progress)` in turn, the progress counted over all of them."""
-    total, before, out = sum(p.total_episodes for p in plans), 0, []
-    for p in plans:
-        out.append(run_one(p, lambda done, _t, before=before: progress(before + done, total)))
-        before += p.total_episodes
-    return out
+        return lambda plans, progress: run_workers(plans, 1, progress, one=lambda plan, pr: run_plan_on_ray(
+            plan, pr, address=args.ray_address))
+    return lambda plans, progress: run_workers(plans, workers_of(args), progress, pieces, one=studies.run)

@@ -1,6 +1,6 @@
-"""`htlab sweep`: vary one field (or two, a grid) over values x seeds, trained stacked in this process
-through core.pipeline, as a sweep job does on the server; prints a table and writes summary.json and
-one CSV per chart (score, failure, completion, curves, points) to --out.
+"""`htlab sweep`: vary one field (or two, a grid) over values x seeds, trained stacked through core.pipeline
+(on --workers local processes, default one per CPU), as a sweep job does on the server; prints a table
+and writes summary.json and one CSV per chart (score, failure, completion, curves, points) to --out.
 
     htlab sweep --preset fig4-nh1 --vary theta=0.5,1,2,5 --agents 0 --seeds 3 --out DIR
     htlab sweep --preset fig4-nh1 --vary theta=0.5:5:4 --vary b_th=0.5,0.9 --out DIR   (a 4 x 2 grid)
@@ -15,12 +15,14 @@ import sys
 import time
 from pathlib import Path
 
-from core import pipeline, sweep
+from core import sweep
 from core.specs import SpecError
 
 from ..csvout import write_csv
 from ..progress import Progress
 from ..versioning import code_version
+from .workers import add_workers, workers
+from .workers import run as run_workers
 
 NONE_WORDS = ("null", "none", "rational", "off")
 
@@ -43,6 +45,7 @@ def add_parser(sub):
     p.add_argument("--trials", type=int, help=f"evaluation trials per run (default {sweep.DEFAULT_TRIALS})")
     p.add_argument("--num-envs", type=int, help="parallel episodes per training round")
     p.add_argument("--name", help="a name for the sweep")
+    add_workers(p)
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=run)
     return p
@@ -158,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
         last[0] = done
 
     t0 = time.monotonic()
-    results = pipeline.run(plan, progress)
+    results = run_workers([plan], workers(args.workers), progress)[0]
     bar.close()
     summary = {**plan.summary(results), "meta": {"code_version": code_version(), "elapsed_s": time.monotonic() - t0}}
     names = write_outputs(summary, args.out)

@@ -58,3 +58,16 @@ def test_a_bad_flag_is_one_line_naming_the_field(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith(f"htlab sweep: {field}: ") and "\n" not in err, err
     assert not (tmp_path / "x").exists()
+
+
+def test_worker_processes_give_the_same_sweep(tmp_path):
+    args = ["sweep", "--preset", "fig4-nh1", "--vary", "theta=0.5,5", "--agents", "0", "--seeds", "2",
+            "--episodes", "8", "--trials", "10"]
+    summaries = []
+    for w in ("1", "2"):
+        assert main([*args, "--workers", w, "--out", str(tmp_path / w)]) == 0
+        summary = json.loads((tmp_path / w / "summary.json").read_text())
+        summary.pop("meta")
+        summaries.append(summary)
+    assert summaries[0] == summaries[1]
+    assert (tmp_path / "1" / "score.csv").read_text() == (tmp_path / "2" / "score.csv").read_text()

@@ -10,8 +10,8 @@ How it works (docs/scaling.md has the operator's view), module by module:
   stacks (`task_size`, server/executors/sizing.py): auto sizes tasks from the measured stacking curve
   (`STACKING_CURVE`): one task per team x seed when the cluster has a CPU for each, else about one stack
   per CPU, as large as the curve keeps cheaper than waves of smaller ones (up to 64; docs/scaling.md).
-  `HTLAB_RAY_RUNS_PER_TASK=N` fixes it. Runs are stacking-invariant (randomness is counter-based and keyed by each run's seed), so
-  every split gives the curves and evaluations the local executor gives.
+  `HTLAB_RAY_RUNS_PER_TASK=N` fixes it. Runs are stacking-invariant (randomness is counter-based and keyed
+  by each run's seed), so every split gives the curves and evaluations the local executor gives.
 * `executor`: a dispatcher thread claims queued jobs from SQLite, up to `--workers` at once, and hands each
   to a `JobDriver` thread; it backs off, as a local worker does, while the database refuses writes.
 * `driver`: the driver splits the job into *shares*, one Ray task each (a unit's runs in shares of
