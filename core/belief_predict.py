@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels
 from .tables import FIRE, RESCUE, Tables
 
 
@@ -61,8 +60,6 @@ def to_lm(belief: np.ndarray) -> np.ndarray:
 def from_lm(lm: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
     """Level-major [D, L, p, R] -> [*lead, p, D, L] with prod(lead) = R, contiguous."""
     D, L, p, R = lm.shape
-    if kernels.enabled():  # the same copy in cache-sized tiles (core/kernels.py)
-        return kernels.from_lm(lm).reshape(tuple(lead) + (p, D, L))
     out = np.empty((R, p, D, L))
     np.copyto(out, lm.transpose(3, 2, 0, 1))
     return out.reshape(tuple(lead) + (p, D, L))

@@ -8,9 +8,6 @@ prediction of every column along contiguous rows, then agent by agent the column
 beliefs.py calls it through `dispatch_ok` only for the option values it implements and runs the
 numpy code for any other.
 
-`from_lm` is belief_predict.from_lm (the level-major belief in the public layout `[R, p, D, L]`): the
-same copy in tiles of agents (exact: tests compare bit for bit).
-
 `adam` is one Adam step in one pass over a parameter tensor (core/qnet.StackedAdam).
 
 HTLAB_KERNELS=numpy forces the numpy reference everywhere (read at each call, so tests can set
@@ -45,7 +42,7 @@ def dispatch_ok(**options) -> bool:
 
 
 # compiled (or loaded from numba's cache) on first use: importing numba costs 0.2-0.5 s
-_JITTED = ("_predict", "_predict_all", "_times_reports", "_update_lm", "_from_lm", "_adam")
+_JITTED = ("_predict", "_predict_all", "_times_reports", "_update_lm", "_adam")
 _ready = False
 
 
@@ -255,35 +252,6 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
                tables.fire, dv.rescue_c, diag, bool(dv.rescue0_identity),
                np.ascontiguousarray(inert, dtype=np.bool_), out)
     return out
-
-
-# ---------------------------------------------------------------- layout
-
-TILE = 8  # agents per tile of the transpose: one cache line of each level-major row
-
-
-def from_lm(lm: np.ndarray) -> np.ndarray:
-    """belief_predict.from_lm's copy: level-major [D, L, p, R] -> [R, p, D, L], contiguous."""
-    if not _ready:
-        _compile()
-    D, L, p, R = lm.shape
-    out = np.empty((R, p, D, L))
-    _from_lm(np.ascontiguousarray(lm, dtype=np.float64), out)
-    return out
-
-
-def _from_lm(lm, out):
-    """Tiles of TILE agents: each read is a whole cache line of a row, and the tile's p x D x L values of
-    the output (TILE x 640 bytes at 8 houses) stay in the first cache level until written whole: 0.28 ms
-    against numpy's 0.37 ms at 4096 agents x 8 houses (numpy reads one value per line)."""
-    D, L, p, R = lm.shape
-    for r0 in range(0, R, TILE):
-        r1 = min(R, r0 + TILE)
-        for h in range(p):
-            for d in range(D):
-                for m in range(L):
-                    for r in range(r0, r1):
-                        out[r, h, d, m] = lm[d, m, h, r]
 
 
 # ---------------------------------------------------------------- Adam

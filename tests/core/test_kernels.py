@@ -130,17 +130,6 @@ def test_update_lm_direct_call_equals_numpy():
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
 
 
-@settings(max_examples=30, deadline=None)
-@given(st.integers(1, 3), st.integers(1, 6), st.integers(1, 12), st.integers(1, 40), st.integers(0, 2**31))
-def test_from_lm_is_the_same_copy_bit_for_bit(D, L, p, R, seed):
-    """The tiled transpose (any R, tiles cut or whole) equals numpy's, value for value."""
-    lm = np.random.default_rng(seed).random((D, L, p, R))
-    got = _with("kernel", beliefs.from_lm, lm, (R,))
-    ref = _with("numpy", beliefs.from_lm, lm, (R,))
-    assert got.shape == ref.shape == (R, p, D, L) and got.flags.c_contiguous
-    assert np.array_equal(got, ref) and np.array_equal(ref, lm.transpose(3, 2, 0, 1))
-
-
 @pytest.mark.parametrize("path", ["kernel", "numpy"])
 def test_stacked_adam_follows_torch_adam(path):
     """qnet.StackedAdam is torch's Adam (defaults, no weight decay) up to float32 rounding, on either path,
