@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import threading
 
 import numpy as np
 
@@ -44,19 +45,23 @@ def dispatch_ok(**options) -> bool:
 # compiled (or loaded from numba's cache) on first use: importing numba costs 0.2-0.5 s
 _JITTED = ("_predict", "_predict_all", "_times_reports", "_update_lm", "_adam")
 _ready = False
+_lock = threading.Lock()
 
 
 def _compile() -> None:
     global _ready
-    import numba
+    with _lock:  # threads stepping envs at once (htlab bench --threads 2) must not jit a function twice
+        if _ready:
+            return
+        import numba
 
-    g = globals()
-    for name in _JITTED:  # callees first: a jitted function resolves the others as globals
-        # error_model="numpy": a float division is IEEE's, with no zero check (the Python model raises
-        # ZeroDivisionError, a branch per division that kept LLVM from vectorising Adam's loop: 4.4x
-        # slower). Every division here has a non-zero denominator, so results are the same bit for bit.
-        g[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(g[name])
-    _ready = True
+        g = globals()
+        for name in _JITTED:  # callees first: a jitted function resolves the others as globals
+            # error_model="numpy": a float division is IEEE's, with no zero check (the Python model raises
+            # ZeroDivisionError, a branch per division that kept LLVM from vectorising Adam's loop: 4.4x
+            # slower). Every division here has a non-zero denominator, so results are the same bit for bit.
+            g[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(g[name])
+        _ready = True
 
 
 def _predict(bf, br, D, L, kf, kr, p_nb, fire, rescue_c, diag, rescue0_identity, inert_h, u_r, pred):

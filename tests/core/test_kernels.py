@@ -156,3 +156,17 @@ def test_stacked_adam_follows_torch_adam(path):
     torch.testing.assert_close(mine, ref, rtol=1e-5, atol=1e-6)
     assert torch.equal(mine[2:3], part)  # the block's update does not depend on its neighbours
     assert float(opt.state[mine]["step"]) == 40.0
+
+
+def test_threads_compiling_at_once_jit_each_function_once():
+    """Two envs stepped in threads (htlab bench --threads 2) both reach the first compile."""
+    import subprocess
+    import sys
+
+    code = ("import threading\nfrom core import kernels\nerrs = []\n"
+            "def go():\n    try:\n        kernels._compile()\n    except Exception as e:\n        errs.append(e)\n"
+            "ts = [threading.Thread(target=go) for _ in range(4)]\n[t.start() for t in ts]\n[t.join() for t in ts]\n"
+            "kernels._compile()\nprint(kernels._ready, errs)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    assert out.returncode == 0 and out.stdout.strip() == "True []", out.stdout + out.stderr
