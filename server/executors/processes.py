@@ -1,4 +1,4 @@
-"""`htlab reproduce --workers N`: the plans' runs in N worker processes on this machine.
+"""`htlab reproduce --workers N` (and `htlab sweep`): the plans' runs in N worker processes on this machine.
 
 `run_plans(plans, workers, progress)` returns, for each plan, what `core.pipeline.run(plan)` returns, value
 for value: the plans' groups are cut into pieces (`sizing.local_pieces`: each group whole when that keeps

@@ -50,6 +50,19 @@ def test_worker_processes_give_the_numbers_of_one_process():
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)  # progress only moves forward
 
 
+@pytest.mark.slow
+def test_a_piece_that_raises_stops_the_run_with_its_error():
+    from dataclasses import replace
+
+    from core.specs import SpecError
+
+    p = studies.plan("fig4a", True, episodes=8, seeds=1, trials=20, learner=LP)
+    g = p.groups[0]
+    bad = replace(p, groups=[replace(g, eval=replace(g.eval, trials=-5))])  # fails in the worker, at evaluation
+    with pytest.raises(SpecError, match="evaluation.trials"):
+        run_plans([bad, p], 2)
+
+
 def _groups(sizes: list[int], horizons: list[int]) -> list[pipeline.Group]:
     base = studies.plan("fig4a", True, episodes=10, seeds=max(sizes), trials=8).groups[0]
     out = []
