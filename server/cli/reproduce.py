@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         last[0] = done
 
     trained = list(unique.values())
-    warm = references_beside(list(plans.values())) if workers_of(args) not in (None, 1) else None
+    warm = references_beside(list(plans.values())) if w and w > 1 else None
     cache = dict(zip(unique, runner([plans[n] for n in trained], progress), strict=True))
     if warm is not None:
         warm.join()
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         results["robustness"] = robustness.merge(tables)
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "started_at": started, "finished_at": time.time(),
-                       "machine": machine(), "executor": args.executor, "workers": workers_of(args), "studies": names,
+                       "machine": machine(), "executor": args.executor, "workers": w, "studies": names,
                        "variants": variants or [one], "variant": one, "pieces": pieces,
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}

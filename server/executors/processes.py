@@ -88,7 +88,7 @@ def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: flo
                 if pieces_out is not None:
                     pieces_out.append({"plan": plans[i].name, "runs": len(piece), "first": piece.labels[0],
                                        "estimate": piece_cost(piece), "seconds": round(seconds, 2)})
-                done[k] = sum(c.episodes for c in pieces[k][1].configs)
+                done[k] = sum(c.episodes for c in piece.configs)
             now = sum(done)
             if progress is not None and now > reported:
                 progress(now, total)

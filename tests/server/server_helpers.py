@@ -23,8 +23,7 @@ from server.settings import Settings
 from storage import FINAL, Storage
 
 __all__ = ["FAST", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome", "num",
-           "outcome",
-           "parse_csv", "pid_alive", "study_body", "train_body", "wait_for"]
+           "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
 FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
@@ -234,6 +233,22 @@ def near(x):
     if isinstance(x, dict):
         return {k: near(v) for k, v in x.items()}
     return [near(v) for v in x] if isinstance(x, list) else x
+
+
+def same_results(got: dict, ref: dict) -> None:
+    """Two `pipeline.run` results (label -> curve, trials, baselines) hold the same runs, value for value:
+    what every executor (Ray tasks, local worker processes) must give for a plan."""
+    import numpy as np
+
+    assert list(got) == list(ref)
+    for label, r in ref.items():
+        g = got[label]
+        assert g["curve"] == r["curve"], label
+        for f in ("score", "completion_step", "failed", "completion_score"):
+            assert np.array_equal(getattr(g["trials"], f), getattr(r["trials"], f)), (label, f)
+        assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
+        for name, b in r.get("baselines", {}).items():
+            assert np.array_equal(g["baselines"][name].score, b.score), (label, name)
 
 
 def local_outcome(client, settings, body) -> dict:

@@ -4,32 +4,22 @@ value for value, whatever the cut; the cut covers every run once and balances th
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from itertools import product
 
-import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from server_helpers import same_results
 
 from core import pipeline, studies
 from core.learner import LearnerParams
+from core.specs import SpecError
 from server.cli import main
 from server.executors import sizing
 from server.executors.processes import run_plans
 
 LP = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
-
-
-def _equal(got: dict, ref: dict) -> None:
-    assert list(got) == list(ref)
-    for label, r in ref.items():
-        g = got[label]
-        assert g["curve"] == r["curve"], label
-        for f in ("score", "completion_step", "failed", "completion_score"):
-            assert np.array_equal(getattr(g["trials"], f), getattr(r["trials"], f)), (label, f)
-        assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
-        for name, b in r.get("baselines", {}).items():
-            assert np.array_equal(g["baselines"][name].score, b.score), (label, name)
 
 
 @pytest.mark.slow
@@ -45,17 +35,13 @@ def test_worker_processes_give_the_numbers_of_one_process():
     assert len(cut) > 2 and len(took) == len(cut) and all(t["seconds"] > 0 for t in took)
     assert sorted(t["runs"] for t in took) == sorted(len(p) for _, p in cut)
     for g, r in zip(got, refs, strict=True):
-        _equal(g, r)
+        same_results(g, r)
     assert seen[-1] == (total, total) and all(t == total for _, t in seen)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)  # progress only moves forward
 
 
 @pytest.mark.slow
 def test_a_piece_that_raises_stops_the_run_with_its_error():
-    from dataclasses import replace
-
-    from core.specs import SpecError
-
     p = studies.plan("fig4a", True, episodes=8, seeds=1, trials=20, learner=LP)
     g = p.groups[0]
     bad = replace(p, groups=[replace(g, eval=replace(g.eval, trials=-5))])  # fails in the worker, at evaluation
@@ -67,8 +53,6 @@ def _groups(sizes: list[int], horizons: list[int]) -> list[pipeline.Group]:
     base = studies.plan("fig4a", True, episodes=10, seeds=max(sizes), trials=8).groups[0]
     out = []
     for i, (n, h) in enumerate(zip(sizes, horizons, strict=True)):
-        from dataclasses import replace
-
         g = base.part(slice(0, n))
         cfgs = [replace(c, scenario=replace(c.scenario, horizon=h)) for c in g.configs]
         out.append(pipeline.Group([f"g{i}/{lab}" for lab in g.labels], g.variants, g.seeds, cfgs, g.eval,

@@ -16,7 +16,6 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
 from server_helpers import (
     RayApp,
@@ -26,6 +25,7 @@ from server_helpers import (
     local_outcome,
     near,
     outcome,
+    same_results,
     study_body,
     train_body,
     wait_for,
@@ -77,15 +77,8 @@ def test_run_plan_on_ray_equals_studies_run(ray_instance):
     for per_task in (1, 3):  # one task per team x seed; and uneven stacks of 3 runs
         seen = []
         got = run_plan_on_ray(plan, lambda done, total, seen=seen: seen.append((done, total)), runs_per_task=per_task)
-        assert list(got) == list(ref) and seen[-1] == (plan.total_episodes, plan.total_episodes)
-        for label, r in ref.items():
-            g = got[label]
-            assert g["curve"] == r["curve"], label
-            for f in ("score", "completion_step", "failed", "completion_score"):
-                assert np.array_equal(getattr(g["trials"], f), getattr(r["trials"], f)), (label, f)
-            assert set(g.get("baselines", {})) == set(r.get("baselines", {}))
-            for name, b in r.get("baselines", {}).items():
-                assert np.array_equal(g["baselines"][name].score, b.score)
+        assert seen[-1] == (plan.total_episodes, plan.total_episodes)
+        same_results(got, ref)
         summary = studies.summarize("fig4a", plan, got)
         for v in summary["studies"]["fig4a"]["variants"]:  # the potential's sums follow the BLAS thread count
             v["potential"] = near(v["potential"])
