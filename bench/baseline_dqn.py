@@ -1,7 +1,7 @@
 """The baseline htlab is measured against: independent DQN per agent, written the way a
 user of standard tools would write it, in the style of CleanRL's `dqn.py`.
 
-One environment, stepped through the PettingZoo adapter (core.pettingzoo_env); per
+One environment, stepped through the PettingZoo adapter (core.model.pettingzoo_env); per
 agent one `torch.nn.Sequential` Q-network, a target network, an Adam optimizer and
 a replay memory; epsilon-greedy actions from the agent's own network; one gradient
 update per agent per environment step once `learning_starts` transitions are stored;
@@ -10,7 +10,7 @@ a hard target copy every `target_every` updates.
 It is meant to be honest, not a straw man: the replay memory is preallocated numpy
 (no Python lists of tuples), action selection runs under `torch.no_grad()`, tensors
 are made with `torch.from_numpy` (no copies), and the hyperparameters are the batched
-learner's own (core.learner.LearnerParams), so both do the same work per update.
+learner's own (core.learning.learner.LearnerParams), so both do the same work per update.
 What it does not do is what standard tools do not do: batch agents, episodes or
 teams into one array operation.
 """
@@ -24,10 +24,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from core.learner import LearnerParams
-from core.pettingzoo_env import HTParallelEnv
-from core.qnet import StackedMLP
-from core.specs import ScenarioSpec, TeamSpec
+from core.learning.learner import LearnerParams
+from core.learning.qnet import StackedMLP
+from core.model.pettingzoo_env import HTParallelEnv
+from core.spec.specs import ScenarioSpec, TeamSpec
 
 
 def q_network(obs_dim: int, hidden: tuple[int, ...], n_actions: int) -> nn.Sequential:
@@ -148,7 +148,7 @@ class BaselineDQN:
         return spent + time.perf_counter() - t0
 
     def stacked_net(self) -> StackedMLP:
-        """The agents' online networks as one StackedMLP, for core.evaluation's protocol."""
+        """The agents' online networks as one StackedMLP, for core.evaluation.evaluate's protocol."""
         lins = [[m for m in self.q[a] if isinstance(m, nn.Linear)] for a in self.agents]
         sizes = [lins[0][0].in_features] + [m.out_features for m in lins[0]]
         net = StackedMLP(len(self.agents), sizes)

@@ -82,12 +82,12 @@ def table(r: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from . import suite
+    from . import runner
 
     torch.set_num_threads(max(1, args.threads))
     size = args.size or ("quick" if args.quick else "full")
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
-    result = suite.run(size, progress, threads=max(1, args.threads))
+    result = runner.run(size, progress, threads=max(1, args.threads))
     if args.html:
         from .page import write
 

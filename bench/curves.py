@@ -21,8 +21,8 @@ from pathlib import Path
 
 import torch
 
-from core import presets
-from core.learner import TrainConfig, Trainer
+from core.learning.learner import TrainConfig, Trainer
+from core.spec import presets
 
 from . import suite
 

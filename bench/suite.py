@@ -1,14 +1,14 @@
 """The measurements of `htlab bench`, each taken side by side in this one process.
 
 rollout     agent-steps per second of the batched env (reset + steps, beliefs updated), against
-            the loop reference (core.reference.ReferenceEnv) and the PettingZoo adapter stepped
+            the loop reference (core.model.reference.ReferenceEnv) and the PettingZoo adapter stepped
             in a plain Python loop with random actions.
 training    environment transitions per second of the batched learner against the per-agent
             DQN baseline (bench.baseline_dqn), and the wall time each needs to reach the same
             evaluation score on the small `disaster-relief` preset.
 evaluation  seconds for 2000 evaluation trials of a trained 3-agent team.
 sweep       wall time to train 4 teams stacked in one Trainer against 4 separate Trainers.
-potential   seconds and peak memory of the exact optimum (core.potential.solve) by scenario size,
+potential   seconds and peak memory of the exact optimum (core.potential.exact.solve) by scenario size,
             each in a fresh child process so its peak memory is its own.
 
 Rates are per second of wall time; ratios are htlab / other (for the sweep separate / stacked).
@@ -30,11 +30,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from core import env, presets, rng
-from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets
-from core.learner import LearnerParams, TrainConfig, Trainer
-from core.pettingzoo_env import HTParallelEnv
-from core.reference import ReferenceEnv
+from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
+from core.learning.learner import LearnerParams, TrainConfig, Trainer
+from core.model import env, rng
+from core.model.pettingzoo_env import HTParallelEnv
+from core.model.reference import ReferenceEnv
+from core.spec import presets
 
 from .baseline_dqn import BaselineDQN
 
@@ -314,7 +315,7 @@ def training(sz: Sizes) -> tuple[dict, Trainer]:
 # ---------------------------------------------------------------- evaluation and sweep
 
 def evaluation(sz: Sizes, trainer: Trainer) -> float:
-    """Seconds for 2000 evaluation trials (the protocol of core.evaluation) of a trained 3-agent team."""
+    """Seconds for 2000 evaluation trials (the protocol of core.evaluation.evaluate) of a trained 3-agent team."""
     cfg = trainer.configs[0]
     ec = EvalConfig(trials=sz.eval_trials, baselines=())
     evaluate_nets(trainer.online, [cfg.team], cfg.scenario, ec)  # warm-up
@@ -360,8 +361,8 @@ def potential_child(houses: int, agents: int) -> dict:
     horizon 30: seconds, and the peak resident memory it added to this (fresh) process."""
     import resource
 
-    from core.potential import problem_for, solve
-    from core.specs import AgentSpec, TeamSpec
+    from core.potential.exact import problem_for, solve
+    from core.spec.specs import AgentSpec, TeamSpec
 
     sc = dataclasses.replace(presets.DISASTER_RELIEF, houses=houses).validate()
     team = TeamSpec(tuple(AgentSpec(fire=f, rescue=r) for f, r in POTENTIAL_CAPS[:agents])).validate()
@@ -388,26 +389,4 @@ def potential(sz: Sizes) -> dict:
         code = f"import json; from bench.suite import potential_child; print(json.dumps(potential_child({h}, {n})))"
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=envv)
         out[f"{h}h_{n}a"] = json.loads(r.stdout.strip().splitlines()[-1])
-    return out
-
-
-def run(size: str = "full", progress: Callable[[str], None] | None = None, threads: int = 1) -> dict:
-    sz = SIZES[size]
-    say = progress or (lambda _msg: None)
-    out: dict = {}
-    say("rollout")
-    out["rollout"] = rollout(sz, threads)
-    say("training")
-    out["training"], trainer = training(sz)
-    say("evaluation")
-    out["evaluation_2000_s"] = evaluation(sz, trainer)
-    say("sweep")
-    out["sweep"] = sweep(sz)
-    say("potential")
-    out["potential"] = potential(sz)
-    from . import curves  # imports this module
-
-    say("stacking curve and scaling table")
-    out.update(curves.run(size))
-    out["machine"] = {**machine(), "bench_size": size}
     return out

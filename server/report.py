@@ -175,7 +175,7 @@ def robustness_rows(rob: dict) -> tuple[list[str], list[list[str]]]:
     return ["claim", *names], rows
 
 
-ROBUST_NOTE = ("Each claim's verdict under each modelling variant (core/study_variants.py, core/variants.py); "
+ROBUST_NOTE = ("Each claim's verdict under each modelling variant (core/studies/variants.py, core/spec/variants.py); "
                "(=): the variant changes nothing this claim's study uses, so its runs are the default's. The last "
                "row: the lowest completion rate of the reference over the studies (training or evaluation). "
                "Defaults are not chosen by this table.")

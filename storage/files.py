@@ -1,6 +1,6 @@
 """A run's files on disk: the one owner of where they live and how they are removed.
 
-Each run has one directory, `<root>/runs/<run_id>/`, holding its checkpoint (core/checkpoint.py
+Each run has one directory, `<root>/runs/<run_id>/`, holding its checkpoint (core/learning/checkpoint.py
 decides what is inside; this module only places, copies and deletes it). The database keeps
 the path in `runs.checkpoint_dir`; everything that needs the directory asks `RunFiles`.
 Standard library only, like the rest of storage/: a worker without torch can still clean up.

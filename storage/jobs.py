@@ -25,8 +25,8 @@ class JobKind(StrEnum):
     train = "train"
     evaluate = "evaluate"
     study = "study"
-    sweep = "sweep"  # one or two fields varied over values x seeds (core.sweep)
-    search = "search"  # a design search over team compositions (core.search)
+    sweep = "sweep"  # one or two fields varied over values x seeds (core.experiments.sweep)
+    search = "search"  # a design search over team compositions (core.experiments.search)
 
 
 STATUSES = tuple(s.value for s in JobStatus)

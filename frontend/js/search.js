@@ -1,7 +1,7 @@
 // Search view. #/search composes a design search over team compositions (team size, each attribute varied over a
 // range or fixed, a budget: a mean per attribute or a cost per level with a total; top K, seeds, episodes), shows how
 // many compositions are admissible before launch (POST /api/searches/preview: the server counts) and lists the
-// search jobs. #/search/<job_id> shows a search's results (core/search.py): every composition ranked by potential,
+// search jobs. #/search/<job_id> shows a search's results (core/experiments/search.py): every composition ranked by potential,
 // the learned score of those trained, the scatter of learned score vs potential with Spearman's rho, the Pareto
 // front of score vs failure rate and cost, a CSV beside each, and "Open in composer" on every row. The browser
 // only draws; the server computes every number.

@@ -1,4 +1,4 @@
-// Sweep view (#/sweep/<job_id>): a sweep job's results as the server summarised them (core/sweep.py). One
+// Sweep view (#/sweep/<job_id>): a sweep job's results as the server summarised them (core/experiments/sweep.py). One
 // varied field: score against the value with 95% CIs across seeds and the baselines and potential as reference
 // lines, failure rate and completion step, learning curves per point. Two fields: heatmaps. A CSV link beside
 // every chart, and the numbers in a table. #/sweep alone lists the sweep jobs. The browser only draws.

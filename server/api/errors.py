@@ -17,7 +17,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from core.specs import SpecError
+from core.spec.specs import SpecError
 from storage import KINDS, StorageError
 
 from .schemas.common import PATTERN_TEXT

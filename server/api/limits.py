@@ -3,9 +3,9 @@ or allocate more than it has. Violations raise `SpecError` naming the field to c
 
 from __future__ import annotations
 
-from core.evaluation import EvalConfig
-from core.learner import TrainConfig
-from core.specs import ScenarioSpec, SpecError
+from core.evaluation.evaluate import EvalConfig
+from core.learning.learner import TrainConfig
+from core.spec.specs import ScenarioSpec, SpecError
 
 MAX_ENV_STEPS_PER_RUN = 5_000_000  # episodes x horizon
 MAX_JOB_EPISODES = 2_000_000  # summed over the runs of a job

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import threading
 
-from core import checkpoint, pipeline
-from core.configs import build_config
-from core.evaluation import EvalConfig
-from core.learner import TrainConfig, config_from_dict
-from core.specs import SpecError
+from core.evaluation.evaluate import EvalConfig
+from core.experiments import pipeline
+from core.experiments.configs import build_config
+from core.learning import checkpoint
+from core.learning.learner import TrainConfig, config_from_dict
+from core.spec.specs import SpecError
 from storage import Storage
 
 from ..jobs.units import eval_to_dict
@@ -126,13 +127,13 @@ def submit_study(storage: Storage, settings: Settings, body: StudyJobCreate) -> 
 
 def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
     try:
-        from core import studies
+        from core.studies import catalog as studies
     except ModuleNotFoundError:
-        raise ApiError(503, "study: the paper's studies (core.studies) are not available in this build",
+        raise ApiError(503, "study: the paper's studies (core.studies.catalog) are not available in this build",
                        "study") from None
     if body.study not in studies.STUDIES:
         raise ApiError(422, f"study: unknown {body.study!r}; known: {', '.join(studies.STUDIES)}", "study")
-    from core import robustness
+    from core.studies import robustness
 
     plan_kw = {k: getattr(body, k) for k in ("episodes", "seeds", "trials", "variants") if getattr(body, k)}
     try:
@@ -156,7 +157,7 @@ def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -
             label = f"{label}#{i}"
         seen.add(label)
         labels.append(label)
-    # the same grouping (core.learner.stack_key) every plan has; each group evaluated on the body's protocol
+    # the same grouping (core.learning.learner.stack_key) every plan has; each group evaluated on the body's protocol
     plan = pipeline.make_plan(body.name or "custom", cfgs, None, labels=labels, variants=variants)
     runs_new, units, total = plan_units(
         plan, body.tags, field="configs",

@@ -7,10 +7,11 @@ the potentials are the job's stage one, not computed here.
 
 from __future__ import annotations
 
-from core import potential, search
-from core.evaluation import eval_params
-from core.search_space import SearchSpace
-from core.specs import SpecError
+from core.evaluation.evaluate import eval_params
+from core.experiments import search
+from core.experiments.search_space import SearchSpace
+from core.potential import exact as potential
+from core.spec.specs import SpecError
 from storage import Storage
 
 from ..settings import Settings

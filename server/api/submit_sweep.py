@@ -1,14 +1,14 @@
-"""Planning a sweep job (called from server/api/submit.py): the body -> core.sweep spec -> runs and units.
+"""Planning a sweep job (called from server/api/submit.py): the body -> core.experiments.sweep spec -> runs and units.
 
-The spec is checked by core.sweep.parse (a SpecError is a 422 naming the field); each point's config
+The spec is checked by core.experiments.sweep.parse (a SpecError is a 422 naming the field); each point's config
 by the server's work limits. The job's plan stores the normalised spec (SweepSpec.to_dict: the base
 config in full, not a preset name), so the job re-plans exactly what was submitted.
 """
 
 from __future__ import annotations
 
-from core import sweep
-from core.specs import SpecError
+from core.experiments import sweep
+from core.spec.specs import SpecError
 from storage import Storage
 
 from ..settings import Settings

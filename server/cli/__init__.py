@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from core.specs import SpecError
+from core.spec.specs import SpecError
 
 # subcommand -> module with add_parsers(sub) (several commands) or add_parser(sub) + run(args)
 MODULES = ["server.cli.train", "server.cli.model", "server.cli.potential", "server.cli.serve", "server.cli.reproduce",

@@ -13,8 +13,8 @@ import os
 import re
 import sys
 
-from core.model_tables import model_json, model_text
-from core.presets import PRESETS, get_preset
+from core.model.table_views import model_json, model_text
+from core.spec.presets import PRESETS, get_preset
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

@@ -1,6 +1,6 @@
 """`htlab potential --preset NAME | --config FILE [--heavy] [--horizon H] [--json]`: the team's potential.
 
-The exact centralised, fully observable optimum of the scenario and team (core.potential): the
+The exact centralised, fully observable optimum of the scenario and team (core.potential.exact): the
 most any policy of this team can score under the evaluation protocol, since it sees every house
 and assigns every agent. Beyond the solver's budget, the look-ahead heuristic, labelled so (no
 bound). Also how often the optimum puts two or more agents on one house, by the house's worst
@@ -14,8 +14,8 @@ import json
 import sys
 from pathlib import Path
 
-from core.configs import build_config
-from core.evaluation import EvalConfig, potential_report
+from core.evaluation.evaluate import EvalConfig, potential_report
+from core.experiments.configs import build_config
 
 
 def add_parser(sub) -> argparse.ArgumentParser:

@@ -11,8 +11,10 @@ import threading
 import time
 from pathlib import Path
 
-from core import robustness, studies, study_variants
-from core.specs import SpecError
+from core.spec.specs import SpecError
+from core.studies import catalog as studies
+from core.studies import robustness
+from core.studies import variants as study_variants
 
 from ..progress import Progress
 from ..report import write_report

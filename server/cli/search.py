@@ -1,6 +1,6 @@
 """`htlab search --config SPACE.json --out DIR`: a design search over team compositions in this process.
 
-The same pipeline as a search job on the server (core.search): stage one ranks every admissible
+The same pipeline as a search job on the server (core.experiments.search): stage one ranks every admissible
 composition by its potential, stage two trains the top ones and a few random others stacked with
 successive halving over seeds and episodes. Prints the ranked table; writes summary.json and
 ranked.csv, scatter.csv, pareto.csv to --out. SPACE.json is the API's search body (kind optional):
@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from core import search
-from core.search_space import SearchSpace
-from core.specs import SpecError
+from core.experiments import search
+from core.experiments.search_space import SearchSpace
+from core.spec.specs import SpecError
 
 from .. import search_csv
 from ..csvout import write_csv

@@ -1,4 +1,4 @@
-"""`htlab sweep`: vary one field (or two, a grid) over values x seeds, trained stacked through core.pipeline
+"""`htlab sweep`: vary one field (or two, a grid) over values x seeds, trained stacked through core.experiments.pipeline
 (on --workers local processes, default one per CPU), as a sweep job does on the server; prints a table
 and writes summary.json and one CSV per chart (score, failure, completion, curves, points) to --out.
 
@@ -15,8 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from core import sweep
-from core.specs import SpecError
+from core.experiments import sweep
+from core.spec.specs import SpecError
 
 from ..csvout import write_csv
 from ..progress import Progress

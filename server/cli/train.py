@@ -1,7 +1,7 @@
 """`htlab train` and `htlab evaluate`: a run directory holds config.json, state.pt
 (the checkpoint), curve.csv and, after evaluation, evaluation.csv/.json.
 
-`htlab train --seeds N` trains N seeds of one config stacked in one Trainer through core.pipeline
+`htlab train --seeds N` trains N seeds of one config stacked in one Trainer through core.experiments.pipeline
 (seeds S..S+N-1 from --seed S or the config's), each saved as a run directory DIR/seed<s>/; with
 `--trials T` every seed is evaluated on the same T trials beside the baselines and the potential and
 the evaluation table printed (each seed, the seeds pooled, the baselines)."""
@@ -14,11 +14,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from core import checkpoint, pipeline
-from core.configs import build_config
-from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets, report
-from core.learner import curve_table
-from core.specs import SpecError
+from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets, report
+from core.experiments import pipeline
+from core.experiments.configs import build_config
+from core.learning import checkpoint
+from core.learning.learner import curve_table
+from core.spec.specs import SpecError
 
 from ..csvout import write_csv
 from ..progress import Progress

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from core import pipeline
+from core.experiments import pipeline
 
 from ..executors.processes import default_workers, run_plans
 

@@ -1,9 +1,9 @@
 """`htlab reproduce --workers N` (and `htlab sweep`): the plans' runs in N worker processes on this machine.
 
-`run_plans(plans, workers, progress)` returns, for each plan, what `core.pipeline.run(plan)` returns, value
+`run_plans(plans, workers, progress)` returns, for each plan, what `core.experiments.pipeline.run(plan)` returns, value
 for value: the plans' groups are cut into pieces (`sizing.local_pieces`: each group whole when that keeps
 the processes busy, else cut into near-equal stacks) and every piece runs through
-`core.pipeline.run_group`, the code `pipeline.run` runs for a whole group, in a spawned process on one torch
+`core.experiments.pipeline.run_group`, the code `pipeline.run` runs for a whole group, in a spawned process on one torch
 thread. Runs are stacking-invariant, so the cut and the order change no number
 (tests/server/test_processes.py). Pieces of different plans share the processes, so a short study does not
 wait for a long one to finish.
@@ -22,7 +22,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from core import pipeline
+from core.experiments import pipeline
 
 from .sizing import local_pieces, piece_cost
 

@@ -1,10 +1,10 @@
 """`htlab reproduce --executor ray [--ray-address ADDRESS]`: a study plan's runs as Ray tasks.
 
-`run_plan_on_ray(plan, progress, address)` returns what `core.studies.run(plan, progress)` returns, for the
+`run_plan_on_ray(plan, progress, address)` returns what `core.studies.catalog.run(plan, progress)` returns, for the
 same seeds, value for value: the plan's groups are cut into pieces of `runs_per_task` runs
-(core.pipeline.split; default auto: one task per team x seed when the cluster has CPUs for them, else a
+(core.experiments.pipeline.split; default auto: one task per team x seed when the cluster has CPUs for them, else a
 few runs stacked per task; a number or `auto` in HTLAB_RAY_RUNS_PER_TASK), and each task runs its piece
-through core.pipeline.run_group, the code `studies.run` runs for a whole group: trained stacked, evaluated
+through core.experiments.pipeline.run_group, the code `studies.run` runs for a whole group: trained stacked, evaluated
 on the group's protocol, the baselines beside the lowest seed of each variant. Runs are
 stacking-invariant (counter-based randomness keyed by seed; every team is evaluated on the same trial
 keys), so the split does not change any number.
@@ -21,7 +21,7 @@ import contextlib
 import sys
 import uuid
 
-from core import pipeline
+from core.experiments import pipeline
 
 INSTALL_HINT = "htlab reproduce: --executor ray needs Ray: pip install 'htlab[ray]'"
 RETRIES = 2
@@ -33,7 +33,7 @@ class _Stop(pipeline.Stopped):
 
 
 def train_piece(piece: pipeline.Group, baselines, job_key: str, task_key: str, mailbox) -> dict[str, dict] | None:
-    """One task: core.pipeline.run_group on its piece, posting the episodes done after every round.
+    """One task: core.experiments.pipeline.run_group on its piece, posting the episodes done after every round.
     Returns {label: {"curve", "trials", ["baselines", "report"]}}, or None when told to stop."""
     import torch
 
@@ -75,7 +75,7 @@ def pieces(plan: pipeline.Plan, runs_per_task: int | None, cpus: float = 1.0) ->
 
 def run_plan_on_ray(plan: pipeline.Plan, progress=None, address: str | None = None,
                     runs_per_task: int | str | None = None, tick: float = 0.2) -> dict[str, dict]:
-    """`core.studies.run(plan, progress)`, one Ray task per piece of runs. `progress(done, total)`."""
+    """`core.studies.catalog.run(plan, progress)`, one Ray task per piece of runs. `progress(done, total)`."""
     try:
         import ray
 

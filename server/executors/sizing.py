@@ -2,7 +2,7 @@
 (`task_size`, server/executors/ray) and the local worker processes of `htlab reproduce --workers N`
 (`local_pieces`, server/executors/processes.py). Both read the measured stacking curve below.
 
-Runs are stacking-invariant (core.learner: a run stacked with others gets bitwise the curve it gets alone),
+Runs are stacking-invariant (core.learning.learner: a run stacked with others gets bitwise the curve it gets alone),
 so every cut gives the same numbers; only the wall time depends on it.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import heapq
 import math
 
-from core import pipeline
+from core.experiments import pipeline
 
 # ------------------------------------------------------------------------------ the stacking curve
 # The stacking curve (`htlab bench`, docs/performance.md "Stacking curve"): time of one training round of

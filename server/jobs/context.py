@@ -9,7 +9,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 
-from core.pipeline import Stopped
+from core.experiments.pipeline import Stopped
 from storage import Storage
 from storage.files import RunFiles
 
@@ -17,7 +17,7 @@ from ..settings import Settings
 
 
 class Stop(Stopped):
-    """Raised inside job code to stop it between steps (core.pipeline stops on it too)."""
+    """Raised inside job code to stop it between steps (core.experiments.pipeline stops on it too)."""
 
 
 class Cancelled(Stop):
@@ -97,7 +97,7 @@ class JobContext(ABC):
 
     @abstractmethod
     def load_evaluation(self, run_id: int, eval_id: int) -> dict:
-        """A stored evaluation: its `summary` (core.evaluation.report) and `trials` (rows per policy)."""
+        """A stored evaluation: its `summary` (core.evaluation.evaluate.report) and `trials` (rows per policy)."""
 
     # -- writes; each may raise Cancelled / Interrupted (stop requested) or storage.JobLost
     @abstractmethod

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core import checkpoint
+from core.learning import checkpoint
 
 from .context import JobContext
 from .units import Progress, eval_from_dict, evaluate_group

@@ -1,4 +1,4 @@
-"""A `search` job: a design search over team compositions (core.search).
+"""A `search` job: a design search over team compositions (core.experiments.search).
 
 Stage one (every admissible composition's potential) runs here, reporting progress. Stage two's
 successive-halving rungs are planned one at a time, since a rung's candidates are the best of the
@@ -11,8 +11,8 @@ checkpoints and evaluations carry over. The summary is saved like a study's (ctx
 
 from __future__ import annotations
 
-from core import search
-from core.search_space import SearchSpace
+from core.experiments import search
+from core.experiments.search_space import SearchSpace
 
 from .context import JobContext
 from .units import eval_to_dict, run_units, trial_results

@@ -1,7 +1,7 @@
-"""A `study` job: one of the paper's studies (core.studies) or a custom list of configs.
+"""A `study` job: one of the paper's studies (core.studies.catalog) or a custom list of configs.
 
 Units train stacked and are evaluated under the study's protocol, beside the
-baselines; the summary is core.pipeline's (a named study's plan brings its own
+baselines; the summary is core.experiments.pipeline's (a named study's plan brings its own
 statistics and claims), computed from what storage holds, so a resumed job
 summarises the same data and shows the same baselines (and potential) that
 `htlab reproduce` shows.
@@ -9,15 +9,15 @@ summarises the same data and shows the same baselines (and potential) that
 
 from __future__ import annotations
 
-from core import pipeline
-from core.learner import config_from_dict
+from core.experiments import pipeline
+from core.learning.learner import config_from_dict
 
 from .context import JobContext
 from .units import eval_from_dict, run_units, trial_results
 
 
 def load_results(ctx: JobContext, eval_ids: dict[int, int]) -> tuple[dict[str, dict], list[dict]]:
-    """{label: {"curve", "trials", "baselines", "report"}} as core.pipeline.run returns, from storage."""
+    """{label: {"curve", "trials", "baselines", "report"}} as core.experiments.pipeline.run returns, from storage."""
     results, runs = {}, []
     for rid in ctx.job["run_ids"]:
         run = ctx.run(rid)
@@ -34,7 +34,7 @@ def job_plan(ctx: JobContext) -> tuple[pipeline.Plan, bool]:
     job's own configs, whose runs sharing a variant are its seeds."""
     plan = ctx.job["plan"]
     if plan.get("study"):
-        from core import robustness  # a named study, under its modelling variants if any
+        from core.studies import robustness  # a named study, under its modelling variants if any
 
         quick = bool(plan.get("quick", True))
         return robustness.plan(plan["study"], quick, **plan.get("plan_kw", {})), quick

@@ -1,13 +1,13 @@
-"""A `sweep` job: core.sweep's plan of points x seeds, trained stacked and evaluated like a study's units.
+"""A `sweep` job: core.experiments.sweep's plan of points x seeds, trained stacked and evaluated like a study's units.
 
 The training and evaluation are run_units' (or the Ray driver's farm_units); the summary is
-core.sweep's, computed from what storage holds (run_study.load_results), so a resumed job summarises
+core.experiments.sweep's, computed from what storage holds (run_study.load_results), so a resumed job summarises
 the same data. It is stored like a study's (ctx.save_study) and served by GET /api/sweeps/{job_id}.
 """
 
 from __future__ import annotations
 
-from core import sweep
+from core.experiments import sweep
 
 from .context import JobContext
 from .run_study import load_results

@@ -3,7 +3,7 @@
 A train or study job is a list of units (`plan["units"]`); each unit is runs
 that share a `Trainer` (stacked: same scenario, team size, learner params and
 episode count) and, optionally, an evaluation protocol run on all of them once
-trained. The training and the evaluation are core.pipeline's; this module
+trained. The training and the evaluation are core.experiments.pipeline's; this module
 says where they report: progress, curve points, checkpoints and evaluations go
 to the job's context. A unit resumes from its runs' checkpoints; a run an
 earlier attempt already evaluated is not evaluated again.
@@ -16,9 +16,10 @@ import logging
 
 import numpy as np
 
-from core import checkpoint, pipeline
-from core.evaluation import EvalConfig, TrialResults
-from core.learner import TrainConfig, Trainer, config_from_dict
+from core.evaluation.evaluate import EvalConfig, TrialResults
+from core.experiments import pipeline
+from core.learning import checkpoint
+from core.learning.learner import TrainConfig, Trainer, config_from_dict
 
 from ..versioning import code_version
 from .context import JobContext

@@ -10,11 +10,11 @@ from core_strategies import scenarios
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core import beliefs, kernels
-from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
-from core.reference import Message, reference_belief_update
-from core.specs import CommParams, ObservationParams, ScenarioSpec
-from core.tables import CORRUPTED, FIRE, INTACT, RESCUE, build_tables
+from core.model import beliefs, kernels
+from core.model.reference import Message, reference_belief_update
+from core.model.tables import CORRUPTED, FIRE, INTACT, RESCUE, build_tables
+from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
+from core.spec.specs import CommParams, ObservationParams, ScenarioSpec
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from core_strategies import assert_frequencies
 
-from core import env as E
-from core import rng
-from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC, fig4_team, uniform_team
-from core.reference import Message, reference_belief_update, reference_transition_probs
-from core.specs import AgentSpec, ScenarioSpec, TeamSpec
-from core.tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE
+from core.learning.inputs import observation_vector
+from core.model import env as E
+from core.model import rng
+from core.model.reference import Message, reference_belief_update, reference_transition_probs
+from core.model.tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE
+from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC, fig4_team, uniform_team
+from core.spec.specs import AgentSpec, ScenarioSpec, TeamSpec
 
 MIXED = TeamSpec((AgentSpec(fire=1, rescue=0, sensing=0, comm=0), AgentSpec(fire=3, rescue=2, sensing=2, comm=3),
                   AgentSpec(fire=5, rescue=5, sensing=5, comm=5))).validate()
@@ -284,6 +285,6 @@ def test_bad_inputs_raise_clear_errors():
 def test_observation_vector_is_the_flat_belief():
     params = E.make_params(ScenarioSpec(houses=2).validate(), MIXED, 2)
     state = E.reset(rng.seed_keys(0, 2), params)
-    v = E.observation_vector(state.belief)
+    v = observation_vector(state.belief)
     assert v.shape == (2, 3, 2 * 2 * 5)
     np.testing.assert_array_equal(v[1, 2], state.belief[1, 2].ravel())

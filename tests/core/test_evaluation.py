@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from core import env, presets
-from core.evaluation import EvalConfig, eval_params, evaluate_baselines, mean_ci, summarize, trial_keys
+from core.evaluation.evaluate import EvalConfig, eval_params, evaluate_baselines, mean_ci, summarize, trial_keys
+from core.model import env
+from core.spec import presets
 
 
 def test_baselines_run_on_the_same_trials():
@@ -51,7 +52,7 @@ def test_auxiliary_houses_start_at_max_in_evaluation_only():
 
 
 def test_bad_evaluation_options_name_the_field():
-    from core.specs import SpecError
+    from core.spec.specs import SpecError
 
     p = presets.get_preset("disaster-relief")
     for kw, name in [({"trials": 0}, "trials"), ({"sudden_event": 99}, "sudden_event"),
@@ -61,7 +62,7 @@ def test_bad_evaluation_options_name_the_field():
 
 
 def test_optimum_runs_beside_the_baselines_with_its_potential_and_fractions():
-    from core.evaluation import OPTIMUM, TrialResults, report
+    from core.evaluation.evaluate import OPTIMUM, TrialResults, report
 
     p = presets.get_preset("fig4-nh0")
     cfg = EvalConfig(trials=400)
@@ -85,7 +86,7 @@ def test_optimum_runs_beside_the_baselines_with_its_potential_and_fractions():
 
 
 def test_heavy_evaluation_takes_the_heavy_value():
-    from core.evaluation import OPTIMUM
+    from core.evaluation.evaluate import OPTIMUM
 
     p = presets.get_preset("fig4-nh0")
     res = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=50, heavy=True, baselines=(OPTIMUM,)))[OPTIMUM]
@@ -93,7 +94,7 @@ def test_heavy_evaluation_takes_the_heavy_value():
 
 
 def test_potential_fraction_is_null_without_random_or_optimum():
-    from core.evaluation import report
+    from core.evaluation.evaluate import report
 
     p = presets.get_preset("firefighting-classic")
     base = evaluate_baselines(p.scenario, p.team, EvalConfig(trials=50, baselines=("stay", "optimum")))
@@ -105,9 +106,9 @@ def test_potential_fraction_is_null_without_random_or_optimum():
 
 
 def test_beyond_the_budget_the_optimum_is_the_labelled_heuristic():
-    from core.evaluation import OPTIMUM
-    from core.presets import DISASTER_RELIEF, uniform_team
-    from core.specs import ScenarioSpec
+    from core.evaluation.evaluate import OPTIMUM
+    from core.spec.presets import DISASTER_RELIEF, uniform_team
+    from core.spec.specs import ScenarioSpec
 
     sc = ScenarioSpec(**{**{f: getattr(DISASTER_RELIEF, f) for f in ("levels", "horizon", "discount")},
                          "houses": 5, "horizon": 6})
@@ -130,7 +131,7 @@ def _rollouts(protocol: dict):
 
 
 def test_completion_only_score_is_a_rollout_with_system_w_0_and_a_function_of_the_completion_step():
-    from core.evaluation import completion_only_score
+    from core.evaluation.evaluate import completion_only_score
 
     sc, partial, only = _rollouts({})
     for name in ("stay", "random"):
@@ -150,7 +151,7 @@ def test_completion_only_score_is_a_rollout_with_system_w_0_and_a_function_of_th
 
 
 def test_under_a_sudden_event_the_completion_only_score_is_summed_not_derived():
-    from core.evaluation import completion_only_score
+    from core.evaluation.evaluate import completion_only_score
 
     sc, partial, only = _rollouts({"sudden_event": 10, "deadline": 30})
     r, o = partial["stay"], only["stay"]

@@ -1,4 +1,4 @@
-"""The compiled belief update (core/kernels.py) equals the numpy reference (core/beliefs.py) to 1e-10,
+"""The compiled belief update (core/model/kernels.py) equals the numpy reference (core/model/beliefs.py) to 1e-10,
 and HTLAB_KERNELS=numpy selects the reference."""
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_beliefs import batched, inert_of, random_inputs, reference
 
-from core import beliefs, env, kernels, presets, rng
+from core.model import beliefs, env, kernels, rng
+from core.spec import presets
 
 
 def _with(path: str, f, *a):
@@ -136,7 +137,7 @@ def test_stacked_adam_follows_torch_adam(path):
     and the same update whether a block of parameters is alone or inside a larger tensor."""
     import torch
 
-    from core.qnet import StackedAdam
+    from core.learning.qnet import StackedAdam
 
     gen = torch.Generator().manual_seed(0)
     p0 = torch.randn(6, 33, 7, generator=gen)

@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from core import checkpoint, env, presets, rng
-from core.evaluation import EvalConfig, evaluate_baselines, evaluate_nets
-from core.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at, rolling
-from core.specs import SpecError
+from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
+from core.learning import checkpoint
+from core.learning import inputs as agent_inputs
+from core.learning.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at, rolling
+from core.model import env, rng
+from core.spec import presets
+from core.spec.specs import SpecError
 
 SMALL = LearnerParams(hidden=(32,), batch_size=32, buffer_size=2000, learning_starts=64, num_envs=4,
                       target_every=50)
@@ -184,11 +187,11 @@ def test_extra_inputs_are_what_each_agent_received():
     team = presets.fig4_team(1)
     params = env.make_params(sc, team, 6)
     state = env.reset(rng.seed_keys(3, 6), params)
-    x0 = env.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
+    x0 = agent_inputs.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
     assert x0.shape == (6, 3, 2 * 3 + 30) and not x0[..., :6].any() and (x0[..., 6] == 1).all()
     actions = np.random.default_rng(0).integers(0, 3, (6, 3))
     state, info = env.step(state, actions, params)
-    x = env.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
+    x = agent_inputs.extra_inputs(state, sc.houses, ("heard", "clock"), sc.horizon)
     for b in range(6):
         for i in range(3):
             ref = []
@@ -197,8 +200,8 @@ def test_extra_inputs_are_what_each_agent_received():
                     ref.extend(np.eye(3)[actions[b, j]] * info.heard[b, i, j])
             np.testing.assert_array_equal(x[b, i, :6], ref)
             assert x[b, i, 6:].argmax() == 1 and x[b, i, 6:].sum() == 1
-    v = env.observation_vector(state, ("heard", "clock"), sc.horizon)
-    np.testing.assert_array_equal(v[..., :30], env.observation_vector(state.belief))
+    v = agent_inputs.observation_vector(state, ("heard", "clock"), sc.horizon)
+    np.testing.assert_array_equal(v[..., :30], agent_inputs.observation_vector(state.belief))
     np.testing.assert_array_equal(v[..., 30:], x)
     assert info.heard[..., ~np.eye(3, dtype=bool)].any() and not info.heard[..., ~np.eye(3, dtype=bool)].all()
 

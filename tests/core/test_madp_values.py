@@ -10,9 +10,9 @@ import dataclasses
 
 import pytest
 
-from core import presets
-from core.evaluation import EvalConfig, evaluate_baselines
-from core.policies import BASELINES
+from core.evaluation.evaluate import EvalConfig, evaluate_baselines
+from core.model.policies import BASELINES
+from core.spec import presets
 
 OPTIMAL = {2: -4.383496, 3: -5.736969, 4: -6.578834, 5: -7.069874}
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.model_tables import model_json, model_text
-from core.presets import DISASTER_RELIEF, FIREFIGHTING_CLASSIC, PRESETS
-from core.tables import build_tables
+from core.model.table_views import model_json, model_text
+from core.model.tables import build_tables
+from core.spec.presets import DISASTER_RELIEF, FIREFIGHTING_CLASSIC, PRESETS
 from server.cli import model as cmd_model
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,19 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_beliefs import inert_of, random_inputs
 
-from core import beliefs
-from core import env as E
-from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, uniform_team
-from core.reference import (
+from core.model import beliefs
+from core.model import env as E
+from core.model.reference import (
     Message,
     ReferenceEnv,
     reference_belief_reward,
     reference_belief_update,
     reference_system_reward,
 )
-from core.rewards import belief_reward, belief_reward_lm, system_reward
-from core.specs import CommParams, ObservationParams, ScenarioSpec, SpecError, scenario_from_dict, to_dict
-from core.tables import CORRUPTED, INTACT, build_tables
+from core.model.rewards import belief_reward, belief_reward_lm, system_reward
+from core.model.tables import CORRUPTED, INTACT, build_tables
+from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, uniform_team
+from core.spec.specs import CommParams, ObservationParams, ScenarioSpec, SpecError, scenario_from_dict, to_dict
 
 OPTIONS = [dict(u_form=f, u_scope=sc, unheard=un) for f in ("additive", "mixture") for sc in ("all", "news")
            for un in ("absent", "last_known")]

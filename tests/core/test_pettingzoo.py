@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from core import env as E
-from core import rng
-from core.pettingzoo_env import HTParallelEnv
-from core.presets import DISASTER_RELIEF, get_preset, uniform_team
-from core.specs import AgentSpec, TeamSpec
+from core.model import env as E
+from core.model import rng
+from core.model.pettingzoo_env import HTParallelEnv
+from core.spec.presets import DISASTER_RELIEF, get_preset, uniform_team
+from core.spec.specs import AgentSpec, TeamSpec
 
 
 @pytest.mark.parametrize(("preset", "reward", "evaluation"), [

@@ -1,4 +1,4 @@
-"""core.pipeline: plans of arbitrary configs, the hooks (progress, checkpoints, stops), pieces that give the
+"""core.experiments.pipeline: plans of arbitrary configs, the hooks (progress, checkpoints, stops), pieces that give the
 numbers of the whole, and summaries with the baselines beside every variant."""
 
 from __future__ import annotations
@@ -9,10 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core import pipeline, studies
-from core.evaluation import EvalConfig, TrialResults
-from core.learner import LearnerParams, TrainConfig, Trainer
-from core.presets import DISASTER_RELIEF, get_preset
+from core.evaluation.evaluate import EvalConfig, TrialResults
+from core.experiments import pipeline
+from core.learning.learner import LearnerParams, TrainConfig, Trainer
+from core.spec.presets import DISASTER_RELIEF, get_preset
+from core.studies import catalog as studies
 
 LP = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
 EV = EvalConfig(trials=12, baselines=("random", "stay"))

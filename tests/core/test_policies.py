@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from core import rng
-from core.policies import (
+from core.model import rng
+from core.model.policies import (
     BASELINES,
     decide,
     epsilon_greedy,

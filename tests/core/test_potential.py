@@ -1,5 +1,5 @@
-"""The exact centralised optimum (core.potential) held to a plain loop reference, to its own
-simulation through core.env, to every baseline htlab runs and to MADP's Dec-POMDP optima."""
+"""The exact centralised optimum (core.potential.exact) held to a plain loop reference, to its own
+simulation through core.model.env, to every baseline htlab runs and to MADP's Dec-POMDP optima."""
 
 import dataclasses
 import itertools
@@ -10,13 +10,13 @@ from core_strategies import scenarios, teams
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core import presets
-from core.evaluation import EvalConfig, baseline_policy, eval_params, rollout, trial_keys
-from core.potential import OptimalPolicy, Problem, evaluate, problem_for, solve
-from core.potential_stats import Sharing, first_decision
-from core.reference import reference_system_reward, reference_transition_probs
-from core.specs import AgentSpec, ScenarioSpec, TeamSpec, TransitionParams
-from core.tables import FIRE, build_tables
+from core.evaluation.evaluate import EvalConfig, baseline_policy, eval_params, rollout, trial_keys
+from core.model.reference import reference_system_reward, reference_transition_probs
+from core.model.tables import FIRE, build_tables
+from core.potential.exact import OptimalPolicy, Problem, evaluate, problem_for, solve
+from core.potential.sharing import Sharing, first_decision
+from core.spec import presets
+from core.spec.specs import AgentSpec, ScenarioSpec, TeamSpec, TransitionParams
 
 
 def team_of(*caps) -> TeamSpec:
@@ -25,7 +25,7 @@ def team_of(*caps) -> TeamSpec:
 
 def loop_reference(scenario, team, *, evaluation=True, heavy=None, auxiliary=None, sudden_event=None):
     """Backward induction over explicit joint states and joint actions, one at a time, from
-    core.reference's transition probabilities and system reward. Returns ({state: V_0}, {(t, state,
+    core.model.reference's transition probabilities and system reward. Returns ({state: V_0}, {(t, state,
     action): Q}, {state: b0})."""
     sc = scenario.validate()
     p, D, n = sc.houses, sc.demands, team.n
@@ -236,7 +236,7 @@ def test_first_decision_shares_only_when_every_optimal_action_does():
 def test_simulation_matches_the_value_of_its_own_initial_states():
     """Sharper than the CI of the mean: the initial states' sampling noise taken out, each trial's
     score minus V_0(its initial state) has mean 0 (within its 95% CI)."""
-    from core import env
+    from core.model import env
 
     p = presets.get_preset("firefighting-classic")
     for h in (3, 10):
@@ -252,8 +252,8 @@ def test_simulation_matches_the_value_of_its_own_initial_states():
 
 @pytest.mark.parametrize("exhaustive", [True, False])
 def test_the_heuristic_never_beats_the_optimum_beyond_noise(exhaustive):
-    from core.potential import heuristic_problem
-    from core.potential_heuristic import LookaheadPolicy
+    from core.potential.exact import heuristic_problem
+    from core.potential.heuristic import LookaheadPolicy
 
     for name, overrides in (("fig4-nh2", {"horizon": 15, "sudden_event": 6}), ("firefighting-classic", {})):
         p = presets.get_preset(name)

@@ -11,10 +11,9 @@ from core_strategies import assert_frequencies, madp_house, scenarios
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core import env as E
-from core import rng
-from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC, fig4_team, uniform_team
-from core.reference import (
+from core.model import env as E
+from core.model import rng
+from core.model.reference import (
     ReferenceEnv,
     reference_belief_reward,
     reference_initial_belief,
@@ -23,8 +22,9 @@ from core.reference import (
     reference_system_reward,
     reference_transition_probs,
 )
-from core.specs import AgentSpec, TeamSpec
-from core.tables import FIRE, build_tables
+from core.model.tables import FIRE, build_tables
+from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC, fig4_team, uniform_team
+from core.spec.specs import AgentSpec, TeamSpec
 
 FF_TEAM = uniform_team(2, fire=1, rescue=0)
 

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from core import env
-from core.evaluation import EvalConfig, evaluate_baselines
-from core.presets import get_preset
-from core.replay import ansi_frame, replay, setup
-from core.specs import SpecError
+from core.evaluation.evaluate import EvalConfig, evaluate_baselines
+from core.evaluation.replay import replay, setup
+from core.model import env
+from core.model.render import ansi_frame
+from core.spec.presets import get_preset
+from core.spec.specs import SpecError
 
 CFG = EvalConfig(trials=12)
 
@@ -87,8 +88,8 @@ def test_ansi_frame_lists_every_house_and_agent():
 
 def test_team_policy_with_a_network_that_reads_more_than_its_belief():
     """A learner reading heard headers and the clock is evaluated and replayed on the whole EnvState."""
-    from core.evaluation import evaluate_nets
-    from core.learner import LearnerParams, TrainConfig, Trainer
+    from core.evaluation.evaluate import evaluate_nets
+    from core.learning.learner import LearnerParams, TrainConfig, Trainer
 
     p = get_preset("fig4-nh0")
     lp = LearnerParams(hidden=(8,), learning_starts=16, batch_size=8, buffer_size=256, num_envs=2,

@@ -1,5 +1,5 @@
-"""Design search (core.search_space, core.search): enumeration against a brute force, ranking against
-core.potential, successive halving, candidates, Pareto front, bad input."""
+"""Design search (core.experiments.search_space, core.experiments.search): enumeration against a brute
+force, ranking against core.potential.exact, successive halving, candidates, Pareto front, bad input."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import itertools
 import numpy as np
 import pytest
 
-from core import potential, search
-from core.evaluation import EvalConfig, TrialResults
-from core.search_space import SearchSpace, canonical
-from core.specs import ATTRIBUTES, SpecError
+from core.evaluation.evaluate import EvalConfig, TrialResults
+from core.experiments import search
+from core.experiments.search_space import SearchSpace, canonical
+from core.potential import exact as potential
+from core.spec.specs import ATTRIBUTES, SpecError
 
 BASE = {"team_size": 3, "ranges": {"fire": [0, 5], "rescue": [0, 5]}, "fixed": {"sensing": 2, "comm": 2},
         "budget": {"mean": {"fire": 2, "rescue": 2}}}

@@ -8,8 +8,8 @@ from core_strategies import agents, scenarios, teams
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.presets import PRESETS, SCENARIOS
-from core.specs import (
+from core.spec.presets import PRESETS, SCENARIOS
+from core.spec.specs import (
     AgentSpec,
     ScenarioSpec,
     SpecError,

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from core import studies
-from core.evaluation import TrialResults
+from core.evaluation.evaluate import TrialResults
+from core.studies import catalog as studies
 
 CLAIMS = {"fig4a": "C1", "fig4b": "C2", "fig5a": "C3", "fig5b": "C4", "fig6": "C5", "fig7": None, "fig8": "C6"}
 
@@ -168,8 +168,8 @@ def test_fig6_full_trains_on_completion_and_fig78_have_u0():
 
 def test_completion_reward_is_the_system_reward_with_system_w_0():
     # two stacked runs on the same episodes and random actions: one on the system reward, one on "completion"
-    from core.learner import LearnerParams, TrainConfig, Trainer
-    from core.presets import DISASTER_RELIEF, uniform_team
+    from core.learning.learner import LearnerParams, TrainConfig, Trainer
+    from core.spec.presets import DISASTER_RELIEF, uniform_team
 
     lp = LearnerParams(eps_start=1.0, eps_end=1.0, num_envs=64, learning_starts=10**6)
     cfgs = [TrainConfig(DISASTER_RELIEF, uniform_team(3), episodes=64, seed=0, reward=r, learner=lp).validate()
@@ -187,7 +187,7 @@ def test_completion_reward_is_the_system_reward_with_system_w_0():
 def test_every_study_uses_a_scenario_its_reference_completes(name, quick):
     """Issue 13: a centralised full-information policy completes >= 80% of trials by the deadline, in the
     training view and in the evaluation view, at the study's own trial counts."""
-    from core.study_reference import REFERENCE_MIN, study_reference
+    from core.studies.reference import REFERENCE_MIN, study_reference
 
     p = studies.plan(name, quick)
     ref = study_reference(p.scenario, {v.label: v.team for v in p.spec.variants}, p.groups[0].eval)
@@ -198,8 +198,8 @@ def test_every_study_uses_a_scenario_its_reference_completes(name, quick):
 
 
 def test_the_study_reference_is_the_team_it_completes_least_often(monkeypatch):
-    from core import study_reference as sr
-    from core.presets import fig4_team
+    from core.spec.presets import fig4_team
+    from core.studies import reference as sr
 
     rates = {1: (0.95, 0.9), 2: (0.99, 0.7)}  # by the team's first fire capability (nh1: 1, nh0: 2)
     seen = []
@@ -220,8 +220,8 @@ def test_the_study_reference_is_the_team_it_completes_least_often(monkeypatch):
 
 
 def test_fig5_runs_on_the_calibrated_horizon_and_the_paper_s_is_a_variant():
-    from core import study_variants
-    from core.presets import DISASTER_RELIEF_AUX
+    from core.spec.presets import DISASTER_RELIEF_AUX
+    from core.studies import variants as study_variants
 
     for name in ("fig5a", "fig5b"):
         assert studies.plan(name).scenario.horizon == 90
@@ -229,7 +229,7 @@ def test_fig5_runs_on_the_calibrated_horizon_and_the_paper_s_is_a_variant():
         assert old.scenario == DISASTER_RELIEF_AUX
         assert {c.scenario.horizon for g in old.groups for c in g.configs} == {30}
     assert study_variants.scenario_for("fig5-h30", "fig4a", studies.DISASTER_RELIEF) is studies.DISASTER_RELIEF
-    from core.specs import SpecError
+    from core.spec.specs import SpecError
 
     with pytest.raises(SpecError, match="variants"):
         study_variants.parse("default,nonesuch")
@@ -237,7 +237,7 @@ def test_fig5_runs_on_the_calibrated_horizon_and_the_paper_s_is_a_variant():
 
 
 def test_robustness_table_has_every_claim_under_every_variant():
-    from core import robustness
+    from core.studies import robustness
 
     p = robustness.plan("fig4a", True, seeds=3, variants="last_known,fig5-h30")
     by = p.by_variant()
@@ -262,7 +262,7 @@ def test_robustness_table_has_every_claim_under_every_variant():
 
 
 def test_a_uniform_prior_variant_is_not_rerun_where_no_agent_has_u():
-    from core import robustness
+    from core.studies import robustness
 
     u_only = "u_additive,u_mixture,u_news"
     assert set(robustness.plan("fig4a", True, variants=u_only).runs_of.values()) == {"default"}

@@ -1,5 +1,5 @@
-"""core.sweep: expansion (runs = points x seeds, each config differs from the base only in the varied field),
-checks naming the field, and the summary against a plain recomputation from constructed results."""
+"""core.experiments.sweep: expansion (runs = points x seeds, each config differs from the base only in the
+varied field), checks naming the field, and the summary against a plain recomputation from constructed results."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from core import sweep
-from core.evaluation import OptimumResults, TrialResults, report
-from core.specs import SpecError, to_dict
+from core.evaluation.evaluate import OptimumResults, TrialResults, report
+from core.experiments import sweep
+from core.spec.specs import SpecError, to_dict
 
 BASE = {"preset": "fig4-nh1", "episodes": 16, "trials": 20}
 

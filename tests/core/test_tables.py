@@ -8,16 +8,16 @@ from core_strategies import madp_house, scenarios
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core import rng
-from core.presets import DISASTER_RELIEF, FIREFIGHTING_CLASSIC
-from core.specs import ScenarioSpec, TransitionParams
-from core.tables import (
+from core.model import rng
+from core.model.tables import (
     FIRE,
     build_tables,
     capability_effect,
     channel_matrix,
     initial_table,
 )
+from core.spec.presets import DISASTER_RELIEF, FIREFIGHTING_CLASSIC
+from core.spec.specs import ScenarioSpec, TransitionParams
 
 
 @settings(max_examples=80, deadline=None)
@@ -147,7 +147,7 @@ def test_channel_matrix():
 def test_categorical_never_picks_trailing_zero_probability():
     probs = np.array([0.3, 0.4, 1.0 - 0.3 - 0.4, 0.0])  # a row built as the tables build theirs
     assert np.cumsum(probs)[2] < 1.0  # the rounding that made this matter
-    u = np.array([1.0 - 2.0**-53, 0.0, 0.299, 0.301])  # 1 - 2^-53 is the largest uniform core.rng draws
+    u = np.array([1.0 - 2.0**-53, 0.0, 0.299, 0.301])  # 1 - 2^-53 is the largest uniform core.model.rng draws
     np.testing.assert_array_equal(rng.categorical(u, np.broadcast_to(probs, (4, 4))), [2, 0, 0, 1])
     # Zero-probability entries in the middle and at the front are skipped.
     np.testing.assert_array_equal(rng.categorical(np.array([0.0, 0.5, 0.99]), np.array([[0, 0.5, 0, 0.5]] * 3)),

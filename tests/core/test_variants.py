@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from core import variants as V
-from core.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
-from core.specs import SpecError, to_dict
+from core.spec import variants as V
+from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
+from core.spec.specs import SpecError, to_dict
 
 
 def _diff(a: dict, b: dict, prefix: str = "") -> set[str]:

@@ -10,7 +10,7 @@ import urllib.parse
 import pytest
 from dash_helpers import shot
 
-from core.configs import build_config
+from core.experiments.configs import build_config
 from storage import Storage
 from storage import runs as run_sql
 

@@ -10,7 +10,7 @@ import re
 import pytest
 from dash_helpers import shot
 
-from core.search_space import SearchSpace
+from core.experiments.search_space import SearchSpace
 
 pytestmark = pytest.mark.browser
 expect = pytest.importorskip("playwright.sync_api").expect

@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 from rel_helpers import ThreadServer
 from server_helpers import drain, train_body
 
-from core.configs import build_config
-from core.evaluation import EvalConfig
-from core.learner import config_from_dict
-from core.presets import PRESETS, SCENARIOS
-from core.specs import SpecError, agent_from_dict, scenario_from_dict, team_from_dict
+from core.evaluation.evaluate import EvalConfig
+from core.experiments.configs import build_config
+from core.learning.learner import config_from_dict
+from core.spec.presets import PRESETS, SCENARIOS
+from core.spec.specs import SpecError, agent_from_dict, scenario_from_dict, team_from_dict
 from server.api.app import create_app
 from server.api.schemas.common import MAX_ID
 

@@ -210,7 +210,7 @@ def outcome(client, job: dict) -> dict:
         study = client.get(f"/api/studies/{job['id']}").json()["results"]
         study["runs"] = [{k: v for k, v in r.items() if k != "run_id"} for r in study["runs"]]
         for v in study["studies"][job["request"]["name"]]["variants"]:
-            # the potential's value and statistics (core.potential) are sums whose last bit follows the BLAS
+            # the potential's value and statistics (core.potential.exact) are sums whose last bit follows the BLAS
             # thread count (OMP_NUM_THREADS=1 in a Ray task): equal to 12 digits; every trial of every
             # policy, the optimum's too, bit for bit
             v["potential"] = near(v["potential"])

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import pytest
 from pydantic import ValidationError
 
-from core.bounds import Bound, SpecError, _choice, _float, _int, trace_bounds
-from core.evaluation import EvalConfig
-from core.learner import LearnerParams
-from core.specs import (
+from core.evaluation.evaluate import EvalConfig
+from core.learning.learner import LearnerParams
+from core.spec.bounds import Bound, SpecError, _choice, _float, _int, trace_bounds
+from core.spec.specs import (
     BOUNDS,
     HORIZON_MAX,
     HOUSES_MAX,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from server_helpers import num, parse_csv
 
-from core.presets import PRESETS
-from core.specs import to_dict
+from core.spec.presets import PRESETS
+from core.spec.specs import to_dict
 
 T975 = {2: 4.302652730, 3: 3.182446305}  # t_{0.975, df}
 Z = 1.959963984540054

@@ -8,8 +8,8 @@ import math
 import pytest
 from server_helpers import drain, num, parse_csv, train_body
 
-from core.evaluation import ALL_BASELINES
-from core.learner import rolling
+from core.evaluation.evaluate import ALL_BASELINES
+from core.learning.learner import rolling
 
 JOB_FIELDS = {"id", "kind", "status", "progress", "run_id", "run_ids", "error", "pid", "created_at", "started_at",
               "finished_at", "episodes_done", "episodes_total", "elapsed", "eta"}

@@ -27,7 +27,7 @@ def test_presets_list_teams_scenarios_studies_and_limits(client):
 
 def test_model_tables_of_a_preset(client):
     r = client.get("/api/model", params={"preset": "fig4-nh1"})
-    if r.status_code == 503:  # core.model_tables not built yet
+    if r.status_code == 503:  # core.model.table_views not built yet
         assert "model tables" in r.json()["detail"]
     else:
         assert r.status_code == 200 and isinstance(r.json(), dict) and r.json()

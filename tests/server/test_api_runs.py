@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from core.configs import build_config
+from core.experiments.configs import build_config
 from storage import runs as run_sql
 
 

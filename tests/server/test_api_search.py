@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from server_helpers import FAST, drain, parse_csv
 
-from core.search_space import SearchSpace
+from core.experiments.search_space import SearchSpace
 
 SMALL = {"kind": "search", "team_size": 2, "ranges": {"fire": [0, 3], "rescue": [0, 3]},
          "budget": {"mean": {"fire": 1.5, "rescue": 1.5}}, "horizon": 5, "top": 2, "random": 1, "seeds": 2,

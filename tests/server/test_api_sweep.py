@@ -9,7 +9,7 @@ import json
 import pytest
 from server_helpers import FAST, drain, num, parse_csv
 
-from core import sweep
+from core.experiments import sweep
 from server.cli import main
 
 BODY = {"kind": "sweep", "preset": "fig4-nh1", "config": FAST, "episodes": 16, "trials": 20, "seeds": 2,

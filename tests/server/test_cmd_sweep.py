@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from core import sweep
-from core.specs import SpecError
+from core.experiments import sweep
+from core.spec.specs import SpecError
 from server.cli import main
 from server.cli.sweep import parse_values
 

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from core.evaluation import ALL_BASELINES
+from core.evaluation.evaluate import ALL_BASELINES
 from server import csvout
 from server.cli import main
 from server.cli import train as cmd_train

@@ -1,11 +1,11 @@
-"""`htlab train --seeds N`: N seeds stacked in one Trainer through core.pipeline, each a run directory that
+"""`htlab train --seeds N`: N seeds stacked in one Trainer through core.experiments.pipeline, each a run directory that
 trains, resumes and evaluates like a single run; with --trials, the evaluation table."""
 
 from __future__ import annotations
 
 import json
 
-from core import pipeline
+from core.experiments import pipeline
 from server.cli import main
 
 TINY = ["--preset", "fig4-nh1", "--episodes", "16", "--horizon", "10"]

@@ -12,9 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from server_helpers import same_results
 
-from core import pipeline, studies
-from core.learner import LearnerParams
-from core.specs import SpecError
+from core.experiments import pipeline
+from core.learning.learner import LearnerParams
+from core.spec.specs import SpecError
+from core.studies import catalog as studies
 from server.cli import main
 from server.executors import sizing
 from server.executors.processes import run_plans

@@ -3,7 +3,7 @@ results the local executor gives for the same seeds; cancel reaches the tasks (f
 worker's task is retried from its shipped checkpoint, visibly; the mailbox actor killed with messages in it
 restarts and loses none; a database that refuses a write requeues the job and the dispatcher backs off;
 shutdown checkpoints and requeues; `htlab serve --executor ray --ray-address` end to end; `run_plan_on_ray`
-equals `core.studies.run`; and without the extra, `--executor ray` says how to install it. (A node of a
+equals `core.studies.catalog.run`; and without the extra, `--executor ray` says how to install it. (A node of a
 two-node cluster lost mid-task: test_ray_cluster.py.)"""
 
 from __future__ import annotations
@@ -67,8 +67,8 @@ def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client,
 
 
 def test_run_plan_on_ray_equals_studies_run(ray_instance):
-    from core import studies
-    from core.learner import LearnerParams
+    from core.learning.learner import LearnerParams
+    from core.studies import catalog as studies
     from server.executors.ray_study import run_plan_on_ray
 
     lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
@@ -246,8 +246,8 @@ def test_a_run_is_the_same_bit_for_bit_stacked_or_alone():
     in a bigger stack, so an optimizer kernel whose rounding depends on the offset breaks it.)"""
     import torch
 
-    from core import studies
-    from core.learner import LearnerParams, Trainer
+    from core.learning.learner import LearnerParams, Trainer
+    from core.studies import catalog as studies
 
     lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
     configs = studies.plan("fig6", True, episodes=48, seeds=2, learner=lp).groups[0].configs[:4]

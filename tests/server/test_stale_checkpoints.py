@@ -1,8 +1,8 @@
 """A database deleted without its data dir must not hand its checkpoints to new runs."""
 
-from core import checkpoint
-from core.configs import build_config
-from core.learner import Trainer
+from core.experiments.configs import build_config
+from core.learning import checkpoint
+from core.learning.learner import Trainer
 from server.api.schemas.jobs import TrainJobCreate
 from server.api.submit import submit
 from server.settings import Settings

@@ -1,4 +1,4 @@
-"""Study jobs go through core.pipeline like `htlab reproduce`: a named study's job summary is reproduce's
+"""Study jobs go through core.experiments.pipeline like `htlab reproduce`: a named study's job summary is reproduce's
 summary (same statistics, histograms, curves, claims), and the studies API shows the baselines and the
 potential beside every variant, for named and custom studies."""
 
@@ -8,7 +8,7 @@ import json
 
 from server_helpers import FAST, drain
 
-from core import studies
+from core.studies import catalog as studies
 
 
 def _same(a, b) -> None:
@@ -77,7 +77,7 @@ def test_the_report_shows_the_three_valued_verdict_and_the_same_team_note():
 
 
 def test_a_study_job_under_variants_carries_reproduce_s_robustness_table(client, settings):
-    from core import robustness
+    from core.studies import robustness
 
     kw = {"episodes": 8, "seeds": 1, "trials": 16, "variants": ["last_known"]}
     job = client.post("/api/jobs", json={"kind": "study", "study": "fig4a", "quick": True, **kw}).json()

@@ -1,6 +1,7 @@
-"""No import cycle in core/, server/ or storage/: every `import` and `from ... import` of a module of
-these packages, at module level and inside functions alike (a lazy import that closes a cycle still
-ties the two modules together), read with `ast`; `if TYPE_CHECKING:` blocks are left out (never run)."""
+"""No import cycle and no broken layer in core/, server/, storage/ or bench/: every `import` and
+`from ... import` of a module of these packages, at module level and inside functions alike (a lazy
+import that closes a cycle still ties the two modules together), read with `ast`; `if TYPE_CHECKING:`
+blocks are left out (never run). The layers are LAYERS below, docs/architecture.md's tree."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("core", "server", "storage")
+PACKAGES = ("core", "server", "storage", "bench")
 
 
 def module_name(path: Path) -> str:
@@ -102,7 +103,9 @@ def test_the_reader_sees_imports_and_cycles(tmp_path):
     full = graph()
     assert "storage.migrations" in full["storage.db"]  # module level
     assert "storage.errors" in full["storage.migrations"]
-    assert "core.learner" in full["core.evaluation"]  # a lazy import inside a function counts
+    assert "core.learning.learner" in full["core.evaluation.evaluate"]  # a lazy import inside a function counts
+    assert "core.model.env" in full["core.model.pettingzoo_env"]  # `from core.model import env`: the module
+    assert "bench.suite" in full["bench.runner"]
     assert strongly_connected({"a": {"b"}, "b": {"a", "c"}, "c": set()}) == [{"a", "b"}]
 
 
@@ -135,7 +138,7 @@ def _reach(g, start) -> set[str]:
     return out
 
 
-def test_no_import_cycle_in_core_server_storage():
+def test_no_import_cycle_in_core_server_storage_bench():
     g = graph()
     found = strongly_connected(g)
     new = [c for c in found if c not in KNOWN]
@@ -145,3 +148,77 @@ def test_no_import_cycle_in_core_server_storage():
         raise AssertionError("import cycle: " + " -> ".join(cycle))
     gone = [c for c in KNOWN if c not in found]
     assert not gone, f"no longer a cycle, take it off KNOWN: {gone}"
+
+
+# Bottom to top: a module may import its own layer and the layers below, never one above. A module belongs
+# to the layer of the longest prefix that names it. core and storage are independent: neither imports the
+# other (FORBIDDEN), and neither imports server or bench.
+LAYERS: list[tuple[str, ...]] = [
+    ("core", "core.stats", "core.spec", "storage"),
+    ("core.model",),
+    ("core.potential",),
+    ("core.learning",),
+    ("core.evaluation",),
+    ("core.experiments",),
+    ("core.studies",),
+    ("server.settings", "server.versioning", "server.csvout", "server.search_csv", "server.progress",
+     "server.report"),  # shared by the api and the cli
+    ("server.jobs",),
+    ("server.executors",),
+    ("server.api",),
+    ("server.cli", "bench"),
+]
+FORBIDDEN = [("core", "storage"), ("core", "server"), ("core", "bench"), ("storage", "core"),
+             ("storage", "server"), ("storage", "bench"), ("server", "bench")]
+
+
+def _under(module: str, prefix: str) -> bool:
+    return module == prefix or module.startswith(prefix + ".")
+
+
+def layer_of(module: str) -> int:
+    best, rank = "", None
+    for i, layer in enumerate(LAYERS):
+        for prefix in layer:
+            if _under(module, prefix) and len(prefix) > len(best):
+                best, rank = prefix, i
+    if rank is None:
+        raise AssertionError(f"{module} is in no layer: add it to LAYERS")
+    return rank
+
+
+def layer_violations(g: dict[str, set[str]]) -> list[str]:
+    out = []
+    for m in sorted(g):
+        for dep in sorted(g[m]):
+            if layer_of(dep) > layer_of(m):
+                out.append(f"{m} imports {dep}, a layer above it")
+            out += [f"{m} imports {dep}: {a} never imports {b}" for a, b in FORBIDDEN
+                    if _under(m, a) and _under(dep, b)]
+    return out
+
+
+def test_the_layer_check_fails_on_a_planted_violation():
+    g = graph()
+    assert layer_of("core.model.env") < layer_of("core.learning.learner") < layer_of("core.studies.catalog")
+    planted = {**g, "core.model.env": g["core.model.env"] | {"core.learning.learner"}}
+    assert layer_violations(planted) == ["core.model.env imports core.learning.learner, a layer above it"]
+    planted = {**g, "storage.db": g["storage.db"] | {"core.spec.specs"}}
+    assert layer_violations(planted) == ["storage.db imports core.spec.specs: storage never imports core"]
+    planted = {**g, "core.spec.specs": g["core.spec.specs"] | {"storage.db"}}
+    assert layer_violations(planted) == ["core.spec.specs imports storage.db: core never imports storage"]
+
+
+def test_every_module_keeps_to_its_layer():
+    assert layer_violations(graph()) == []
+
+
+def test_the_folders_stay_small():
+    """docs/architecture.md's aims: no folder of core/ beyond 12 modules, no module of core/ over 400 lines."""
+    core = ROOT / "core"
+    for pkg in [core, *(d for d in core.iterdir() if (d / "__init__.py").is_file())]:
+        mods = [p for p in pkg.glob("*.py") if p.name != "__init__.py"]
+        assert len(mods) <= 12, f"{pkg.relative_to(ROOT)} holds {len(mods)} modules: split it"
+        for p in mods:
+            n = len(p.read_text().splitlines())
+            assert n <= 400, f"{p.relative_to(ROOT)} has {n} lines: split it"

@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from core.configs import build_config
+from core.experiments.configs import build_config
 from storage import Storage
 
 PRESETS = ("fig4-nh0", "fig4-nh1", "fig4-nh2", "firefighting-classic")

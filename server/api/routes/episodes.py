@@ -11,9 +11,9 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query
 
-from core.evaluation import EvalConfig
-from core.learner import config_from_dict
-from core.specs import SpecError
+from core.evaluation.evaluate import EvalConfig
+from core.learning.learner import config_from_dict
+from core.spec.specs import SpecError
 
 from ...jobs.units import eval_from_dict
 from ..deps import SettingsDep, StorageDep, found
@@ -41,8 +41,8 @@ def episode(storage: StorageDep, settings: SettingsDep, run_id: Id,
             trial: Annotated[IntIn(0, 99_999), Query(description="trial index of the evaluation, 0..trials-1")] = 0,
             policy: Annotated[PolicyName, Query(description="who acts: the trained team or a baseline")] = "team",
             eval_id: Annotated[IntIn(1, MAX_ID) | None, Query(description="default: the latest")] = None):
-    from core import checkpoint
-    from core.replay import replay, setup
+    from core.evaluation.replay import replay, setup
+    from core.learning import checkpoint
 
     cfg = config_from_dict(found(storage.get_run(run_id), "run", run_id)["config"])
     ec = _protocol(storage, run_id, eval_id)

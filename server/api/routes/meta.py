@@ -6,9 +6,9 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
-from core.learner import LearnerParams
-from core.presets import PRESETS, SCENARIOS
-from core.specs import to_dict
+from core.learning.learner import LearnerParams
+from core.spec.presets import PRESETS, SCENARIOS
+from core.spec.specs import to_dict
 
 from ...versioning import code_version
 from ..deps import StorageDep
@@ -30,7 +30,8 @@ def health(request: Request, storage: StorageDep):
 
 def _studies() -> list[dict]:
     try:
-        from core import studies, study_variants
+        from core.studies import catalog as studies
+        from core.studies import variants as study_variants
     except ModuleNotFoundError:
         return []
     known = study_variants.available()
@@ -63,8 +64,8 @@ PresetParam = Annotated[Literal[tuple(PRESETS)], Query(description="a preset nam
 def model(preset: PresetParam):
     """The model's tables for a preset's scenario and team size (what `htlab model --json` prints)."""
     try:
-        from core.model_tables import model_json
+        from core.model.table_views import model_json
     except ModuleNotFoundError:
-        raise ApiError(503, "model tables are not available yet in this build (core.model_tables)") from None
+        raise ApiError(503, "model tables are not available yet in this build (core.model.table_views)") from None
     p = PRESETS[preset]
     return model_json(p.scenario, p.team.n)

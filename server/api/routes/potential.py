@@ -1,6 +1,6 @@
 """GET /api/potential?preset=NAME[&heavy=true&horizon=H], POST /api/potential {train job body}.
 
-The team's potential (core.potential): the exact centralised full-information optimum under the
+The team's potential (core.potential.exact): the exact centralised full-information optimum under the
 evaluation protocol, or beyond the solver's budget the labelled look-ahead heuristic; what
 `htlab potential --json` prints. Computed in the request (exact solutions are cached in-process).
 """
@@ -11,8 +11,8 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query
 
-from core.evaluation import potential_report
-from core.presets import PRESETS
+from core.evaluation.evaluate import potential_report
+from core.spec.presets import PRESETS
 
 from ..errors import ApiError
 from ..schemas.bounds import BOUNDS

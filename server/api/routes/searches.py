@@ -1,6 +1,6 @@
 """POST /api/searches/preview, GET /api/searches/{job_id} and its tables as CSV.
 
-A search is submitted as a job (POST /api/jobs, kind "search"); its summary (core.search.results) is
+A search is submitted as a job (POST /api/jobs, kind "search"); its summary (core.experiments.search.results) is
 stored like a study's, keyed by the job id.
 """
 

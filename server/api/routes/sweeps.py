@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Response
 
-from core import sweep
+from core.experiments import sweep
 
 from ...csvout import csv_response
 from ..deps import StorageDep, job_of_kind

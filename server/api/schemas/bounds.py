@@ -1,8 +1,8 @@
 """Every bound the API documents and enforces, taken from the core, never written again here.
 
-core.specs' tables (agent, team, scenario, transition, observation, comm) are the ones its
+core.spec.specs' tables (agent, team, scenario, transition, observation, comm) are the ones its
 validators check; LearnerParams', EvalConfig's and TrainConfig's are read off their validators
-(core.bounds.trace_bounds), so a range changed in core/learner.py or core/evaluation.py moves
+(core.spec.bounds.trace_bounds), so a range changed in core/learning/learner.py or core/evaluation/evaluate.py moves
 the OpenAPI document and GET /api/presets `limits` with it. The server's own work caps
 (episodes per run, study seeds) are the only additions, and they only tighten a core bound.
 """
@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 
-from core import sweep
-from core.bounds import Bound, trace_bounds
-from core.evaluation import EvalConfig
-from core.learner import REWARDS, LearnerParams, TrainConfig
-from core.specs import BOUNDS as SPEC_BOUNDS
-from core.specs import HORIZON_MAX, AgentSpec, ScenarioSpec, TeamSpec
+from core.evaluation.evaluate import EvalConfig
+from core.experiments import sweep
+from core.learning.learner import REWARDS, LearnerParams, TrainConfig
+from core.spec.bounds import Bound, trace_bounds
+from core.spec.specs import BOUNDS as SPEC_BOUNDS
+from core.spec.specs import HORIZON_MAX, AgentSpec, ScenarioSpec, TeamSpec
 
 MAX_EPISODES = 100_000  # a server cap on one run's episodes (core allows more: bench and CLI runs)
 MAX_STUDY_SEEDS = 10  # seeds per variant of a study request (each is a run trained on this machine)
@@ -50,7 +50,7 @@ def limits() -> dict:
         "houses": sc["houses"].pair(), "horizon": sc["horizon"].pair(), "levels": sc["levels"].pair(),
         "auxiliary": sc["auxiliary"].pair(), "seeds": [1, MAX_STUDY_SEEDS],
         "num_envs": BOUNDS["learner"]["num_envs"].pair(),
-        # a sweep job: values per varied field, and fields varied (two make a grid); core/sweep.py's bounds
+        # a sweep job: values per varied field, and fields varied (two make a grid); core/experiments/sweep.py's bounds
         "sweep_values": sweep.SWEEP_BOUNDS["values"].pair(), "sweep_fields": sweep.SWEEP_BOUNDS["vary"].pair(),
     }
     return {**pairs, "bounds": {sec: {k: b.as_dict() for k, b in table.items()} for sec, table in BOUNDS.items()}}

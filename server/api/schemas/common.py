@@ -10,7 +10,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
-from core.bounds import SpecError, _float, _frange, _int
+from core.spec.bounds import SpecError, _float, _frange, _int
 
 
 class Strict(BaseModel):
@@ -24,7 +24,7 @@ def _fmt(x: float) -> str:
 
 
 def _core(check, kind: str, message=None):
-    """A pydantic validator around a core check (core.bounds): the same rule; the core's message, or
+    """A pydantic validator around a core check (core.spec.bounds): the same rule; the core's message, or
     `message(value)` (numbers printed short), the field named by the error handler. Text is read as
     a number first (query strings; lenient bodies)."""
 

@@ -6,9 +6,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from core.presets import PRESETS
-from core.studies import STUDIES
-from core.study_variants import available as study_variants
+from core.spec.presets import PRESETS
+from core.studies.catalog import STUDIES
+from core.studies.variants import available as study_variants
 from storage import JobKind, JobStatus
 
 from .bounds import BOUNDS, MAX_STUDY_SEEDS

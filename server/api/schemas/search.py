@@ -1,6 +1,6 @@
 """A design search (POST /api/jobs kind "search", POST /api/searches/preview) and its results.
 
-Every range is core.search_space.SEARCH_BOUNDS' (or the scenario's and learner's, via
+Every range is core.experiments.search_space.SEARCH_BOUNDS' (or the scenario's and learner's, via
 schemas/specs.py), so the document states what the core checks; the cross-field rules (a budget
 some composition satisfies, mean x team_size whole, lo <= hi) stay the core's and come back as a
 422 naming the field.
@@ -12,9 +12,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field
 
-from core.presets import PRESETS
-from core.search_space import DEFAULTS, SEARCH_BOUNDS
-from core.specs import CAPABILITY_MAX
+from core.experiments.search_space import DEFAULTS, SEARCH_BOUNDS
+from core.spec.presets import PRESETS
+from core.spec.specs import CAPABILITY_MAX
 from storage import JobKind
 
 from .bounds import BOUNDS
@@ -96,7 +96,7 @@ class SearchSpaceIn(Strict):
     seed: _opt("seed", "random candidates, sampler and training seeds") = None
 
     def space_dict(self) -> dict:
-        """The request as core.search_space reads it (what was not given takes the core default)."""
+        """The request as core.experiments.search_space reads it (what was not given takes the core default)."""
         return self.model_dump(exclude_none=True, exclude={"kind", "tags"}) | (
             {"decision": self.decision.model_dump(exclude_unset=True)} if self.decision is not None else {})
 

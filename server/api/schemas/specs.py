@@ -16,10 +16,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, create_model
 
-from core.bounds import Bound
-from core.evaluation import EvalConfig
-from core.learner import LearnerParams
-from core.specs import AgentSpec, CommParams, ObservationParams, ScenarioSpec, TeamSpec, TransitionParams
+from core.evaluation.evaluate import EvalConfig
+from core.learning.learner import LearnerParams
+from core.spec.bounds import Bound
+from core.spec.specs import AgentSpec, CommParams, ObservationParams, ScenarioSpec, TeamSpec, TransitionParams
 
 from .bounds import BOUNDS, MAX_EPISODES
 from .common import Bool, FloatIn, IntIn, PresetName, Seed, Strict

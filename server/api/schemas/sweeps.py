@@ -1,7 +1,7 @@
 """The sweep job's request (kind "sweep") and the GET /api/sweeps/{job_id} response.
 
-Every limit comes from core.sweep (fields, values per field, fields per sweep, seeds, agent indices);
-a value's range is its field's Bound, checked by core.sweep.parse at submit time (a 422 naming
+Every limit comes from core.experiments.sweep (fields, values per field, fields per sweep, seeds, agent indices);
+a value's range is its field's Bound, checked by core.experiments.sweep.parse at submit time (a 422 naming
 `vary[i].values[j]` and the range) since it depends on which field the entry varies.
 """
 
@@ -12,9 +12,9 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
-from core import sweep
-from core.bounds import SpecError, _int
-from core.presets import PRESETS
+from core.experiments import sweep
+from core.spec.bounds import SpecError, _int
+from core.spec.presets import PRESETS
 from storage import JobKind
 
 from .bounds import BOUNDS
@@ -92,7 +92,7 @@ class SweepJobCreate(Strict):
     checkpoint_every: IntIn(1, MAX_EPISODES) | None = None
 
     def spec(self) -> dict[str, Any]:
-        """The core.sweep spec of this body (the job's fields, without tags and checkpointing)."""
+        """The core.experiments.sweep spec of this body (the job's fields, without tags and checkpointing)."""
         d = self.model_dump(exclude_none=True, exclude={"kind", "tags", "checkpoint_every", "vary"})
         d["vary"] = [v.model_dump(exclude_none=True, exclude={"values"}) | {"values": list(v.values)}
                      for v in self.vary]
@@ -106,4 +106,4 @@ class SweepPublic(BaseModel):
     progress: float
     runs: int = Field(description="points x seeds")
     request: dict[str, Any]
-    results: dict[str, Any] | None = Field(description="core.sweep's summary once the job succeeded")
+    results: dict[str, Any] | None = Field(description="core.experiments.sweep's summary once the job succeeded")

@@ -18,7 +18,7 @@ How it works (docs/scaling.md has the operator's view), module by module:
   `runs_per_task`; an evaluate job is one task), applies their messages to SQLite (the server stays the
   only writer of the database and of its checkpoint directory) and ends the job through the outcome
   function the local worker uses (server/executors/outcome.py).
-* `tasks`: a task runs the local workers' job code (`server.jobs.units`, i.e. core.pipeline) through a
+* `tasks`: a task runs the local workers' job code (`server.jobs.units`, i.e. core.experiments.pipeline) through a
   `TaskContext`: each write becomes a message to the mailbox. A task on another node cannot write the
   server's disk: it checkpoints into a scratch directory of its own node and ships the files (state.pt +
   config.json, as bytes); the driver writes them where a local executor would have put them. A retried or

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import ray
 
-from core import checkpoint
+from core.learning import checkpoint
 
 from ...jobs import Cancelled, Interrupted, run_search, run_study, run_sweep, run_train
 from ...jobs.context import JobContext, Stopper, StorageContext

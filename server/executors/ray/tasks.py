@@ -1,6 +1,6 @@
 """The task side: a share of a job (some runs of its units, or an evaluate job) run as one Ray task.
 
-A task runs the local workers' job code (server.jobs: `run_units`, `run_evaluate`, i.e. core.pipeline)
+A task runs the local workers' job code (server.jobs: `run_units`, `run_evaluate`, i.e. core.experiments.pipeline)
 through a `TaskContext`: reads come with the task's arguments, and each write (runs started, a round's
 curve points and progress, a checkpoint, runs finished, an evaluation) becomes a message posted, in order,
 to the mailbox. Checkpoints are written to a scratch directory of the task's node and shipped as bytes.
@@ -16,7 +16,7 @@ from typing import Any
 
 import ray
 
-from core import checkpoint
+from core.learning import checkpoint
 from storage.files import RunFiles, remove_tree
 
 from ...jobs import Cancelled, Interrupted, run_evaluate
@@ -25,7 +25,7 @@ from ...jobs.units import run_units
 from ...versioning import code_version
 from .mailbox import Poster
 
-CHECKPOINT_FILES = (checkpoint.STATE, checkpoint.CONFIG)  # written in this order, like core.checkpoint.save
+CHECKPOINT_FILES = (checkpoint.STATE, checkpoint.CONFIG)  # written in this order, like core.learning.checkpoint.save
 
 
 class TaskContext(JobContext):

@@ -1,0 +1,157 @@
+"""The learner's configuration: `LearnerParams` (every option documented and validated, the
+field name in each error), `TrainConfig` (one run: scenario, team, episodes, seed, reward) and the
+epsilon schedule. docs/model.md, "Learner", gives the defaults and the measurements behind them."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from core.learning import inputs as agent_inputs
+from core.spec.specs import (
+    ScenarioSpec,
+    SpecError,
+    TeamSpec,
+    _choice,
+    _float,
+    _from_dict,
+    _int,
+    scenario_from_dict,
+    team_from_dict,
+    to_dict,
+)
+
+REWARDS = ("belief", "system", "completion")  # completion: the system reward with system_w = 0
+TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's Q_target(b', argmax Q_online)
+LOSSES = ("mse", "huber")
+HORIZONS = ("infinite", "finite")
+MIXERS = ("none", "vdn")
+
+
+@dataclass(frozen=True)
+class LearnerParams:
+    hidden: tuple[int, ...] = (64, 64)
+    lr: float = 3e-4
+    batch_size: int = 64
+    buffer_size: int = 20_000  # transitions per agent
+    learning_starts: int = 1_000  # transitions per agent before the first update
+    train_every: int = 1  # environment steps per gradient update
+    target_every: int = 100  # gradient updates between target-network copies
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_fraction: float = 0.5  # share of the episodes over which epsilon anneals linearly
+    num_envs: int = 8  # parallel episodes per run
+    gamma: float | None = None  # None: the scenario's discount (capped at 0.99 unless horizon = "finite")
+    # Inputs besides the belief, each known to the agent itself (core.learning.inputs.extra_inputs): "heard" (the
+    # houses this step's message headers put the teammates it heard at), "clock" (the step).
+    inputs: tuple[str, ...] = ()
+    # "finite": no bootstrap from the horizon's last step (the objective sums to h); needs "clock".
+    horizon: str = "infinite"
+    target: str = "max"  # "max" (Eq. 5) or "double" (Double DQN)
+    loss: str = "mse"  # "mse" (Eq. 5) or "huber" (smooth L1, beta 1)
+    # "none": independent learners (Algorithm 1, the paper's). "vdn": centralised training, the loss
+    # on the sum of the run's agents' Q against the mean of their rewards (VDN); execution unchanged.
+    mixer: str = "none"
+
+    def validate(self, prefix: str = "learner") -> LearnerParams:
+        hidden = self.hidden
+        if not isinstance(hidden, list | tuple) or not 1 <= len(hidden) <= 4:
+            raise SpecError(f"{prefix}.hidden", "must list 1..4 layer sizes")
+        hidden = tuple(_int(f"{prefix}.hidden[{i}]", h, 1, 1024) for i, h in enumerate(hidden))
+        return LearnerParams(
+            hidden=hidden,
+            lr=_float(f"{prefix}.lr", self.lr, 0.0, 1.0, lo_open=True),
+            batch_size=_int(f"{prefix}.batch_size", self.batch_size, 1, 4096),
+            buffer_size=_int(f"{prefix}.buffer_size", self.buffer_size, 1, 1_000_000),
+            learning_starts=_int(f"{prefix}.learning_starts", self.learning_starts, 0, 1_000_000),
+            train_every=_int(f"{prefix}.train_every", self.train_every, 1, 1000),
+            target_every=_int(f"{prefix}.target_every", self.target_every, 1, 1_000_000),
+            eps_start=_float(f"{prefix}.eps_start", self.eps_start, 0.0, 1.0),
+            eps_end=_float(f"{prefix}.eps_end", self.eps_end, 0.0, 1.0),
+            eps_fraction=_float(f"{prefix}.eps_fraction", self.eps_fraction, 0.0, 1.0),
+            num_envs=_int(f"{prefix}.num_envs", self.num_envs, 1, 1024),
+            gamma=None if self.gamma is None else _float(f"{prefix}.gamma", self.gamma, 0.0, 1.0),
+            inputs=self._inputs(prefix),
+            horizon=_choice(f"{prefix}.horizon", self.horizon, HORIZONS),
+            target=_choice(f"{prefix}.target", self.target, TARGETS),
+            loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
+            mixer=_choice(f"{prefix}.mixer", self.mixer, MIXERS),
+        ).check(prefix)
+
+    def _inputs(self, prefix: str) -> tuple[str, ...]:
+        if not isinstance(self.inputs, list | tuple):
+            raise SpecError(f"{prefix}.inputs", f"must list some of {', '.join(agent_inputs.INPUTS)}")
+        chosen = {_choice(f"{prefix}.inputs[{i}]", x, agent_inputs.INPUTS) for i, x in enumerate(self.inputs)}
+        return tuple(x for x in agent_inputs.INPUTS if x in chosen)  # canonical order, no repeats
+
+    def check(self, prefix: str) -> LearnerParams:
+        if self.horizon == "finite" and "clock" not in self.inputs:
+            raise SpecError(f"{prefix}.horizon", "\"finite\" needs \"clock\" in inputs (the value depends on the step)")
+        return self
+
+    def discount(self, scenario: ScenarioSpec) -> float:
+        # Without a horizon the target always bootstraps, so an undiscounted one would never settle.
+        if self.gamma is not None:
+            return self.gamma
+        return scenario.discount if self.horizon == "finite" else min(scenario.discount, 0.99)
+
+    def input_dim(self, scenario: ScenarioSpec, n: int) -> int:
+        extra = {"heard": (n - 1) * scenario.houses, "clock": scenario.horizon}
+        return scenario.houses * scenario.demands * scenario.levels + sum(extra[x] for x in self.inputs)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    scenario: ScenarioSpec
+    team: TeamSpec
+    episodes: int = 500
+    seed: int = 0
+    reward: str = "belief"  # training reward: each agent's belief reward, or the system reward
+    learner: LearnerParams = field(default_factory=LearnerParams)
+    preset: str = ""
+
+    def validate(self, prefix: str = "config") -> TrainConfig:
+        sc = self.scenario if isinstance(self.scenario, ScenarioSpec) else scenario_from_dict(
+            self.scenario, f"{prefix}.scenario")
+        tm = self.team if isinstance(self.team, TeamSpec) else team_from_dict(self.team, f"{prefix}.team")
+        lp = self.learner if isinstance(self.learner, LearnerParams) else _from_dict(
+            LearnerParams, self.learner, f"{prefix}.learner")
+        if self.reward not in REWARDS:
+            raise SpecError(f"{prefix}.reward", f"must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        return TrainConfig(
+            scenario=sc.validate(f"{prefix}.scenario"),
+            team=tm.validate(f"{prefix}.team"),
+            episodes=_int(f"{prefix}.episodes", self.episodes, 1, 1_000_000),
+            seed=_int(f"{prefix}.seed", self.seed, 0, 2**63 - 1),
+            reward=self.reward,
+            learner=lp.validate(f"{prefix}.learner"),
+            preset=str(self.preset),
+        )
+
+    @property
+    def rounds(self) -> int:
+        return math.ceil(self.episodes / self.learner.num_envs)
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+
+def config_from_dict(data: Any, prefix: str = "config") -> TrainConfig:
+    return _from_dict(TrainConfig, data, prefix).validate(prefix)
+
+
+def stack_key(c: TrainConfig) -> tuple:
+    """Runs can share one Trainer when everything but seed, team values and reward agrees."""
+    return (c.scenario, c.team.n, c.learner, c.rounds)
+
+
+def epsilon_at(lp: LearnerParams, episode: int, episodes: int) -> float:
+    span = max(1.0, lp.eps_fraction * episodes)
+    frac = min(1.0, episode / span)
+    return lp.eps_start + frac * (lp.eps_end - lp.eps_start)
+
+
+def replace_config(cfg: TrainConfig, **changes) -> TrainConfig:
+    return dataclasses.replace(cfg, **changes).validate()
