@@ -9,11 +9,10 @@ core.evaluation.evaluate.rollout, Σ_{t<h} γ^t R(levels after step t+1):
     W_{t+1}(s') = R(E(s')) + γ V_{t+1}(E(s'))   E = the sudden event if step t+1 is its step
     Q_t(s, a)   = Σ_{s'} Π_h P_h(s'_h | s_h, nb_h(s), k_h(a)) W_{t+1}(s'),   V_t = max_a Q_t
 
-Batched, with no loop over states: houses transition independently given the
-current state, so Q is contracted one house axis at a time (`_contract`): the
-house's next level is summed out by one [M, X M] matrix product (M = L^D levels
-of a house; the product of its fire and rescue rows, at most 2 x 2 nonzero next
-levels per row; dense products in torch beat the four sparse gathers 3-10x).
+Batched, with no loop over states: houses transition independently given the current state, so Q
+is contracted one house axis at a time (`_contract`): the house's next level is summed out by one
+[M, X M] matrix product (M = L^D levels of a house; the product of its fire and rescue rows; dense
+products in torch beat the sparse gathers 3-10x).
 The neighbour bit nb_h (a line neighbour's current fire > 0) couples houses:
 house h's bit about house h+1 stays a pending axis of size X = 2 until house
 h+1's current level is indexed, then the next product resolves it (only its
@@ -257,6 +256,7 @@ class Solution:
     policy: np.ndarray | None  # [h, S] int16 joint action index (None for a policy evaluation)
     seconds: float  # wall time
     cpu_seconds: float = 0.0  # this process's CPU time (steadier than wall time on a shared machine)
+    values: np.ndarray | None = None  # [h + 1, S] V_t of every state (V_h = 0): Q*_t follows by one backup
 
     def value(self, heavy: bool | None = None) -> float:
         """Expected value from b⁰ (the scenario's start, or random / heavy)."""
@@ -265,8 +265,7 @@ class Solution:
 
 @contextmanager
 def one_thread():
-    """torch on one thread for the solver's products: they are small (at most [M, 2M] @ [2M, S/M]),
-    and on a shared 2-core machine a second thread only spins (docs/performance.md)."""
+    """torch on one thread for the solver's small products (a second thread only spins: docs/performance.md)."""
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -288,7 +287,8 @@ def _solve(problem: Problem) -> Solution:
     # Argmax of Q - TIE * rank: exact ties go to the most preferred action, near-ties within TIE too.
     penalty = TIE * problem.preference[rep] / max(1, len(problem.joint))
     policy = np.empty((H, S), dtype=np.int16)
-    V = np.zeros(S)
+    values = np.zeros((H + 1, S))
+    V = values[H]
     for t in reversed(range(H)):
         W = problem.target(V, t)
         best = np.full(S, -np.inf)
@@ -299,43 +299,9 @@ def _solve(problem: Problem) -> Solution:
             Qp = Q - penalty[leaf]
             chosen[Qp > best_p] = leaf
             np.maximum(best_p, Qp, out=best_p)
-        V = best
+        V = values[t] = best
         policy[t] = rep[chosen]
-    return Solution(problem, V, policy, time.perf_counter() - t0, time.process_time() - c0)
-
-
-def evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
-    """Exact value of a fixed policy by the same backups: a joint action [n] held every step,
-    a table [h, S] of joint action indices, or "random" (uniform joint action each step)."""
-    with one_thread():
-        return _evaluate(problem, policy)
-
-
-def _evaluate(problem: Problem, policy: np.ndarray | str) -> Solution:
-    t0, c0 = time.perf_counter(), time.process_time()
-    S, H = problem.states, problem.scenario.horizon
-    _, rep, leaf_of = problem.leaves
-    if isinstance(policy, str):
-        if policy != "random":
-            raise ValueError(f"policy: unknown {policy!r}")
-        weight = np.bincount(leaf_of, minlength=len(rep)) / len(leaf_of)
-        table = None
-    else:
-        policy = np.asarray(policy)
-        if policy.ndim == 1:  # one joint action held throughout
-            a = int(np.ravel_multi_index(tuple(policy), (problem.scenario.houses,) * len(policy)))
-            table = np.full((H, S), a)
-        else:
-            table = policy
-    V = np.zeros(S)
-    for t in reversed(range(H)):
-        W = problem.target(V, t)
-        new = np.zeros(S)
-        leaf_t = None if table is None else leaf_of[table[t]]
-        for leaf, Q in problem.backup(W):
-            new += weight[leaf] * Q if table is None else np.where(leaf_t == leaf, Q, 0.0)
-        V = new
-    return Solution(problem, V, None, time.perf_counter() - t0, time.process_time() - c0)
+    return Solution(problem, V, policy, time.perf_counter() - t0, time.process_time() - c0, values)
 
 
 class OptimalPolicy:
@@ -358,14 +324,20 @@ def solved(params: env.EnvParams) -> Solution | None:
         pb = Problem(one)
         if not pb.fits():
             return None
-        if len(_SOLVED) >= _SOLVED_MAX:
+        sol = solve(pb)
+        while _SOLVED and (len(_SOLVED) >= _SOLVED_MAX or sum(_nbytes(x) for x in _SOLVED.values())
+                           + _nbytes(sol) > _SOLVED_BYTES):
             _SOLVED.pop(next(iter(_SOLVED)))
-        _SOLVED[key] = solve(pb)
+        _SOLVED[key] = sol
     return _SOLVED[key]
 
 
-_SOLVED: dict[tuple, Solution] = {}  # a few MB each (the policy table is h x S int16)
-_SOLVED_MAX = 8
+_SOLVED: dict[tuple, Solution] = {}  # h x S int16 policy, (h + 1) x S float64 values: 4 MB at 3 houses, 120 at 4
+_SOLVED_MAX, _SOLVED_BYTES = 8, 512 * 2**20
+
+
+def _nbytes(sol: Solution) -> int:
+    return sum(a.nbytes for a in (sol.V0, sol.policy, sol.values) if a is not None)
 
 
 def _key(params: env.EnvParams) -> tuple:

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from core.evaluation.evaluate import EvalConfig, baseline_policy, eval_params, rollout, trial_keys
 from core.model.reference import reference_system_reward, reference_transition_probs
 from core.model.tables import FIRE, build_tables
-from core.potential.exact import OptimalPolicy, Problem, evaluate, problem_for, solve
+from core.potential.exact import OptimalPolicy, Problem, problem_for, solve
+from core.potential.fixed import evaluate
 from core.potential.sharing import Sharing, first_decision
 from core.spec import presets
 from core.spec.specs import AgentSpec, ScenarioSpec, TeamSpec, TransitionParams
