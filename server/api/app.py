@@ -113,7 +113,9 @@ def create_app(db_path: str | Path | None = None, *, storage: Storage | None = N
             if executor is not None:
                 executor.stop()
 
+    # operationId = the route function's name (create_job, get_run, ...): what a generated client calls it
     app = FastAPI(title="htlab", version=code_version(), lifespan=lifespan, docs_url=None, redoc_url=None,
+                  generate_unique_id_function=lambda route: route.name,
                   description="Design heterogeneous multi-agent teams: train, evaluate and compare them. "
                               "Errors are JSON {detail, field}. See docs/api.md.")
     app.state.storage, app.state.settings, app.state.executor = storage, settings, executor

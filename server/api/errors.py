@@ -20,7 +20,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from core.spec.specs import SpecError
 from storage import KINDS, StorageError
 
-from .schemas.common import PATTERN_TEXT
+from .schemas.common import FORM_TAGS, PATTERN_TEXT
 
 log = logging.getLogger("htlab.api")
 SOURCES = ("body", "query", "path", "header", "cookie")
@@ -49,8 +49,7 @@ def field_path(loc: tuple | list) -> str | None:
     parts = list(loc)
     if parts and parts[0] in SOURCES:
         parts.pop(0)
-    if parts and parts[0] in KINDS:  # the discriminated union's tag
-        parts.pop(0)
+    parts = [p for p in parts if p not in FORM_TAGS]  # which form of a body was read (schemas/common.py)
     out = ""
     for p in parts:
         out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
@@ -67,7 +66,7 @@ def _message(err: dict[str, Any]) -> tuple[str | None, str]:
         return field, "required"
     if t == "extra_forbidden":
         return field, "unknown field"
-    if t == "literal_error":
+    if t in ("literal_error", "enum"):
         return field, f"must be one of {ctx.get('expected', '?')}, got {got!r}"
     if t == "union_tag_invalid":
         return "kind", f"must be one of {', '.join(KINDS)}, got {ctx.get('tag')!r}"

@@ -23,21 +23,29 @@ from ..settings import Settings
 from ..versioning import code_version
 from . import limits
 from .errors import ApiError
-from .schemas.jobs import EvaluateJobCreate, StudyJobCreate, TrainJobCreate, TrainSpec
+from .schemas.jobs import (
+    ConfigRunIn,
+    EvaluateJobCreate,
+    PresetRunIn,
+    StudyCustomJobCreate,
+    StudyNamedJobCreate,
+    TrainSpec,
+)
 from .schemas.specs import EvaluationIn
 
 CUSTOM_STUDY_TRIALS = 500
 
 
-def build_train_config(spec: TrainSpec, prefix: str = "") -> TrainConfig:
+def build_train_config(spec: PresetRunIn | ConfigRunIn | TrainSpec, prefix: str = "") -> TrainConfig:
     config = spec.config.model_dump(exclude_unset=True) if spec.config is not None else None
-    if spec.preset is None:
+    preset = getattr(spec, "preset", None)  # a ConfigRunIn has none
+    if preset is None:
         for key in ("scenario", "team"):
             if key not in (config or {}):
                 f = f"{prefix}.config.{key}" if prefix else f"config.{key}"
                 raise ApiError(422, f"{f}: required when no preset is given", f)
     try:
-        cfg = build_config(spec.preset, config, episodes=spec.episodes, seed=spec.seed, horizon=spec.horizon,
+        cfg = build_config(preset, config, episodes=spec.episodes, seed=spec.seed, horizon=spec.horizon,
                            reward=spec.reward, num_envs=spec.num_envs)
         limits.check_config(cfg)
     except SpecError as e:
@@ -97,7 +105,8 @@ def plan_units(plan: pipeline.Plan, tags: list[str], *, field: str, max_episodes
     return runs_new, units, total
 
 
-def submit_train(storage: Storage, settings: Settings, body: TrainJobCreate) -> dict:
+def submit_train(storage: Storage, settings: Settings, body) -> dict:
+    """A TrainPresetJobCreate or TrainConfigJobCreate."""
     cfg = build_train_config(body)
     ec = build_eval(body.evaluation, cfg, prefix="evaluation")
     plan = {"units": [{"runs": [0], "eval": eval_to_dict(ec) if ec else None}],
@@ -121,11 +130,13 @@ def submit_evaluate(storage: Storage, settings: Settings, body: EvaluateJobCreat
                               max_attempts=settings.max_attempts)
 
 
-def submit_study(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
-    return _study_preset(storage, settings, body) if body.study else _study_configs(storage, settings, body)
+def submit_study(storage: Storage, settings: Settings, body: StudyNamedJobCreate | StudyCustomJobCreate) -> dict:
+    if isinstance(body, StudyNamedJobCreate):
+        return _study_preset(storage, settings, body)
+    return _study_configs(storage, settings, body)
 
 
-def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
+def _study_preset(storage: Storage, settings: Settings, body: StudyNamedJobCreate) -> dict:
     try:
         from core.studies import catalog as studies
     except ModuleNotFoundError:
@@ -147,7 +158,7 @@ def _study_preset(storage: Storage, settings: Settings, body: StudyJobCreate) ->
                               episodes_total=total, max_attempts=settings.max_attempts)
 
 
-def _study_configs(storage: Storage, settings: Settings, body: StudyJobCreate) -> dict:
+def _study_configs(storage: Storage, settings: Settings, body: StudyCustomJobCreate) -> dict:
     cfgs = [build_train_config(item, prefix=f"configs[{i}]") for i, item in enumerate(body.configs)]
     variants = [item.label or f"c{i}" for i, item in enumerate(body.configs)]
     labels, seen = [], set()

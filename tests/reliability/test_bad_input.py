@@ -89,14 +89,15 @@ def _schemas(app):
 
 def job_bodies(app) -> st.SearchStrategy:
     _, defs = _schemas(app)
-    kinds = [from_schema(defs[n], defs) for n in ("TrainJobCreate", "EvaluateJobCreate", "StudyJobCreate")]
+    kinds = [from_schema(defs[n], defs) for n in ("TrainPresetJobCreate", "TrainConfigJobCreate", "EvaluateJobCreate",
+                                                  "StudyNamedJobCreate", "StudyCustomJobCreate")]
     return st.one_of(*kinds, st.dictionaries(st.sampled_from(["kind", "preset", "config", "x"]), junk, max_size=3))
 
 
 # (container schema, its place in a body, a valid body to put a value there)
-MUTABLE = [("TrainJobCreate", ""), ("ConfigIn", "config"), ("ScenarioIn", "config.scenario"),
+MUTABLE = [("TrainPresetJobCreate", ""), ("ConfigIn", "config"), ("ScenarioIn", "config.scenario"),
            ("LearnerIn", "config.learner"), ("AgentIn", "config.team.agents[0]"), ("EvaluationIn", "evaluation"),
-           ("StudyJobCreate", "study:"), ("EvaluateJobCreate", "evaluate:")]
+           ("StudyNamedJobCreate", "study:"), ("EvaluateJobCreate", "evaluate:")]
 
 
 def one_field_changed(app, run_id: int) -> st.SearchStrategy:

@@ -3,7 +3,7 @@
 from core.experiments.configs import build_config
 from core.learning import checkpoint
 from core.learning.learner import Trainer
-from server.api.schemas.jobs import TrainJobCreate
+from server.api.schemas.jobs import TrainPresetJobCreate
 from server.api.submit import submit
 from server.settings import Settings
 from storage import Storage
@@ -18,6 +18,6 @@ def test_new_run_ids_start_without_leftover_checkpoints(tmp_path):
     checkpoint.save(tr, 0, stale)
     assert checkpoint.has_checkpoint(stale)
     storage = Storage(db)
-    job = submit(storage, settings, TrainJobCreate(kind="train", preset="fig4-nh1", episodes=8, seed=0))
+    job = submit(storage, settings, TrainPresetJobCreate(kind="train", preset="fig4-nh1", episodes=8, seed=0))
     assert (job.get("run_id") or job["run_ids"][0]) == 1
     assert not checkpoint.has_checkpoint(stale)

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Annotated, Any
+from enum import StrEnum
+from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, PlainSerializer
+from pydantic import Tag as FormTag  # Tag below is a job's tag
 from pydantic_core import PydanticCustomError
 
 from core.spec.bounds import SpecError, _float, _frange, _int
@@ -76,6 +78,14 @@ def _bool_check(v: Any) -> bool:
 
 Bool = Annotated[bool, BeforeValidator(_bool_check)]
 
+
+def NamedChoice(name: str, values) -> Any:  # noqa: N802 - a type factory
+    """One of `values`, as one named enum in the document: a generated client has one `name` class for
+    every field that takes it (not an enum per field); the server reads the plain string."""
+    enum = StrEnum(name, {v: v for v in values})
+    return Annotated[enum, AfterValidator(str), PlainSerializer(str, return_type=str)]
+
+
 SEED_MAX = 2**63 - 1
 MAX_ID = 10**12  # row ids
 # 1..MAX_ID in decimal (leading zeros allowed, as int() reads them): what an id in a list may be
@@ -101,6 +111,53 @@ def list_pattern(item: str, most: int | None = None, required: bool = False, tex
     if text:
         PATTERN_TEXT[pattern] = text
     return pattern
+
+
+FORM_TAGS: set[str] = set()  # the forms' tags, which a 422's field path leaves out (errors.py)
+Form = tuple[str | None, type[BaseModel]]  # (the key whose presence picks the model, or None: any body; the model)
+
+
+def _union(models: list[type[BaseModel]], choose) -> Any:
+    """The models as one `oneOf` of named schemas, pydantic validating only the one `choose(value)` names
+    (a callable discriminator: one error from the chosen form, not one per branch). Tagged by their
+    names: CamelCase, never a field's name."""
+    FORM_TAGS.update(m.__name__ for m in models)
+    return Annotated[Union[tuple(Annotated[m, FormTag(m.__name__)] for m in models)],  # noqa: UP007 - a runtime tuple
+                     Discriminator(choose)]
+
+
+def _pick(table: tuple[Form, ...], data: dict) -> str:
+    return next(m.__name__ for key, m in table if key is None or key in data)
+
+
+def forms(*table: Form) -> Any:
+    """One of a body's forms: the first model whose key is in the body (None: any body)."""
+    models = [m for _, m in table]
+
+    def choose(v: Any) -> str:
+        if isinstance(v, BaseModel):  # serialising
+            return type(v).__name__
+        return _pick(table, v) if isinstance(v, dict) else models[-1].__name__  # its "must be an object"
+
+    return _union(models, choose)
+
+
+def forms_by(field: str, table: dict[str, tuple[Form, ...]]) -> Any:
+    """One of the forms of `table[body[field]]` (the job kinds): an unknown or missing `field` is pydantic's
+    union_tag_invalid / union_tag_not_found."""
+    models = [m for fs in table.values() for _, m in fs]
+
+    def choose(v: Any) -> str | None:
+        if isinstance(v, BaseModel):
+            return type(v).__name__
+        if not isinstance(v, dict):
+            return models[0].__name__  # its "must be an object"
+        if field not in v:
+            return None
+        tag = v[field]
+        return _pick(table[tag], v) if isinstance(tag, str) and tag in table else str(tag)
+
+    return _union(models, choose)
 
 
 class ErrorPublic(BaseModel):

@@ -1,31 +1,93 @@
-"""Job request and response models: JobBase -> {Train,Evaluate,Study}JobCreate, JobPublic."""
+"""Job request and response models: one named model per form of each kind's body, JobPublic.
+
+The pattern every job kind follows, so a client generator (openapi-python-client) turns each body into a
+class with typed fields: a kind is one Strict model with `kind: Literal[JobKind.X]`, or, when its body has
+alternative sources, one model per form, each requiring its own fields (train: TrainPresetJobCreate with
+`preset`, TrainConfigJobCreate with a full `config`; study: named, custom). JOB_FORMS lists them; the body
+is their `oneOf`, told apart by `kind` and the key that picks a form. No `anyOf` of `required` lists
+beside the properties (generators read that as an untyped body); a rule across fields that needs one
+goes in the description and is checked by a validator or the core, a 422 naming the field.
+"""
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from core.spec.presets import PRESETS
 from core.studies.catalog import STUDIES
 from core.studies.variants import available as study_variants
-from storage import JobKind, JobStatus
+from storage import KINDS, JobKind, JobStatus
 
 from .bounds import BOUNDS, MAX_STUDY_SEEDS
-from .common import MAX_ID, Bool, IntIn, Label, Seed, Strict, Tag
+from .common import MAX_ID, Bool, Form, IntIn, Label, NamedChoice, Seed, Strict, Tag, forms, forms_by
 from .search import SearchJobCreate
-from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, field_type
+from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, EvaluationIn, PresetChoice, ScenarioIn, TeamIn, field_type
 from .sweeps import SweepJobCreate
 
 MAX_STUDY_CONFIGS = 64
-# Names the server knows, as enums: the document lists exactly the presets and studies a job may name.
-PresetChoice = Literal[tuple(PRESETS)]
-StudyChoice = Literal[tuple(STUDIES)]
-VariantChoice = Literal[tuple(study_variants())]
+# Names the server knows, as named enums: the document lists exactly the studies and variants a job may name.
+StudyChoice = NamedChoice("Study", STUDIES)
+VariantChoice = NamedChoice("ModellingVariant", study_variants())
+PRESET_OR_CONFIG = "preset: give a preset name or a config"
+STUDY_OR_CONFIGS = "study: give either a study name or a list of configs"
+
+
+class RunOverrides(Strict):
+    """The fields every run request may override, whatever it starts from."""
+
+    episodes: field_type(BOUNDS["config"]["episodes"]) | None = None
+    seed: Seed | None = None
+    horizon: field_type(BOUNDS["scenario"]["horizon"]) | None = None
+    reward: field_type(BOUNDS["config"]["reward"]) | None = None
+    num_envs: field_type(BOUNDS["learner"]["num_envs"]) | None = Field(
+        None, description="parallel episodes per training round")
+    label: Label | None = None
+
+
+class FullConfigIn(ConfigIn):
+    """A TrainConfig without a preset: the scenario and the team are required."""
+
+    scenario: ScenarioIn = Field(description="the scenario (required without a preset)")
+    team: TeamIn = Field(description="the team (required without a preset)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _required(cls, data):
+        # the document says "required"; the 422 says why
+        for key in ("scenario", "team"):
+            if isinstance(data, dict) and key not in data:
+                raise ValueError(f"{key}: required when no preset is given")
+        return data
+
+
+class PresetRunIn(RunOverrides):
+    """A run from a preset; `config`'s fields override the preset's."""
+
+    preset: PresetChoice = Field(description="a preset name from GET /api/presets (teams)")
+    config: ConfigIn | None = Field(None, description="overrides of the preset's TrainConfig")
+
+
+class ConfigRunIn(RunOverrides):
+    """A run from a full config (no preset)."""
+
+    config: FullConfigIn = Field(description="a full TrainConfig: scenario and team at least")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _source(cls, data):
+        if isinstance(data, dict) and "config" not in data:
+            raise ValueError(PRESET_OR_CONFIG)
+        return data
+
+
+# A run request of either form (a custom study's entry): the preset form when the body has "preset".
+RunIn = forms(("preset", PresetRunIn), (None, ConfigRunIn))
 
 
 class TrainSpec(Strict):
-    """A preset and/or a config, plus the common overrides."""
+    """A preset and/or a config, plus the common overrides (POST /api/potential's body; a train job's is
+    one of the two forms below)."""
 
     # the rule of _source below, in the document too
     model_config = ConfigDict(extra="forbid", json_schema_extra={"anyOf": [{"required": ["preset"]},
@@ -44,35 +106,42 @@ class TrainSpec(Strict):
     @model_validator(mode="after")
     def _source(self):
         if self.preset is None and self.config is None:
-            raise ValueError("preset: give a preset name or a config")
+            raise ValueError(PRESET_OR_CONFIG)
         return self
 
 
-class JobBase(Strict):
-    kind: JobKind
-
-
-class TrainJobCreate(TrainSpec):
+class TrainJobFields(Strict):
     kind: Literal[JobKind.train]
     tags: list[Tag] = Field(default_factory=list, max_length=16)
     checkpoint_every: IntIn(1, MAX_EPISODES) | None = Field(None, description="episodes between checkpoints")
     evaluation: EvaluationIn | None = Field(None, description="evaluate the team once trained")
 
 
+class TrainPresetJobCreate(PresetRunIn, TrainJobFields):
+    """Train a preset's team (kind "train" with "preset"); `config` overrides its fields."""
+
+
+class TrainConfigJobCreate(ConfigRunIn, TrainJobFields):
+    """Train a team given in full (kind "train" without "preset")."""
+
+
 class EvaluateJobCreate(EvaluationIn):
+    """Evaluate a trained run again under a protocol."""
+
     kind: Literal[JobKind.evaluate]
     run_id: IntIn(1, MAX_ID) = Field(description="a trained run")
 
 
-class StudyConfig(TrainSpec):
-    """One entry of a config-list study; entries with the same label are seeds of one variant."""
-
-
-class StudyJobCreate(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"oneOf": [{"required": ["study"]},
-                                                                           {"required": ["configs"]}]})
+class StudyJobFields(Strict):
     kind: Literal[JobKind.study]
-    study: StudyChoice | None = Field(None, description="a study name from GET /api/presets (studies)")
+    tags: list[Tag] = Field(default_factory=list, max_length=16)
+    checkpoint_every: IntIn(1, MAX_EPISODES) | None = None
+
+
+class StudyNamedJobCreate(StudyJobFields):
+    """One of the paper's studies (kind "study" with "study"), optionally under modelling variants."""
+
+    study: StudyChoice = Field(description="a study name from GET /api/presets (studies)")
     quick: Bool = Field(True, description="the reduced version (minutes) instead of the paper's counts")
     episodes: field_type(BOUNDS["config"]["episodes"]) | None = Field(
         None, description="override the study's episodes per run")
@@ -81,22 +150,43 @@ class StudyJobCreate(Strict):
     variants: list[VariantChoice] | None = Field(None, max_length=len(study_variants()), description=(
         "a named study under these modelling variants as well (GET /api/presets: each study's "
         "modelling_variants): adds the robustness table, every claim's verdict under each"))
-    configs: list[StudyConfig] | None = Field(None, min_length=1, max_length=MAX_STUDY_CONFIGS,
-                                              description="a custom study: configs trained stacked where they can")
-    evaluation: EvaluationIn | None = Field(None, description="protocol for a custom study (default 500 trials)")
-    name: Label | None = Field(None, description="name of a custom study")
-    tags: list[Tag] = Field(default_factory=list, max_length=16)
-    checkpoint_every: IntIn(1, MAX_EPISODES) | None = None
 
-    @model_validator(mode="after")
-    def _source(self):
-        if (self.study is None) == (self.configs is None):
-            raise ValueError("study: give either a study name or a list of configs")
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _one_source(cls, data):
+        if isinstance(data, dict) and "configs" in data:
+            raise ValueError(STUDY_OR_CONFIGS)
+        return data
 
 
-JobCreate = Annotated[TrainJobCreate | EvaluateJobCreate | StudyJobCreate | SweepJobCreate | SearchJobCreate,
-                      Field(discriminator="kind")]
+class StudyCustomJobCreate(StudyJobFields):
+    """A custom study (kind "study" without "study"): configs trained stacked where they can, each
+    entry a preset or a full config; entries with the same label are seeds of one variant."""
+
+    configs: list[RunIn] = Field(min_length=1, max_length=MAX_STUDY_CONFIGS,
+                                 description="the runs: each a preset (with overrides) or a full config")
+    evaluation: EvaluationIn | None = Field(None, description="the protocol (default 500 trials)")
+    name: Label | None = Field(None, description="name of the study")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_source(cls, data):
+        if isinstance(data, dict) and "configs" not in data:
+            raise ValueError(STUDY_OR_CONFIGS)
+        return data
+
+
+# Each kind's forms, in order: the first whose key is in the body is its form (None: any body).
+JOB_FORMS: dict[str, tuple[Form, ...]] = {
+    JobKind.train.value: (("preset", TrainPresetJobCreate), (None, TrainConfigJobCreate)),
+    JobKind.evaluate.value: ((None, EvaluateJobCreate),),
+    JobKind.study.value: (("study", StudyNamedJobCreate), (None, StudyCustomJobCreate)),
+    JobKind.sweep.value: ((None, SweepJobCreate),),
+    JobKind.search.value: ((None, SearchJobCreate),),
+}
+assert set(JOB_FORMS) == set(KINDS), "every job kind has its forms here"
+JobCreate = forms_by("kind", JOB_FORMS)
+JOB_MODELS: tuple[type[BaseModel], ...] = tuple(m for fs in JOB_FORMS.values() for _, m in fs)
 
 
 class JobPublic(BaseModel):

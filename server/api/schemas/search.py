@@ -13,16 +13,14 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, Field
 
 from core.experiments.search_space import DEFAULTS, SEARCH_BOUNDS
-from core.spec.presets import PRESETS
 from core.spec.specs import CAPABILITY_MAX
 from storage import JobKind
 
 from .bounds import BOUNDS
 from .common import Strict, Tag
-from .specs import LearnerIn, ScenarioIn, field_type
+from .specs import LearnerIn, PresetChoice, ScenarioIn, field_type
 
 B = SEARCH_BOUNDS
-PresetChoice = Literal[tuple(PRESETS)]
 Capability = field_type(B["capability"])
 Pair = Annotated[list[Capability], Field(min_length=2, max_length=2, description="[lo, hi], lo <= hi")]
 Costs = Annotated[list[field_type(B["level_cost"])], Field(min_length=CAPABILITY_MAX + 1, max_length=CAPABILITY_MAX + 1,

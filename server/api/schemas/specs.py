@@ -19,14 +19,17 @@ from pydantic import Field, create_model
 from core.evaluation.evaluate import EvalConfig
 from core.learning.learner import LearnerParams
 from core.spec.bounds import Bound
+from core.spec.presets import PRESETS
 from core.spec.specs import AgentSpec, CommParams, ObservationParams, ScenarioSpec, TeamSpec, TransitionParams
 
 from .bounds import BOUNDS, MAX_EPISODES
-from .common import Bool, FloatIn, IntIn, PresetName, Seed, Strict
+from .common import Bool, FloatIn, IntIn, NamedChoice, PresetName, Seed, Strict
 
 MAX_TRIALS = int(BOUNDS["evaluation"]["trials"].hi)
+# The presets the server knows, as one enum (every body that names one: train, study entries, sweep, search).
+PresetChoice = NamedChoice("Preset", PRESETS)
 UNBOUNDED: list[str] = []  # fields the core has no Bound for (tests/server/test_api_bounds.py wants none)
-__all__ = ["MAX_EPISODES", "MAX_TRIALS", "AgentIn", "CommIn", "ConfigIn", "EvaluationIn", "LearnerIn",
+__all__ = ["MAX_EPISODES", "MAX_TRIALS", "AgentIn", "PresetChoice", "CommIn", "ConfigIn", "EvaluationIn", "LearnerIn",
            "ObservationIn", "ScenarioIn", "TeamIn", "TransitionIn", "field_type"]
 
 # What a field means (its range is added from its Bound).

@@ -9,20 +9,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
+from pydantic import BaseModel, BeforeValidator, Field, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
 from core.experiments import sweep
 from core.spec.bounds import SpecError, _int
-from core.spec.presets import PRESETS
 from storage import JobKind
 
 from .bounds import BOUNDS
 from .common import IntIn, Label, Seed, Strict, Tag
-from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, LearnerIn, ScenarioIn, TeamIn, field_type
+from .specs import MAX_EPISODES, MAX_TRIALS, ConfigIn, LearnerIn, PresetChoice, ScenarioIn, TeamIn, field_type
 
 FieldChoice = Literal[tuple(sweep.FIELDS)]
-PresetChoice = Literal[tuple(PRESETS)]
 AgentIndex = IntIn(0, sweep.AGENTS_MAX - 1, "an agent's index in the team (0 = the first)")
 AgentList = Annotated[list[AgentIndex], Field(min_length=1, max_length=sweep.AGENTS_MAX)]
 
@@ -70,9 +68,10 @@ class VaryIn(Strict):
 
 
 class SweepJobCreate(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"anyOf": [{"required": ["preset"]},
-                                                                           {"required": ["team", "scenario"]},
-                                                                           {"required": ["config"]}]})
+    """One or two fields varied over values x seeds from a base team and scenario: a preset's, or given as
+    `team` and `scenario` (or inside `config`); at least one of these (core.experiments.sweep checks it,
+    a 422 naming `preset`). `team`, `scenario` and `config` override the preset's."""
+
     kind: Literal[JobKind.sweep]
     preset: PresetChoice | None = Field(None, description="a preset name from GET /api/presets (teams)")
     team: TeamIn | None = Field(None, description="the team (overrides the preset's)")
