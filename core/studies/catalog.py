@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from core import stats
+from core.stats import rank_correlation  # the claims' `stats` argument shadows the module
 from core.evaluation.evaluate import EvalConfig
 from core.experiments import pipeline
 from core.learning.learner import LearnerParams, TrainConfig, rolling
@@ -227,7 +228,7 @@ def high_threshold_best(high: tuple[str, str], reference: str, prefix: str = "bt
         ok_hi, v_hi, how_hi = best_within(stats, set(high))
         ok_ref, v_ref, how_ref = best_within(stats, set(high), among=[*high, reference])
         bth = [k for k in stats if k != reference]
-        rho, pval = stats.rank_correlation([float(k[len(prefix):]) for k in bth], [stats[k]["std"] for k in bth])
+        rho, pval = rank_correlation([float(k[len(prefix):]) for k in bth], [stats[k]["std"] for k in bth])
         ok_sd = bool(rho < 0)
         v_sd = verdict(ok_sd, bool(np.isfinite(pval) and pval < 0.05))
         return ({"score": _scores(stats), "std": {k: v["std"] for k, v in stats.items()},

@@ -164,7 +164,7 @@ def test_threads_compiling_at_once_jit_each_function_once():
     import subprocess
     import sys
 
-    code = ("import threading\nfrom core import kernels\nerrs = []\n"
+    code = ("import threading\nfrom core.model import kernels\nerrs = []\n"
             "def go():\n    try:\n        kernels._compile()\n    except Exception as e:\n        errs.append(e)\n"
             "ts = [threading.Thread(target=go) for _ in range(4)]\n[t.start() for t in ts]\n[t.join() for t in ts]\n"
             "kernels._compile()\nprint(kernels._ready, errs)\n")
