@@ -12,18 +12,12 @@ def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return (rewards * gamma ** np.arange(rewards.shape[-1])).sum(-1)
 
 
-def rolling(values: list[float] | np.ndarray, window: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Trailing mean and std over the last `window` episodes (fewer at the start): core.stats.rolling,
-    the one definition the API, the CSVs and the studies share."""
-    return stats.rolling(values, window)
-
-
 def curve_table(curve: list[dict], window: int = 20) -> list[dict]:
     """Curve rows with rolling mean/std of the system score and belief reward, flat for CSV."""
     if not curve:
         return []
-    sm, ss = rolling([r["system_score"] for r in curve], window)
-    bm, bs = rolling([r["belief_reward"] for r in curve], window)
+    sm, ss = stats.rolling([r["system_score"] for r in curve], window)
+    bm, bs = stats.rolling([r["belief_reward"] for r in curve], window)
     out = []
     for i, r in enumerate(curve):
         row = {"episode": r["episode"], "system_score": r["system_score"], "belief_reward": r["belief_reward"]}

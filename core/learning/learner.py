@@ -36,7 +36,7 @@ from core.learning.config import (  # noqa: F401  (re-exported: callers import t
     replace_config,
     stack_key,
 )
-from core.learning.curves import curve_table, discounted, rolling  # noqa: F401  (re-exported: callers import them from here)
+from core.learning.curves import curve_table, discounted  # noqa: F401  (re-exported: callers import them from here)
 from core.learning.qnet import StackedAdam, StackedMLP
 from core.model import env, rng
 from core.model.policies import decide, epsilon_greedy

@@ -20,13 +20,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from core import stats
-from core.stats import rank_correlation  # the claims' `stats` argument shadows the module
 from core.evaluation.evaluate import EvalConfig
 from core.experiments import pipeline
-from core.learning.learner import LearnerParams, TrainConfig, rolling
+from core.learning.learner import LearnerParams, TrainConfig
 from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from core.spec.specs import ScenarioSpec, TeamSpec
+from core.stats import rank_correlation, rolling, t_interval  # (the claims' `stats` argument is a dict)
 from core.studies import variants as study_variants
 from core.studies.claims import curve_band, histogram, onset_episode, seed_ci, variant_stats  # noqa: F401
 from core.studies.reference import study_reference
@@ -181,7 +180,7 @@ def onsets(curves: dict[str, list[list[dict]]], threshold: float, key: str = "be
     for k, cs in curves.items():
         per = [onset_episode(c, threshold, key, ONSET_WINDOW) for c in cs]
         per = [len(c) if o is None else o for o, c in zip(per, cs, strict=True)]
-        ci = stats.t_interval(per)
+        ci = t_interval(per)
         out[k] = {"mean": float(np.mean(per)), "ci95": [ci.lo, ci.hi] if len(per) >= 3 else None, "per_seed": per}
     return out
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from core import stats
 from core.evaluation.evaluate import TrialResults, mean_ci
-from core.learning.curves import rolling
+from core.stats import rolling
 
 
 def seed_ci(per_seed: list[float], pooled: np.ndarray) -> tuple[float, float, float, str]:

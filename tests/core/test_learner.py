@@ -9,10 +9,11 @@ import torch
 from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
 from core.learning import checkpoint
 from core.learning import inputs as agent_inputs
-from core.learning.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at, rolling
+from core.learning.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at
 from core.model import env, rng
 from core.spec import presets
 from core.spec.specs import SpecError
+from core.stats import rolling
 
 SMALL = LearnerParams(hidden=(32,), batch_size=32, buffer_size=2000, learning_starts=64, num_envs=4,
                       target_every=50)

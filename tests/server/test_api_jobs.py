@@ -9,10 +9,21 @@ import pytest
 from server_helpers import drain, num, parse_csv, train_body
 
 from core.evaluation.evaluate import ALL_BASELINES
-from core.learning.learner import rolling
 
 JOB_FIELDS = {"id", "kind", "status", "progress", "run_id", "run_ids", "error", "pid", "created_at", "started_at",
               "finished_at", "episodes_done", "episodes_total", "elapsed", "eta"}
+
+
+def trailing(x: list[float], window: int) -> tuple[list[float], list[float]]:
+    """Mean and population std of the last `window` values at each point, by a plain loop (the expected
+    values; the server's are core.stats.rolling's running sums)."""
+    means, stds = [], []
+    for i in range(len(x)):
+        w = x[max(0, i - window + 1): i + 1]
+        mu = sum(w) / len(w)
+        means.append(mu)
+        stds.append(math.sqrt(sum((v - mu) ** 2 for v in w) / len(w)))
+    return means, stds
 
 
 def close(a, b, tol=1e-12):
@@ -82,9 +93,9 @@ def test_curve_json_polling_and_csv_agree(client, trained):
     full = client.get(f"/api/runs/{rid}/curve").json()
     pts = full["points"]
     assert [p["episode"] for p in pts] == list(range(24)) and full["last_episode"] == 23
-    m, s = rolling([p["system_score"] for p in pts], 20)
+    m, s = trailing([p["system_score"] for p in pts], 20)
     for p, a, b in zip(pts, m, s, strict=True):
-        assert close(p["system_score_mean"], a) and close(p["system_score_std"], b)
+        assert close(p["system_score_mean"], a, 1e-9) and close(p["system_score_std"], b, 1e-9)
     newer = client.get(f"/api/runs/{rid}/curve", params={"after": 17}).json()
     assert [p["episode"] for p in newer["points"]] == list(range(18, 24))
     assert newer["points"] == pts[18:]  # rolling stats see the earlier points too
@@ -92,8 +103,8 @@ def test_curve_json_polling_and_csv_agree(client, trained):
     page = client.get(f"/api/runs/{rid}/curve", params={"after": 4, "limit": 3}).json()
     assert page["points"] == pts[5:8] and page["last_episode"] == 7
     w5 = client.get(f"/api/runs/{rid}/curve", params={"window": 5, "after": 10}).json()["points"]
-    m5, _ = rolling([p["system_score"] for p in pts], 5)
-    assert close(w5[0]["system_score_mean"], m5[11])
+    m5, _ = trailing([p["system_score"] for p in pts], 5)
+    assert close(w5[0]["system_score_mean"], m5[11], 1e-9)
 
     r = client.get(f"/api/runs/{rid}/curve.csv")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
