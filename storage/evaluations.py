@@ -49,12 +49,17 @@ def for_job(c: sqlite3.Connection, job_id: int) -> list[dict]:
     return [to_dict(r, JSON_FIELDS) for r in rows]
 
 
-def trials(c: sqlite3.Connection, eval_id: int, policy: str | None = None) -> dict[str, list[dict]]:
+def trials(c: sqlite3.Connection, eval_id: int, policy: str | None = None,
+           trial: int | None = None) -> dict[str, list[dict]]:
+    """{policy: [row per trial]} of one evaluation; only `policy`'s rows, or only trial `trial`'s, if given."""
     q = "SELECT policy, trial, score, completion_step, failed, completion_score FROM evaluations WHERE eval_id = ?"
     args: list = [eval_id]
     if policy is not None:
         q += " AND policy = ?"
         args.append(policy)
+    if trial is not None:
+        q += " AND trial = ?"
+        args.append(trial)
     out: dict[str, list[dict]] = {}
     for p, t, s, cs, f, only in c.execute(q + " ORDER BY policy, trial", args):
         out.setdefault(p, []).append({"trial": t, "score": s, "completion_step": cs, "failed": bool(f),

@@ -73,8 +73,8 @@ def _like(text: str) -> str:
 def where(*, status: list[str] | None = None, preset: str | None = None, tag: str | None = None,
           job_id: int | None = None, team: str | None = None, scenario: str | None = None,
           q: str | None = None) -> tuple[str, list]:
-    """The WHERE clause of a runs filter. `scenario` matches the scenario key or its name; `q` is a
-    case-insensitive substring of the label or the preset (every word of it)."""
+    """The WHERE clause of a runs filter. `scenario` matches the scenario key or its name; every word of `q`
+    is a case-insensitive substring of the label or the preset, or (a word "12" or "#12") the run's id."""
     conds, args = [], []
     if status:
         conds.append(f"status IN ({', '.join('?' * len(status))})")
@@ -95,8 +95,11 @@ def where(*, status: list[str] | None = None, preset: str | None = None, tag: st
         conds.append(f"({SCENARIO_KEY} = ? OR {SCENARIO_NAME} = ?)")
         args.extend([scenario, scenario])
     for word in (q or "").split():
-        conds.append("(runs.label LIKE ? ESCAPE '\\' OR runs.preset LIKE ? ESCAPE '\\')")
-        args.extend([_like(word), _like(word)])
+        ident = word.removeprefix("#")
+        by_id = ident.isdecimal() and ident.isascii() and len(ident) <= 18  # "#12" or "12": also run 12 itself
+        conds.append("(runs.label LIKE ? ESCAPE '\\' OR runs.preset LIKE ? ESCAPE '\\'"
+                     + (" OR runs.id = ?)" if by_id else ")"))
+        args.extend([_like(word), _like(word), *([int(ident)] if by_id else [])])
     return ("WHERE " + " AND ".join(conds)) if conds else "", args
 
 
@@ -119,6 +122,14 @@ def select(c: sqlite3.Connection, *, sort: str = "-id", limit: int = 100, offset
     rows = c.execute(f"SELECT {cols} FROM runs WHERE id IN ({', '.join('?' * len(ids))})", ids)
     by_id = {r["id"]: to_dict(r, (*JSON_FIELDS, "brief")) for r in rows}
     return [by_id[i] for i in ids], int(total)
+
+
+def select_ids(c: sqlite3.Connection, *, limit: int, **filters) -> tuple[list[int], int]:
+    """The ids of the runs that match, newest first (at most `limit`), and the count of all that match."""
+    cond, args = where(**filters)
+    total = c.execute(f"SELECT COUNT(*) FROM runs {cond}", args).fetchone()[0]
+    ids = [r[0] for r in c.execute(f"SELECT id FROM runs {cond} ORDER BY id DESC LIMIT ?", (*args, limit))]
+    return ids, int(total)
 
 
 def facets(c: sqlite3.Connection) -> dict[str, list[dict]]:

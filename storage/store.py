@@ -262,6 +262,12 @@ class Storage:
         with self.db.read() as c:
             return runs.select(c, **kw)
 
+    def run_ids(self, *, limit: int, **filters) -> tuple[list[int], int]:
+        """The ids of every run that matches the filters (storage/runs.py where), newest first, at most
+        `limit` of them, and the count of all that match."""
+        with self.db.read() as c:
+            return runs.select_ids(c, limit=limit, **filters)
+
     def run_facets(self) -> dict[str, list[dict]]:
         with self.db.read() as c:
             return runs.facets(c)
@@ -292,13 +298,16 @@ class Storage:
             run = runs.get(c, run_id)
             return run, (curves.points(c, run_id, after, limit) if run else [])
 
-    def evaluation(self, run_id: int, eval_id: int | None = None, with_trials: bool = True) -> dict | None:
+    def evaluation(self, run_id: int, eval_id: int | None = None, with_trials: bool = True,
+                   trial: int | None = None) -> dict | None:
+        """A run's evaluation (the latest, or `eval_id`) with its trial rows per policy: every trial's, or
+        only trial `trial`'s (the replay's line for one trial, without reading every row)."""
         with self.db.read() as c:
             ev = evaluations.get(c, eval_id) if eval_id is not None else evaluations.latest(c, run_id)
             if ev is None or ev["run_id"] != run_id:
                 return None
             if with_trials:
-                ev["trials"] = evaluations.trials(c, ev["id"])
+                ev["trials"] = evaluations.trials(c, ev["id"], trial=trial)
             return ev
 
     def latest_trials(self, run_ids: list[int], policy: str = "team") -> dict[int, dict]:

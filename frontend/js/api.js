@@ -109,6 +109,8 @@ export const api = {
   cancel: (id) => request("POST", `/api/jobs/${id}/cancel`),
 
   runs: (params) => request("GET", `/api/runs${qs(params)}`),
+  /** The ids of every run the filters match (at most 10 000): {ids, total, complete}. */
+  runIds: (params) => request("GET", `/api/runs/ids${qs(params)}`),
   /** What the runs list's filters can be set to, with counts. */
   runFacets: () => request("GET", "/api/runs/facets"),
   run: (id) => request("GET", `/api/runs/${id}`),
@@ -117,6 +119,9 @@ export const api = {
   deleteRun: (id) => request("DELETE", `/api/runs/${id}`),
   curve: (id, { after = null, window = null } = {}) => request("GET", `/api/runs/${id}/curve${qs({ after, window })}`),
   evaluation: (id, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ eval_id: evalId })}`),
+  /** One trial's rows of an evaluation (the team's and each baseline's) with its summary and protocol: the
+   *  replay learns the trial count (protocol.trials) without every row. */
+  evaluationTrial: (id, trial, evalId = null) => request("GET", `/api/runs/${id}/evaluation${qs({ trial, eval_id: evalId })}`),
   /** One evaluation trial step by step under one policy (the replay view). */
   episode: (id, { trial, policy, evalId = null }) => request("GET", `/api/runs/${id}/episode${qs({ trial, policy, eval_id: evalId })}`),
   /** Curves, groups of seeds and their statistics; group=false: one group per run. */

@@ -6,6 +6,7 @@
 // so a copied link reopens the same comparison.
 import { api, csvUrl, mapLimit, runDetail } from "./api.js";
 import { chartBox, color, dataOf, plot } from "./charts.js";
+import { addRunBox } from "./compare/addrun.js";
 import { BARS, barTrace, curveTraces, METRIC_LABEL, summaryTable } from "./compare/draw.js";
 import { csvButton, csvLink } from "./csv.js";
 import { card, emptyState, fill, h, icon } from "./dom.js";
@@ -53,7 +54,12 @@ export function mount(root, { params }) {
     h("option", { value: "system" }, "system score"), h("option", { value: "belief" }, "belief reward"));
   metricSel.value = metric;
   const groupBox = h("input", { type: "checkbox", id: "group-seeds", checked: grouped });
-  const addSel = h("select", { id: "add-run", "aria-label": "Add a run to the comparison" }, h("option", { value: "" }, "Add a run…"));
+  const addRun = addRunBox({ compared: () => ids, onPick: (v) => {
+    if (ids.includes(v)) return;
+    ids = [...ids, v].slice(0, 20);
+    saveUrl();
+    load();
+  } });
   const chips = h("div", { class: "legend-chips", id: "compare-chips" });
   const controls = h("div", { class: "card", id: "compare-controls" },
     chips,
@@ -61,7 +67,7 @@ export function mount(root, { params }) {
       h("div", { class: "field" }, h("label", { for: "smooth" }, "Smoothing (rolling mean, episodes)"), h("div", { class: "slider" }, slider, out)),
       h("div", { class: "field" }, h("label", { for: "metric" }, "Curves"), metricSel),
       h("div", { class: "field" }, h("span", { class: "label" }, "Seeds"), h("label", { class: "check", for: "group-seeds" }, groupBox, "group seeds of one configuration")),
-      h("div", { class: "field" }, h("label", { for: "add-run" }, "Runs"), addSel)));
+      addRun.el));
   const body = h("div", { class: "stack", id: "compare-body" });
   root.append(h("div", { class: "stack" }, controls, body));
 
@@ -88,19 +94,6 @@ export function mount(root, { params }) {
     saveUrl();
     refresh({ curvesOnly: false });
   });
-  addSel.addEventListener("change", () => {
-    const v = Number(addSel.value);
-    if (v && !ids.includes(v)) {
-      ids = [...ids, v].slice(0, 20);
-      saveUrl();
-      load();
-    }
-    addSel.value = "";
-  });
-
-  api.runs({ limit: 300 }).then((res) => {
-    addSel.append(...res.items.map((r) => h("option", { value: String(r.id) }, `#${r.id} ${r.label} · seed ${r.seed} · ${r.status}`)));
-  }).catch(() => {});
 
   // ---- data -----------------------------------------------------------------------------------
   let loadSeq = 0;
@@ -280,6 +273,7 @@ export function mount(root, { params }) {
   load();
   return () => {
     loadSeq += 1;
+    addRun.stop();
     clearTimeout(refreshTimer);
     clearTimeout(smoothTimer);
   };

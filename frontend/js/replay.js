@@ -27,7 +27,8 @@ function intParam(v, fallback) {
   return v !== undefined && v !== "" && Number.isInteger(n) && n >= 0 ? n : fallback;
 }
 
-/** The evaluation's score of `trial` under each policy ({policy: row}), for the "in the evaluation" line. */
+/** The evaluation's score of `trial` under each policy ({policy: row}), for the "in the evaluation" line; `ev`
+ *  holds that trial's rows only (GET /api/runs/{id}/evaluation?trial=N). */
 function trialRows(ev, trial) {
   const out = {};
   const find = (rows) => (rows || []).find((r) => r.trial === trial);
@@ -159,6 +160,22 @@ export function mount(root, { arg, params }) {
       + `${ep.policy} scores ${num(ep.score, 3)} over ${ep.horizon} steps, ${outcome}`;
   }
 
+  // the line's rows are one trial's: fetched with the evaluation's protocol first, then per trial chosen
+  async function loadEvalLine() {
+    const want = st.trial;
+    if (!st.ev || trialRows(st.ev, want).team) return;
+    let ev;
+    try {
+      ev = await api.evaluationTrial(id, want, evalId);
+    } catch (e) {
+      if (want === st.trial) evalLine.textContent = `Trial ${want}'s scores in the evaluation could not be loaded: ${e.detail || e.message}`;
+      return;
+    }
+    if (want !== st.trial) return; // the user moved on: that trial's own request paints its line
+    st.ev = ev;
+    paintEvalLine();
+  }
+
   function paintEvalLine() {
     if (!st.ev) return;
     const rows = trialRows(st.ev, st.trial);
@@ -192,6 +209,7 @@ export function mount(root, { arg, params }) {
     body.hidden = false;
     paintHead(ep);
     paintEvalLine();
+    loadEvalLine();
     paint();
     if (speak) say();
   }
@@ -253,7 +271,8 @@ export function mount(root, { arg, params }) {
   paintPlay();
   (async () => {
     try {
-      const [run, ev] = await Promise.all([runDetail(id), api.evaluation(id, evalId)]);
+      // one trial's rows, not every trial's: the count is the protocol's
+      const [run, ev] = await Promise.all([runDetail(id), api.evaluationTrial(id, st.trial, evalId)]);
       st.run = run;
       st.agents = run.config.team.agents;
       st.ev = ev;

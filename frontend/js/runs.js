@@ -60,6 +60,7 @@ export function mount(root, { params }) {
   let size = PAGE_SIZES.includes(Number(params.size)) ? Number(params.size) : 50;
   let page = Math.max(1, Number.parseInt(params.page, 10) || 1);
   const selected = new Set(idList(params.sel));
+  let allMatched = null; // the last "select every match": {sig: the filters it matched, ids, complete}
   let res = null; // the last page: {items, total, limit, offset}
   let facets = null;
   const rowSig = new Map();
@@ -87,7 +88,15 @@ export function mount(root, { params }) {
     h("div", { class: "actions" }, clearBtn, compareBtn)));
 
   const headRow = h("tr", {});
-  const allBox = h("input", { type: "checkbox", "aria-label": "Select all runs on this page", id: "select-all" });
+  const allBox = h("input", { type: "checkbox", "aria-label": "Select all runs on this page", id: "select-all",
+    title: "Tick every run on this page (the bar above the table also ticks every run that matches)" });
+  // "Select all" says what it ticks: the runs on this page, or every run that matches the filters (on every page)
+  const selText = h("span", { class: "small", id: "runs-selection-text" });
+  const pageSelBtn = h("button", { type: "button", class: "btn sm ghost", id: "select-page" }, "Select this page");
+  const allSelBtn = h("button", { type: "button", class: "btn sm ghost", id: "select-matches" }, "Select every match");
+  const selBar = h("div", { class: "row runs-selection", id: "runs-selection", role: "group", "aria-label": "Selection" },
+    selText, pageSelBtn, allSelBtn);
+  const errorBox = h("div", { id: "runs-error", role: "alert" });
   const tbody = h("tbody", {});
   const table = h("table", { class: "data", id: "runs-table" }, h("caption", { class: "sr-only" }, "Runs"), h("thead", {}, headRow), tbody);
   const empty = emptyState("No runs match", "Change or clear the filters.");
@@ -133,6 +142,7 @@ export function mount(root, { params }) {
         field("runs-search", "Search", search), field("runs-team", "Team", selects.team),
         field("runs-preset", "Preset", selects.preset), field("runs-scenario", "Scenario", selects.scenario),
         field("runs-tag", "Tag", selects.tag), field("runs-status", "Status", selects.status), resetBtn),
+      errorBox, selBar,
       h("div", { class: "table-wrap", style: { maxHeight: "calc(100vh - 300px)" } }, table),
       empty,
       h("nav", { class: "row runs-pager", "aria-label": "Pages of runs" }, prevBtn, pageText, nextBtn, h("label", { for: "runs-size", class: "sr-only" }, "Runs per page"), sizeSel),
@@ -245,15 +255,55 @@ export function mount(root, { params }) {
     const sel = ids.filter((id) => selected.has(id)).length;
     allBox.checked = ids.length > 0 && sel === ids.length;
     allBox.indeterminate = sel > 0 && sel < ids.length;
+    const total = res ? res.total : 0;
+    const pageAll = ids.length > 0 && sel === ids.length;
+    const every = allMatched && allMatched.sig === matchSig() && allMatched.ids.every((id) => selected.has(id));
+    let text = n ? `${n} run${n === 1 ? "" : "s"} selected` : "No runs selected";
+    if (every) text = allMatched.complete ? `All ${total.toLocaleString()} runs that match are selected`
+      : `The newest ${allMatched.ids.length.toLocaleString()} of ${total.toLocaleString()} runs that match are selected (at most ${allMatched.ids.length.toLocaleString()} at once)`;
+    else if (pageAll) text = `All ${ids.length} runs on this page are selected${total > ids.length ? `; ${total.toLocaleString()} match` : ""}`;
+    else if (n && sel < n) text += ` (${sel} on this page)`;
+    if (selText.textContent !== `${text}.`) selText.textContent = `${text}.`;
+    pageSelBtn.textContent = `Select this page (${ids.length})`;
+    pageSelBtn.disabled = !ids.length || pageAll;
+    allSelBtn.textContent = `Select every match (${total.toLocaleString()}, all pages)`;
+    allSelBtn.disabled = !total || every;
+    selBar.hidden = !res || !total;
+  }
+
+  // "every match": the ids of every run the filters select, from the server (GET /api/runs/ids), in one request
+  const matchSig = () => JSON.stringify(f);
+  async function selectEveryMatch() {
+    allSelBtn.disabled = true;
+    try {
+      const got = await api.runIds({ ...f });
+      for (const id of got.ids) selected.add(id);
+      allMatched = { sig: matchSig(), ids: got.ids, complete: got.complete };
+      fill(errorBox);
+    } catch (e) {
+      fill(errorBox, h("p", { class: "notice err" }, `Could not select every match: ${e.detail || e.message}`));
+    }
+    render();
+    saveUrl();
   }
 
   // The last request wins: a slow answer to an older filter never paints over a newer one.
+  // A failed load is an error notice above the table (the last good page stays), cleared by the next good one.
   let seq = 0;
   async function load() {
     const mine = ++seq;
     const query = { ...f, sort, limit: size, offset: (page - 1) * size };
-    const [fresh, fc] = await Promise.all([api.runs(query), api.runFacets()]);
+    let fresh;
+    let fc;
+    try {
+      [fresh, fc] = await Promise.all([api.runs(query), api.runFacets()]);
+    } catch (e) {
+      if (mine !== seq || e.name === "AbortError") return;
+      fill(errorBox, h("p", { class: "notice err" }, `Could not load the runs: ${e.detail || e.message}. Trying again…`));
+      return;
+    }
     if (mine !== seq) return;
+    if (errorBox.textContent.startsWith("Could not load the runs")) fill(errorBox);
     if (!fresh.items.length && fresh.total && page > 1) { // the page ran past the end (runs deleted, a filter)
       page = Math.max(1, Math.ceil(fresh.total / size));
       saveUrl();
@@ -270,7 +320,7 @@ export function mount(root, { params }) {
   function changed({ now = true } = {}) {
     saveUrl();
     clearTimeout(timer);
-    timer = setTimeout(() => load().catch((e) => console.warn("runs:", e.message || e)), now ? 0 : 250);
+    timer = setTimeout(load, now ? 0 : 250);
   }
 
   allBox.addEventListener("change", () => {
@@ -281,8 +331,15 @@ export function mount(root, { params }) {
     render();
     saveUrl();
   });
+  pageSelBtn.addEventListener("click", () => {
+    for (const r of res ? res.items : []) selected.add(r.id);
+    render();
+    saveUrl();
+  });
+  allSelBtn.addEventListener("click", selectEveryMatch);
   clearBtn.addEventListener("click", () => {
     selected.clear();
+    allMatched = null;
     render();
     saveUrl();
   });

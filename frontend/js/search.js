@@ -5,16 +5,16 @@
 // the learned score of those trained, the scatter of learned score vs potential with Spearman's rho, the Pareto
 // front of score vs failure rate and cost, a CSV beside each, and "Open in composer" on every row. The browser
 // only draws; the server computes every number.
-import { api, csvUrl, poll } from "./api.js";
+import { api, csvUrl } from "./api.js";
 import { chartBox, ciErrors, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
 import { csvLink } from "./csv.js";
 import { card, emptyState, fill, h, nextId, statusPill, toast } from "./dom.js";
+import { jobResults } from "./jobpage.js";
 import { ago, ci, num, pct } from "./format.js";
 
 const ATTRS = ["fire", "rescue", "sensing", "comm"];
 const LABEL = { fire: "Fire", rescue: "Rescue", sensing: "Sensing", comm: "Comm" };
-const ACTIVE = new Set(["queued", "running"]);
 const KEY = "htlab.search.v1";
 const TOP = "#3b6fd8";
 const RANDOM = "#c4581b";
@@ -257,34 +257,14 @@ function jobsCard() {
 export function mount(root, { arg }) {
   const id = Number(arg);
   if (!Number.isInteger(id) || id < 1) return composeView(root);
-  const head = h("div", { class: "page-head" }, h("div", {}, h("h1", {}, `Design search #${id}`), h("p", { id: "search-about" }, "")));
-  const status = h("div", { class: "card-b stack", id: "search-status" });
-  const content = h("div", { class: "stack", id: "search-content" });
-  root.append(head, card("Job", { body: status, actions: h("a", { class: "btn sm ghost", href: `#/jobs?job=${id}` }, "Open the job") }), content);
-  let drawn = false;
-  return poll(async () => {
-    let s;
-    try {
-      s = await api.search(id);
-    } catch (e) {
-      fill(status, h("p", { class: "notice err" }, e.detail || e.message));
-      return false;
-    }
-    const r = s.request;
-    head.querySelector("#search-about").textContent = `Compositions of ${r.team_size} agents; top ${r.top ?? 4} and `
-      + `${r.random ?? 2} random trained.`;
-    fill(status, h("div", { class: "row" }, statusPill(s.status), h("span", { class: "muted" }, `${pct(s.progress)} done`),
-      s.phase && ACTIVE.has(s.status) ? h("span", { class: "muted small" }, s.phase === "potential" ? "stage one: potentials" : `stage two: ${s.phase}`) : null),
-    ACTIVE.has(s.status) ? h("div", { class: "progress", role: "progressbar", "aria-label": "Search progress",
-      "aria-valuenow": String(Math.round(100 * s.progress)), "aria-valuemin": "0", "aria-valuemax": "100" },
-    h("span", { style: { width: `${(100 * s.progress).toFixed(1)}%` } })) : null,
-    !s.results && !ACTIVE.has(s.status) ? h("p", { class: "muted small" }, "This search has no results (its job did not succeed).") : null);
-    if (s.results && !drawn) {
-      drawn = true;
-      render(content, id, s.results);
-    }
-    return ACTIVE.has(s.status);
-  }, 2000);
+  return jobResults(root, {
+    id, kind: "search", prefix: "search", title: (j) => `Design search #${j}`, load: api.search,
+    about: (job) => `Compositions of ${job.request.team_size} agents; top ${job.request.top ?? 4} and `
+      + `${job.request.random ?? 2} random trained.`,
+    phaseText: (p) => (p === "potential" ? "stage one: potentials" : `stage two: ${p}`),
+    pendingText: "The ranked table and the charts appear here when the search finishes.",
+    render: (content, s) => render(content, id, s.results),
+  });
 }
 
 const rungText = (res, k) => `rung ${k + 1}: ${res.rungs[k].seeds} seed${res.rungs[k].seeds === 1 ? "" : "s"} × ${res.rungs[k].episodes} episodes`;

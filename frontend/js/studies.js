@@ -6,12 +6,12 @@ import { api, csvUrl, poll } from "./api.js";
 import { band, chartBox, ciErrors, color, dataOf, plot, SERIES } from "./charts.js";
 import { csvButton, csvLink } from "./csv.js";
 import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
+import { ACTIVE, jobResults } from "./jobpage.js";
 import { FRACTION_HELP, fractionText, hasFraction, isHeuristic, orderedBaselines, policyName, potentialText } from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 import { replaceParams } from "./state/url.js";
 import { referenceNote, robustnessCard, verdictBadge } from "./study_claims.js";
 
-const ACTIVE = new Set(["queued", "running"]);
 const CURVES_FIRST = /^fig4|^fig7/;
 
 function valueLines(v, prefix = "") {
@@ -69,7 +69,6 @@ export function mount(root, { params }) {
   let selected = params.job ? Number(params.job) : null;
   let list = [];
   let presets = null;
-  let shownFor = null;
   let stopList = null;
 
   root.append(h("div", { class: "page-head" },
@@ -96,7 +95,8 @@ export function mount(root, { params }) {
     h("div", { class: "fields", style: { gridTemplateColumns: "1fr 1fr 1fr" } }, f("Episodes", episodes), f("Seeds", seeds), f("Trials", trials)),
     launchBtn, msg) });
   const listBox = h("div", { class: "study-list", id: "study-list" });
-  const listCard = card("Study jobs", { id: "study-jobs", body: listBox });
+  const listErr = h("div", { role: "alert", id: "study-list-error" });
+  const listCard = card("Study jobs", { id: "study-jobs", body: [listErr, listBox] });
   const content = h("div", { class: "stack", id: "study-content" });
   root.append(h("div", { class: "grid side-left" }, h("div", { class: "stack" }, form, listCard), content));
 
@@ -170,7 +170,14 @@ export function mount(root, { params }) {
   }
 
   async function refreshList() {
-    const res = await api.studies();
+    let res;
+    try {
+      res = await api.studies();
+    } catch (e) {
+      fill(listErr, h("p", { class: "notice err" }, `Could not load the study jobs: ${e.detail || e.message}. Trying again…`));
+      return;
+    }
+    fill(listErr);
     list = res.items;
     if (selected === null && list.length) {
       const done = list.find((s) => s.has_results);
@@ -180,38 +187,36 @@ export function mount(root, { params }) {
     showSelected(false);
   }
 
-  async function showSelected(force) {
-    const s = list.find((x) => x.job_id === selected);
-    if (!s) {
-      if (!list.length) fill(content, card("No study selected", { body: emptyState("Nothing here yet", "Run a quick study: Fig. 4a takes a few minutes.") }));
+  // The selected study is one job-results page (jobpage.js) inside the content column: its own job card and
+  // polling, the figures drawn once when it ends. The list beside it polls only the list.
+  let shown = null; // {id, stop}
+  function showSelected(force) {
+    if (selected === null) {
+      if (shown) shown.stop();
+      shown = null;
+      fill(content, card("No study selected", { body: emptyState("Nothing here yet", "Run a quick study: Fig. 4a takes a few minutes.") }));
       return;
     }
-    const key = `${s.job_id}:${s.has_results}:${s.status}`;
-    if (!force && shownFor === key) {
-      if (ACTIVE.has(s.status)) paintPending(s);
-      return;
-    }
-    shownFor = key;
-    if (!s.has_results) {
-      paintPending(s);
-      return;
-    }
-    const st = await api.study(s.job_id);
-    if (selected !== s.job_id) return;
-    renderStudy(st);
+    if (!force && shown && shown.id === selected) return;
+    if (shown) shown.stop();
+    fill(content);
+    shown = { id: selected, stop: jobResults(content, {
+      id: selected, kind: "study", prefix: "study-job", level: 2, load: api.study,
+      title: (j) => `Study job #${j}`,
+      about: (job) => {
+        const r = job.request || {};
+        const spec = presets && presets.studies.find((x) => x.name === r.study);
+        return `${spec ? `${spec.figure} — ${spec.title}` : r.study || r.name || "custom study"}${r.quick ? " · quick" : ""}`
+          + `${(r.variants || []).length ? ` · also under ${r.variants.join(", ")}` : ""}`;
+      },
+      pendingText: "The figures appear here when the study finishes. Its runs train in the workers; see Jobs for live curves.",
+      render: (box, st) => {
+        if (selected === st.job_id) renderStudy(box, st);
+      },
+    }) };
   }
 
-  function paintPending(s) {
-    fill(content, card(`Study job #${s.job_id}`, { sub: s.name, body: h("div", { class: "card-b stack" },
-      h("div", { class: "row" }, statusPill(s.status), h("span", { class: "muted" }, `${pct(s.progress)} done`)),
-      h("div", { class: "progress" }, h("span", { style: { width: `${(100 * s.progress).toFixed(1)}%` } })),
-      h("p", { class: "muted small", style: { margin: 0 } }, ACTIVE.has(s.status)
-        ? "The figures appear here when the study finishes. Its runs train in the workers; see Jobs for live curves."
-        : "This study has no results (it did not succeed)."),
-      h("a", { href: `#/jobs?job=${s.job_id}` }, "Open the job →")) }));
-  }
-
-  function renderStudy(st) {
+  function renderStudy(box, st) {
     const res = st.results;
     const blocks = [];
     for (const [name, study] of Object.entries(res.studies || {})) {
@@ -219,7 +224,7 @@ export function mount(root, { params }) {
     }
     blocks.push(claimsCard(st.job_id, res.claims || []));
     if (res.robustness) blocks.push(robustnessCard(res.robustness));
-    fill(content, ...blocks);
+    fill(box, ...blocks);
   }
 
   function studyBlocks(jobId, name, study) {
@@ -383,5 +388,8 @@ export function mount(root, { params }) {
   }).catch((e) => fill(msg, h("div", { class: "notice err" }, e.message)));
 
   stopList = poll(refreshList, () => (list.some((s) => ACTIVE.has(s.status)) ? 2000 : 8000));
-  return () => stopList();
+  return () => {
+    stopList();
+    if (shown) shown.stop();
+  };
 }

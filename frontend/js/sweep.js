@@ -6,10 +6,10 @@ import { api, csvUrl, poll } from "./api.js";
 import { band, chartBox, ciErrors, color, heatTraces, plot } from "./charts.js";
 import { csvLink } from "./csv.js";
 import { card, emptyState, fill, h, statusPill } from "./dom.js";
+import { jobResults } from "./jobpage.js";
 import { BASELINE_COLORS, FRACTION_HELP, orderedBaselines, policyName, potentialText } from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 
-const ACTIVE = new Set(["queued", "running"]);
 const TEAM = "#3b6fd8";
 const ONLY = "#e15759";
 
@@ -49,38 +49,16 @@ function listView(root) {
 export function mount(root, { arg }) {
   const id = Number(arg);
   if (!Number.isInteger(id) || id < 1) return listView(root);
-  const head = h("div", { class: "page-head" }, h("div", {}, h("h1", {}, `Sweep #${id}`),
-    h("p", { id: "sweep-about" }, "")));
-  const status = h("div", { class: "card-b stack", id: "sweep-status" });
-  const content = h("div", { class: "stack", id: "sweep-content" });
-  root.append(head, h("div", { class: "stack" },
-    card("Job", { body: status, actions: h("a", { class: "btn sm ghost", href: `#/jobs?job=${id}` }, "Open the job") }), content));
-  let drawn = false;
-
-  return poll(async () => {
-    let s;
-    try {
-      s = await api.sweep(id);
-    } catch (e) {
-      fill(status, h("p", { class: "notice err" }, e.detail || e.message));
-      return false;
-    }
-    const req = s.request || {};
-    head.querySelector("#sweep-about").textContent = `${s.name}: ${varyText(req.vary)}; ${s.runs} runs `
-      + `(${req.seeds ?? 2} seed${req.seeds === 1 ? "" : "s"} per point)${req.preset ? ` of ${req.preset}` : ""}.`;
-    fill(status, h("div", { class: "row" }, statusPill(s.status), h("span", { class: "muted" }, `${pct(s.progress)} done`)),
-      ACTIVE.has(s.status) ? h("div", { class: "progress", role: "progressbar", "aria-label": "Sweep progress",
-        "aria-valuenow": String(Math.round(100 * s.progress)), "aria-valuemin": "0", "aria-valuemax": "100" },
-      h("span", { style: { width: `${(100 * s.progress).toFixed(1)}%` } })) : null,
-      !s.results && !ACTIVE.has(s.status) ? h("p", { class: "muted small" }, "This sweep has no results (its job did not succeed).") : null,
-      ACTIVE.has(s.status) ? h("p", { class: "muted small", style: { margin: 0 } },
-        "The charts appear here when every run is trained and evaluated; the Jobs view shows live curves.") : null);
-    if (s.results && !drawn) {
-      drawn = true;
-      render(content, id, s.results);
-    }
-    return ACTIVE.has(s.status);
-  }, 2000);
+  return jobResults(root, {
+    id, kind: "sweep", prefix: "sweep", title: (j) => `Sweep #${j}`, load: api.sweep,
+    about: (job) => {
+      const req = job.request || {};
+      return `${req.name || "sweep"}: ${varyText(req.vary)}; ${job.run_ids.length} runs `
+        + `(${req.seeds ?? 2} seed${req.seeds === 1 ? "" : "s"} per point)${req.preset ? ` of ${req.preset}` : ""}.`;
+    },
+    pendingText: "The charts appear here when every run is trained and evaluated; the Jobs view shows live curves.",
+    render: (content, s) => render(content, id, s.results),
+  });
 }
 
 function render(content, id, res) {

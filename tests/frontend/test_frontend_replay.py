@@ -224,3 +224,27 @@ def test_replay_from_a_histogram_bar_click(page, server, trained):
     page.wait_for_selector("#rp-table tbody tr")
     assert_step_matches(page, episode(server, rid, trial, "team"), 0)
     expect(page.locator("#rp-trial")).to_have_value(str(trial))
+
+
+def test_replay_learns_the_trial_count_without_every_trial_row(page, server, trained):
+    """The replay reads GET /api/runs/{id}/evaluation?trial=N (that trial's rows; the count is protocol.trials),
+    never the whole evaluation; another trial asks for that trial's rows, and its line says its scores."""
+    rid = trained[0]
+    ev = server.get(f"/api/runs/{rid}/evaluation")
+    n = ev["protocol"]["trials"]
+    asked = []
+    page.on("request", lambda req: asked.append(req.url) if re.search(r"/api/runs/\d+/evaluation", req.url) else None)
+    page.goto(f"{page.base}/#/replay/{rid}?trial=2&policy=team&t=0")
+    page.wait_for_selector("#rp-table tbody tr")
+    expect(page.locator("label[for=rp-trial]")).to_have_text(f"Trial (0–{n - 1})")
+    row = ev["trials"][2]
+    line = page.locator("#rp-evalline")
+    expect(line).to_contain_text(f"Trial 2 in the evaluation (#{ev['eval_id']}): team {fmt(row['score'])}")
+    for k, rows in ev["baseline_trials"].items():
+        expect(line).to_contain_text(f"{k} {fmt(rows[2]['score'])}")
+    page.fill("#rp-trial", str(n - 1))
+    page.keyboard.press("Enter")
+    last = ev["trials"][n - 1]
+    expect(line).to_contain_text(f"Trial {n - 1} in the evaluation (#{ev['eval_id']}): team {fmt(last['score'])}")
+    assert asked and all(re.search(r"/evaluation\?trial=\d+", u) for u in asked), asked
+    assert any(f"trial={n - 1}" in u for u in asked)

@@ -146,3 +146,131 @@ def test_run_page_edits_tags_and_marks_a_bad_one(page, server, trained):
         assert row_ids(page) == [rid]
     finally:
         server.request("PATCH", f"/api/runs/{rid}", {"tags": [], "label": "fig4-nh1"})
+
+
+def sel_ids(page) -> list[int]:
+    m = re.search(r"[?&]sel=([\d,]+)", page.url)
+    return sorted(int(x) for x in m.group(1).split(",")) if m else []
+
+
+def test_select_all_says_page_or_every_match_and_does_both(page, server, bulk):
+    page.goto(runs_url(page, tag="bulk"))
+    rows = page.locator("#runs-table tbody tr")
+    expect(rows).to_have_count(50)
+    text = page.locator("#runs-selection-text")
+    expect(text).to_have_text("No runs selected.")
+    expect(page.locator("#select-all")).to_have_attribute("aria-label", "Select all runs on this page")
+    expect(page.locator("#select-page")).to_have_text("Select this page (50)")
+    expect(page.locator("#select-matches")).to_have_text(f"Select every match ({BULK}, all pages)")
+    page.check("#select-all")  # the header box ticks this page only, and says so
+    expect(text).to_have_text(f"All 50 runs on this page are selected; {BULK} match.")
+    assert sel_ids(page) == sorted(row_ids(page))
+    expect(page.locator("#select-page")).to_be_disabled()
+    page.click("#select-matches")  # every run the filters match, on every page, from the server
+    expect(text).to_have_text(f"All {BULK} runs that match are selected.")
+    assert sel_ids(page) == sorted(bulk) == sorted(server.get("/api/runs/ids?tag=bulk")["ids"])
+    expect(page.locator("#select-matches")).to_be_disabled()
+    expect(page.locator("#compare-selected")).to_be_disabled()  # Compare takes at most 20
+    expect(page.locator("#compare-selected")).to_have_attribute("title", "Compare takes at most 20 runs")
+    shot(page, "runs-select-every-match")
+    page.click("#runs-next")  # the second page's runs are ticked too
+    expect(rows).to_have_count(BULK - 50)
+    expect(page.locator("#runs-table tbody input:checked")).to_have_count(BULK - 50)
+    page.uncheck("#select-all")
+    expect(text).to_have_text("50 runs selected (0 on this page).")
+    page.click("#clear-selection")
+    expect(text).to_have_text("No runs selected.")
+    page.click("#select-page")  # the bar's page button: the same as the header box
+    expect(text).to_have_text(f"All {BULK - 50} runs on this page are selected; {BULK} match.")
+    assert sel_ids(page) == sorted(row_ids(page))
+    # a narrower filter: every match is that filter's matches
+    page.click("#clear-selection")
+    page.fill("#runs-search", "bulk 1")
+    want, total = api_ids(server, tag="bulk", q="bulk 1", limit=100)
+    expect(page.locator("#runs-count")).to_have_text(f"1–{total} of {total}")
+    page.click("#select-matches")
+    expect(text).to_have_text(f"All {total} runs that match are selected.")
+    assert sel_ids(page) == sorted(want)
+
+
+def test_a_failed_load_of_the_runs_is_an_error_notice(page, server, bulk):
+    page.watch.allow(r"Failed to load resource")
+    page.goto(runs_url(page, tag="bulk"))
+    expect(page.locator("#runs-table tbody tr")).to_have_count(50)
+    failing = {"on": True}
+    page.route(re.compile(r"/api/runs\?"), lambda route: route.abort() if failing["on"] else route.continue_())
+    page.click("#runs-next")
+    notice = page.locator("#runs-error .notice.err")
+    expect(notice).to_contain_text("Could not load the runs")
+    expect(page.locator("#runs-table tbody tr")).to_have_count(50)  # the last good page stays
+    shot(page, "runs-load-error")
+    failing["on"] = False
+    expect(page.locator("#runs-table tbody tr")).to_have_count(BULK - 50, timeout=20000)  # the next poll
+    expect(page.locator("#runs-error")).to_be_empty()
+
+
+MANY = 320
+
+
+@pytest.fixture(scope="module")
+def many(server):
+    """320 runs written straight into the database, the oldest labelled "needle"; deleted after the module."""
+    st = Storage(server.db)
+    ids = []
+    cfg = build_config("fig4-nh0", None, seed=0, horizon=10).to_dict()
+    with st.db.write() as c:
+        for i in range(MANY):
+            rid = run_sql.insert(c, job_id=None, label="needle in the haystack" if i == 0 else f"hay {i}",
+                                 preset=cfg["preset"], tags=["hay"], config=cfg, seed=i, code_version="test",
+                                 episodes_total=cfg["episodes"], now=1.0e9 + i, status="succeeded")
+            ids.append(rid)
+    yield ids
+    for rid in ids:
+        st.delete_run(rid)
+    st.close()
+
+
+def test_compare_add_a_run_searches_every_run_on_the_server(page, server, trained, many):
+    """The needle is older than the newest 300 runs (what the old menu listed): the search box finds it by a word
+    of its label and by its id, the keyboard adds it, and a failed search is an error notice."""
+    needle = many[0]
+    newest = [r["id"] for r in server.get("/api/runs?limit=300")["items"]]
+    assert needle not in newest
+    page.goto(f"{page.base}/#/compare?runs={trained[0]}")
+    expect(page.locator("#compare-chips .chip")).to_have_count(1)
+    box = page.locator("#add-run")
+    box.click()
+    expect(page.locator("#add-run-status")).to_contain_text("on the server, newest first; type more to narrow")
+    expect(box).to_have_attribute("aria-expanded", "true")
+    box.fill("needle")
+    opts = page.locator("#add-run-list [role=option]")
+    expect(opts).to_have_count(1)
+    expect(opts.first).to_contain_text(f"#{needle} needle in the haystack")
+    expect(page.locator("#add-run-status")).to_have_text("1 run matches “needle”.")
+    shot(page, "compare-add-run")
+    box.press("ArrowDown")
+    expect(box).to_have_attribute("aria-activedescendant", f"add-run-opt-{needle}")
+    box.press("Enter")
+    expect(page.locator("#compare-chips .chip")).to_have_count(2)
+    assert f"runs={trained[0]},{needle}" in page.url
+    expect(box).to_have_value("")
+    box.fill(f"#{needle}")  # by its id; shown as already compared, not added twice
+    expect(opts).to_have_count(1)
+    expect(opts.first).to_have_attribute("aria-disabled", "true")
+    box.press("ArrowDown")
+    box.press("Enter")
+    expect(page.locator("#compare-chips .chip")).to_have_count(2)
+    box.fill("hay")  # many matches: the newest 20, and how many there are
+    expect(opts).to_have_count(20)
+    expect(page.locator("#add-run-status")).to_have_text(
+        f"The newest 20 of {MANY} runs match “hay”; type more to narrow.")
+    box.press("Escape")
+    expect(box).to_have_attribute("aria-expanded", "false")
+    page.watch.allow(r"Failed to load resource")
+    page.route(re.compile(r"/api/runs\?"), lambda route: route.abort())
+    box.fill("needle again")
+    expect(page.locator("#add-run-error .notice.err")).to_contain_text("Could not search the runs")
+    page.unroute(re.compile(r"/api/runs\?"))
+    box.fill("needle")
+    expect(opts).to_have_count(1)
+    expect(page.locator("#add-run-error")).to_be_empty()

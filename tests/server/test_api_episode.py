@@ -58,3 +58,21 @@ def test_a_run_without_evaluation_is_409(client, settings):
     rid = client.get("/api/runs").json()["items"][0]["id"]
     r = client.get(f"/api/runs/{rid}/episode")
     assert r.status_code == 409 and r.json()["field"] == "run_id"
+
+
+def test_one_trial_of_the_evaluation_is_its_rows_alone(client, evaluated):
+    """The replay's read: ?trial=N gives trial N's row of the team and of every baseline, the summary and the
+    protocol (whose `trials` counts every trial), without the other rows."""
+    full = client.get(f"/api/runs/{evaluated}/evaluation").json()
+    for trial in (0, 3, 9):
+        one = client.get(f"/api/runs/{evaluated}/evaluation", params={"trial": trial}).json()
+        assert one["protocol"] == full["protocol"] and one["protocol"]["trials"] == 10
+        assert one["summary"] == full["summary"] and one["eval_id"] == full["eval_id"]
+        assert one["trials"] == [full["trials"][trial]]
+        assert set(one["baseline_trials"]) == set(full["baseline_trials"])
+        for k, rows in full["baseline_trials"].items():
+            assert one["baseline_trials"][k] == [rows[trial]], k
+    beyond = client.get(f"/api/runs/{evaluated}/evaluation", params={"trial": 10}).json()
+    assert beyond["trials"] == [] and beyond["protocol"]["trials"] == 10  # none there; the count still told
+    r = client.get(f"/api/runs/{evaluated}/evaluation", params={"trial": -1})
+    assert r.status_code == 422 and r.json()["field"] == "trial"

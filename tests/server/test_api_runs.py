@@ -65,7 +65,33 @@ def test_filters(client, made):
     assert ids_of(client, q="NH2 RUN 1") == [made[1], made[10]]  # every word in the label or preset
     assert ids_of(client, q="classic", tag="odd") == [made[5], made[11]]
     assert ids_of(client, job_id=1) == made and ids_of(client, job_id=2) == []
+    # a number is also a run's id: run made[4] itself, and the label "... run 5" that holds the digits too
+    assert ids_of(client, q=f"#{made[4]}") == [made[4]]
+    digits = str(made[4])
+    assert ids_of(client, q=digits) == sorted({made[4], *(i for k, i in enumerate(made) if digits in str(k))})
+    assert ids_of(client, q=f"#{made[4]} nh1") == []  # every word must match: made[4] is fig4-nh2's
     assert ids_of(client, sort="-score")[0] == made[0]
+
+
+def test_ids_of_every_match(client, made):
+    """GET /api/runs/ids: the same filters as the list, every matching id newest first (the Runs page's "select
+    every match"), with the total; `limit` bounds it (in the OpenAPI document) and says when it cut."""
+    for params in ({}, {"tag": "even"}, {"preset": "fig4-nh2", "status": "queued"}, {"q": "run 1"}, {"job_id": 2}):
+        got = client.get("/api/runs/ids", params=params).json()
+        want = ids_of(client, **params)[::-1]
+        assert got == {"ids": want, "total": len(want), "complete": True}, params
+    cut = client.get("/api/runs/ids", params={"limit": 5}).json()
+    assert cut == {"ids": made[::-1][:5], "total": 12, "complete": False}
+    for params, field in [({"limit": 0}, "limit"), ({"limit": 10_001}, "limit"), ({"tag": "a b"}, "tag"),
+                          ({"sort": "id"}, None)]:
+        r = client.get("/api/runs/ids", params=params)
+        if field is None:
+            assert r.status_code == 200  # an unknown parameter is ignored, as everywhere
+            continue
+        assert r.status_code == 422 and r.json()["field"] == field, (params, r.json())
+    limit = next(p for p in client.get("/openapi.json").json()["paths"]["/api/runs/ids"]["get"]["parameters"]
+                 if p["name"] == "limit")
+    assert limit["schema"]["maximum"] == 10_000
 
 
 def test_facets(client, made):

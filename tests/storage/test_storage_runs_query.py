@@ -83,7 +83,8 @@ def reference(all_runs: dict, stored: dict, *, status=None, preset=None, tag=Non
         if job_id is not None and s["job_id"] != job_id:
             continue
         words = (q or "").lower().split()
-        if not all(w in r["label"].lower() or w in r["preset"].lower() for w in words):
+        if not all(w in r["label"].lower() or w in r["preset"].lower() or w.removeprefix("#") == str(rid)
+                   for w in words):
             continue
         out.append(rid)
     return out
@@ -103,7 +104,8 @@ def test_every_filter_matches_a_python_filter_of_all_runs(db):
              {"team": "f9r9s9c9"}, {"scenario": "disaster-relief"}, {"scenario": "custom"},
              {"scenario": "disaster-relief:3h:T10"}, {"scenario": "firefighting-classic:3h:T30"},
              {"q": "beta"}, {"q": "BETA RUN"}, {"q": "50%"}, {"q": "%"}, {"q": "_1"}, {"q": "nh2"},
-             {"q": "a 1"}, {"job_id": 1}, {"job_id": 2},
+             {"q": "a 1"}, {"q": "#7"}, {"q": "123"}, {"q": "#12 1"}, {"q": "#"}, {"q": "#x1"},
+             {"job_id": 1}, {"job_id": 2},
              {"preset": "fig4-nh2", "tag": "b", "status": ["succeeded", "running"]},
              {"scenario": "disaster-relief", "team": team_key(any_run["config"]), "q": "a"}]
     teams = {team_key(r["config"]) for r in all_runs.values()}
@@ -116,8 +118,13 @@ def test_every_filter_matches_a_python_filter_of_all_runs(db):
         got, total = st.list_runs(sort="id", limit=1000, brief=True, **f)
         assert [r["id"] for r in got] == want, f
         assert total == len(want), f
+        ids, count = st.run_ids(limit=10_000, **f)  # "select every match": the same runs, newest first
+        assert ids == want[::-1] and count == total, f
+        if len(want) > 3:
+            assert st.run_ids(limit=3, **f) == (want[::-1][:3], total), f
         nonempty += bool(want)
-    assert nonempty >= len(cases) - 3  # the cases select something (the impossible ones aside)
+    # the cases select something (the impossible ones aside: tag nope, team f9r9s9c9, job 2, q "#", q "#x1")
+    assert nonempty >= len(cases) - 5
 
 
 def test_the_brief_is_the_config_in_short(db):

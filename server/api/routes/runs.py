@@ -14,7 +14,7 @@ from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
 from ..present import curve_points, iso, run_detail, run_facets, run_list_item
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn, PresetName, Tag
-from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunEdit, RunFacets, RunsPublic
+from ..schemas.runs import RUN_SORTS, CurvePublic, EvaluationPublic, RunDetail, RunEdit, RunFacets, RunIds, RunsPublic
 from .jobs import StatusParam, parse_statuses
 
 router = APIRouter(prefix="/runs", tags=["runs"])
@@ -31,8 +31,9 @@ TeamKey = Annotated[str, Query(min_length=8, max_length=512, pattern=TEAM_KEY,
 ScenarioKey = Annotated[str, Query(min_length=1, max_length=96, pattern=r"^[A-Za-z0-9_.:+/ -]+$",
                                    description="a scenario's name (all its sizes) or key <name>:<houses>h:T<horizon>")]
 Search = Annotated[str, Query(max_length=64, description="every word a case-insensitive substring of the label "
-                                                        "or the preset")]
+                                                        "or the preset, or a run's id (12 or #12)")]
 LIMIT_MAX = 1000
+IDS_MAX = 10_000  # GET /api/runs/ids: "select every match" on the Runs page
 
 
 def get_or_404(storage, run_id: int) -> dict:
@@ -58,6 +59,23 @@ def list_runs(storage: StorageDep,
                                      tag=tag, job_id=job_id, q=q, sort=sort, limit=limit, offset=offset, brief=True)
     return {"items": [run_list_item(r) for r in items], "count": total, "total": total, "limit": limit,
             "offset": offset}
+
+
+@router.get("/ids", response_model=RunIds, responses=ERRORS)
+def list_run_ids(storage: StorageDep,
+                 status: StatusParam = None,
+                 preset: Annotated[PresetName, Query(description="the preset the run was made from")] = None,
+                 team: TeamKey = None,
+                 scenario: ScenarioKey = None,
+                 tag: Annotated[Tag, Query(description="runs carrying this tag")] = None,
+                 job_id: Annotated[IntIn(1, MAX_ID), Query(description="runs of this job")] = None,
+                 q: Search = None,
+                 limit: Annotated[IntIn(1, IDS_MAX), Query(description="at most this many ids")] = IDS_MAX):
+    """The ids of every run that matches the same filters as GET /api/runs, newest first (at most `limit`),
+    and `total`, the count of all that match: the Runs page's "select every match"."""
+    ids, total = storage.run_ids(status=parse_statuses(status), preset=preset, team=team, scenario=scenario,
+                                 tag=tag, job_id=job_id, q=q, limit=limit)
+    return {"ids": ids, "total": total, "complete": len(ids) == total}
 
 
 @router.get("/facets", response_model=RunFacets, responses=ERRORS)
@@ -137,9 +155,9 @@ def get_curve_csv(storage: StorageDep, run_id: Id, window: Window = 20):
     return csv_response(rows, f"htlab-run{run_id}-{run['label'] or 'run'}-curve.csv", cols)
 
 
-def _evaluation(storage, run_id: int, eval_id: int | None) -> dict:
+def _evaluation(storage, run_id: int, eval_id: int | None, trial: int | None = None) -> dict:
     get_or_404(storage, run_id)
-    ev = storage.evaluation(run_id, eval_id)
+    ev = storage.evaluation(run_id, eval_id, trial=trial)
     if ev is None:
         what = f"evaluation {eval_id} of run {run_id}" if eval_id else f"an evaluation of run {run_id}"
         raise ApiError(404, f"no {what}; submit {{\"kind\": \"evaluate\", \"run_id\": {run_id}}}",
@@ -148,9 +166,13 @@ def _evaluation(storage, run_id: int, eval_id: int | None) -> dict:
 
 
 @router.get("/{run_id}/evaluation", response_model=EvaluationPublic, responses=ERRORS)
-def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
-    """Per-trial results of the team and of the baselines on the same trials, and their summaries."""
-    ev = _evaluation(storage, run_id, eval_id)
+def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None,
+                   trial: Annotated[IntIn(0, 99_999), Query(
+                       description="only this trial's rows (the team's and each baseline's; none beyond the "
+                                   "last trial); `protocol.trials` still counts every trial")] = None):
+    """Per-trial results of the team and of the baselines on the same trials, and their summaries.
+    With `trial`, only that trial's rows: what the replay view reads (the count is `protocol.trials`)."""
+    ev = _evaluation(storage, run_id, eval_id, trial)
     trials = ev["trials"]
     return {"run_id": run_id, "eval_id": ev["id"], "job_id": ev["job_id"], "protocol": ev["protocol"],
             "summary": ev["summary"], "code_version": ev["code_version"], "created_at": iso(ev["created_at"]),

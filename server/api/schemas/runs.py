@@ -168,6 +168,12 @@ class TrialRow(BaseModel):
                                            "(completion only); null for evaluations stored before it was kept")
 
 
+class RunIds(BaseModel):
+    ids: list[int] = Field(description="the matching runs' ids, newest first")
+    total: int = Field(ge=0, description="every run that matches")
+    complete: bool = Field(description="ids holds every match (total <= limit)")
+
+
 class EvaluationPublic(BaseModel):
     run_id: int
     eval_id: int
