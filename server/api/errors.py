@@ -10,6 +10,9 @@ from __future__ import annotations
 import logging
 import re
 import sqlite3
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -56,50 +59,76 @@ def field_path(loc: tuple | list) -> str | None:
     return out or None
 
 
+@dataclass(frozen=True)
+class _Err:
+    """One pydantic error, as the table's entries read it."""
+
+    field: str | None
+    msg: str
+    got: Any
+    ctx: dict
+
+    def text(self, template: str) -> str:
+        """`template` with the error's ctx keys, {got} (the value given, repr) and {msg}; "?" for a key missing."""
+        return template.format_map(defaultdict(lambda: "?", self.ctx, got=repr(self.got), msg=self.msg))
+
+
+def _same(template: str) -> Callable[[_Err], tuple[str | None, str]]:
+    return lambda e: (e.field, e.text(template))
+
+
+def _items(bound: str, key: str) -> Callable[[_Err], tuple[str | None, str]]:
+    def text(e: _Err):
+        n = e.ctx.get(key)
+        return e.field, f"must have {bound} {n} item{'s' if n != 1 else ''}, got {e.ctx.get('actual_length')}"
+    return text
+
+
+def _pattern(e: _Err) -> tuple[str | None, str]:
+    text = PATTERN_TEXT.get(e.ctx.get("pattern"))
+    return e.field, f"must be {text}, got {e.got!r}" if text else e.text("must match {pattern}, got {got}")
+
+
+def _object(e: _Err) -> tuple[str | None, str]:
+    if e.field is None:
+        return None, "request body must be a JSON object (Content-Type: application/json)"
+    return e.field, "must be an object"
+
+
+def _value_error(e: _Err) -> tuple[str | None, str]:
+    """A validator's "sub.field: text" names a field below the one validated."""
+    msg = e.msg.removeprefix("Value error, ")
+    m = re.match(r"^([A-Za-z_][\w.\[\]]*): (.*)$", msg)
+    if m:
+        return (f"{e.field}.{m.group(1)}" if e.field else m.group(1)), m.group(2)
+    return e.field, msg
+
+
+# pydantic error type -> (field, one-line message); any other type keeps pydantic's message
+MESSAGES: dict[str, Callable[[_Err], tuple[str | None, str]]] = {
+    "int_range": _same("{msg}"), "float_range": _same("{msg}"), "bool_type": _same("{msg}"),  # ours (schemas/common)
+    "missing": _same("required"),
+    "extra_forbidden": _same("unknown field"),
+    "literal_error": _same("must be one of {expected}, got {got}"),
+    "enum": _same("must be one of {expected}, got {got}"),
+    "union_tag_invalid": lambda e: ("kind", f"must be one of {', '.join(KINDS)}, got {e.ctx.get('tag')!r}"),
+    "union_tag_not_found": lambda e: ("kind", f"required: one of {', '.join(KINDS)}"),
+    "too_short": _items("at least", "min_length"),
+    "too_long": _items("at most", "max_length"),
+    "string_too_long": _same("must be at most {max_length} characters"),
+    "string_too_short": _same("must be at least {min_length} characters"),
+    "string_pattern_mismatch": _pattern,
+    "string_type": _same("must be a string, got {got}"),
+    "model_type": _object, "model_attributes_type": _object, "dict_type": _object,
+    "list_type": _same("must be a list"),
+    "json_invalid": lambda e: (None, f"request body is not valid JSON ({e.ctx.get('error', 'parse error')})"),
+    "value_error": _value_error,
+}
+
+
 def _message(err: dict[str, Any]) -> tuple[str | None, str]:
-    t, ctx, msg = err.get("type", ""), err.get("ctx") or {}, err.get("msg", "invalid")
-    field = field_path(err.get("loc", ()))
-    got = err.get("input")
-    if t in ("int_range", "float_range", "bool_type"):
-        return field, msg
-    if t == "missing":
-        return field, "required"
-    if t == "extra_forbidden":
-        return field, "unknown field"
-    if t in ("literal_error", "enum"):
-        return field, f"must be one of {ctx.get('expected', '?')}, got {got!r}"
-    if t == "union_tag_invalid":
-        return "kind", f"must be one of {', '.join(KINDS)}, got {ctx.get('tag')!r}"
-    if t == "union_tag_not_found":
-        return "kind", f"required: one of {', '.join(KINDS)}"
-    if t in ("too_short", "too_long"):
-        n = ctx.get("min_length") if t == "too_short" else ctx.get("max_length")
-        bound = "at least" if t == "too_short" else "at most"
-        return field, f"must have {bound} {n} item{'s' if n != 1 else ''}, got {ctx.get('actual_length')}"
-    if t == "string_too_long":
-        return field, f"must be at most {ctx.get('max_length')} characters"
-    if t == "string_too_short":
-        return field, f"must be at least {ctx.get('min_length')} characters"
-    if t == "string_pattern_mismatch":
-        text = PATTERN_TEXT.get(ctx.get("pattern"))
-        return field, f"must be {text}, got {got!r}" if text else f"must match {ctx.get('pattern')}, got {got!r}"
-    if t == "string_type":
-        return field, f"must be a string, got {got!r}"
-    if t in ("model_type", "model_attributes_type", "dict_type"):
-        if field is None:
-            return None, "request body must be a JSON object (Content-Type: application/json)"
-        return field, "must be an object"
-    if t == "list_type":
-        return field, "must be a list"
-    if t == "json_invalid":
-        return None, f"request body is not valid JSON ({ctx.get('error', 'parse error')})"
-    if t == "value_error":
-        msg = msg.removeprefix("Value error, ")
-        m = re.match(r"^([A-Za-z_][\w.\[\]]*): (.*)$", msg)
-        if m:
-            sub = m.group(1)
-            return (f"{field}.{sub}" if field else sub), m.group(2)
-    return field, msg
+    e = _Err(field_path(err.get("loc", ())), err.get("msg", "invalid"), err.get("input"), err.get("ctx") or {})
+    return MESSAGES.get(err.get("type", ""), _same("{msg}"))(e)
 
 
 def validation_error(errors: list[dict]) -> tuple[str, str | None]:
@@ -113,13 +142,14 @@ def validation_error(errors: list[dict]) -> tuple[str, str | None]:
 CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
-def one_line(text: str | None) -> str | None:
+def escape_controls(text: str | None) -> str | None:
     """Control characters (a newline in an unknown key, ...) escaped: every detail stays one line."""
     return None if text is None else CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 def _json(status: int, detail: str, field: str | None, headers: dict | None = None) -> JSONResponse:
-    return JSONResponse({"detail": one_line(detail), "field": one_line(field)}, status_code=status, headers=headers)
+    return JSONResponse({"detail": escape_controls(detail), "field": escape_controls(field)}, status_code=status,
+                        headers=headers)
 
 
 def install(app: FastAPI) -> None:

@@ -62,10 +62,10 @@ _NUMBERS = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,\s*)*-?[0-9.eE+-]+)\s*\]")
 
 def dumps(data) -> str:
     """Indented JSON with every innermost list of numbers (a matrix row) on one line."""
-    def one_line(m: re.Match) -> str:
+    def row(m: re.Match) -> str:
         return "[" + ", ".join(x.strip() for x in m.group(1).split(",")) + "]"
 
-    return _NUMBERS.sub(one_line, json.dumps(data, indent=1))
+    return _NUMBERS.sub(row, json.dumps(data, indent=1))
 
 
 def main(argv: list[str] | None = None) -> int:
