@@ -14,6 +14,16 @@ import numpy as np
 from core.model.tables import FIRE, RESCUE, Tables
 
 
+def uniform_prior(x, u, L: int, mixture: bool = False):
+    """Eq. 2's uniform prior on a predicted probability x (a float or an array; u broadcasts):
+    (x + u) / (1 + L u), the paper's form, or (mixture) e^-u x + (1 - e^-u) / L, u a forgetting rate per
+    step. The one formula: the numpy update (beliefs.py), the compiled kernels (kernels.py, jitted) and
+    the loop reference (reference.py) all call it."""
+    if mixture:
+        return np.exp(-u) * x - np.expm1(-u) / L
+    return (x + u) / (1.0 + L * u)
+
+
 class _Derived:
     """Tables rearranged for the batched update, built once per Tables object.
 

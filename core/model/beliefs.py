@@ -49,20 +49,12 @@ from core.model.belief_predict import (  # noqa: F401 - the predict step (its ow
     predict,
     predict_lm,
     to_lm,
+    uniform_prior,
 )
 from core.model.tables import FIRE, Tables
 
 TINY = 1e-300
 DEFAULTS = {"u_form": "additive", "u_scope": "all", "unheard": "absent"}  # update_lm's options: the original model
-
-
-def add_uniform_prior(bbar: np.ndarray, u: np.ndarray, u_form: str = "additive") -> np.ndarray:
-    """(bbar + u) / (1 + L u), or (u_form "mixture") e^-u bbar + (1 - e^-u) / L; u broadcasts over
-    the leading axes (shape [..., 1, 1, 1])."""
-    L = bbar.shape[-1]
-    if u_form == "mixture":
-        return np.exp(-u) * bbar - np.expm1(-u) / L
-    return (bbar + u) / (1.0 + L * u)
 
 
 def apply_evidence(bbar: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
@@ -204,18 +196,16 @@ def update_lm(lm: np.ndarray, assign: np.ndarray, caps: np.ndarray, u: np.ndarra
 
 
 def _prior(u_form: str, L: int) -> Callable[[np.ndarray, np.ndarray], None]:
-    """The uniform prior of the form, applied in place to x [..., m] with one u per column [m]."""
-    if u_form == "additive":
-        def additive(x, u_c):  # (x + u) / (1 + L u): the original form, computed as it always was
-            x += u_c
-            x /= 1.0 + L * u_c
-        return additive
-    if u_form == "mixture":
-        def mixture(x, u_c):  # e^-u x + (1 - e^-u) / L: u is a forgetting rate per step
-            x *= np.exp(-u_c)
-            x += -np.expm1(-u_c) / L
-        return mixture
-    raise ValueError(f"u_form: must be one of additive, mixture, got {u_form!r}")
+    """The uniform prior of the form (belief_predict.uniform_prior), applied in place to x [..., m] with
+    one u per column [m]."""
+    if u_form not in ("additive", "mixture"):
+        raise ValueError(f"u_form: must be one of additive, mixture, got {u_form!r}")
+    mixture = u_form == "mixture"
+
+    def prior(x, u_c):
+        x[...] = uniform_prior(x, u_c, L, mixture)
+
+    return prior
 
 
 def _assumed_capability(assumed: np.ndarray, known: np.ndarray, caps: np.ndarray, M: int) -> np.ndarray:

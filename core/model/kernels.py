@@ -23,6 +23,8 @@ import threading
 
 import numpy as np
 
+from core.model.belief_predict import uniform_prior
+
 ENV = "HTLAB_KERNELS"  # "numpy": the reference path; anything else (or unset): the compiled kernel
 TINY = 1e-300  # the same constant as core.model.beliefs
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None  # a dependency; without it only speed is lost
@@ -43,7 +45,7 @@ def dispatch_ok(**options) -> bool:
 
 
 # compiled (or loaded from numba's cache) on first use: importing numba costs 0.2-0.5 s
-_JITTED = ("_predict", "_predict_all", "_times_reports", "_update_lm", "_adam")
+_JITTED = ("uniform_prior", "_predict", "_predict_all", "_times_reports", "_update_lm", "_adam")
 _ready = False
 _lock = threading.Lock()
 
@@ -94,10 +96,9 @@ def _predict(bf, br, D, L, kf, kr, p_nb, fire, rescue_c, diag, rescue0_identity,
                             c += rescue_c[kr, row + l - lo, f] * bf[f]
                         pred[1, l + o] += c * br[l]
     if u_r != 0.0:
-        s = 1.0 + L * u_r
         for d in range(D):
             for m in range(L):
-                pred[d, m] = (pred[d, m] + u_r) / s
+                pred[d, m] = uniform_prior(pred[d, m], u_r, L, False)
 
 
 def _predict_all(lm, fire, u, inert, rescue0_identity, out, pnb):
@@ -136,7 +137,7 @@ def _predict_all(lm, fire, u, inert, rescue0_identity, out, pnb):
             for d in range(D):
                 for m in range(L):
                     for r in range(R):
-                        out[d, m, h, r] = (out[d, m, h, r] + u[r]) / (1.0 + L * u[r])
+                        out[d, m, h, r] = uniform_prior(out[d, m, h, r], u[r], L, False)
 
 
 def _times_reports(v, lik, col, here, r, n, d, L):

@@ -14,11 +14,11 @@ are comparable.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from core.model.belief_predict import uniform_prior
 from core.model.tables import CORRUPTED, FIRE, INTACT, LOST, RESCUE, Tables, build_tables, channel_matrix
 from core.spec.specs import ScenarioSpec, TeamSpec
 
@@ -107,15 +107,6 @@ def reference_message_probs(comm: int, tables: Tables) -> dict[str, float]:
     }
 
 
-def reference_prior(bbar: float, u: float, L: int, u_form: str = "additive") -> float:
-    """The uniform prior of one level's predicted probability: (bbar + u) / (1 + L u), or the
-    mixture e^-u bbar + (1 - e^-u) / L (u a forgetting rate per step)."""
-    if u_form == "mixture":
-        keep = math.exp(-u)
-        return keep * bbar + (1.0 - keep) / L
-    return (bbar + u) / (1.0 + L * u)
-
-
 def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, u: float, own_obs,
                             messages: list[Message], tables: Tables, inert=None, *, u_form: str = "additive",
                             u_scope: str = "all", assumed: list[tuple[int, tuple[int, ...]]] = ()) -> np.ndarray:
@@ -129,8 +120,8 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
        Inert (auxiliary) houses are predicted unchanged. `assumed` lists (house, caps) of senders
        not heard this step, at the house of their last header (unheard "last_known"): counted in
        the prediction like heard ones, with no evidence.
-    2. Add the uniform prior (reference_prior) to every house, or (u_scope "news") only to the
-       houses with news: the own house and those of heard senders.
+    2. Add the uniform prior (belief_predict.uniform_prior, the one formula) to every house, or
+       (u_scope "news") only to the houses with news: the own house and those of heard senders.
     3. Weigh by the evidence about each house: O(own z | l) for the agent's own
        house, and for every heard sender at the house
        P(intact) O(z | l) + P(corrupted) / Z (a corrupted observation is uniform).
@@ -178,7 +169,7 @@ def reference_belief_update(belief, own_house: int, own_caps, own_sensing: int, 
         for d in range(D):
             # 2. uniform prior
             if u_scope == "all" or h in news:
-                prior = [reference_prior(bbar[d][l], u, L, u_form) for l in range(L)]
+                prior = [float(uniform_prior(bbar[d][l], u, L, u_form == "mixture")) for l in range(L)]
             else:
                 prior = list(bbar[d])
             # 3. evidence

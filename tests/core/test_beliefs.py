@@ -1,7 +1,10 @@
-"""Beliefs (Eq. 2): always distributions, and the batched update equals the loop reference."""
+"""Beliefs (Eq. 2): always distributions, and the batched update equals the loop reference, on either path
+of beliefs.update (`path`): the compiled kernel (the default) and the numpy code (HTLAB_KERNELS=numpy).
+tests/core/test_kernels.py holds the two paths to each other."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import numpy as np
@@ -16,17 +19,24 @@ from core.model.tables import CORRUPTED, FIRE, INTACT, RESCUE, build_tables
 from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC
 from core.spec.specs import CommParams, ObservationParams, ScenarioSpec
 
+PATHS = ["kernel", "numpy"]
 
-@pytest.fixture(autouse=True, scope="module")
-def numpy_reference():
-    """These tests hold the numpy reference path to the loop reference; tests/core/test_kernels.py holds
-    the compiled kernel (the default path) to both."""
+
+@contextlib.contextmanager
+def on_path(path: str):
+    """beliefs.update (and env.step) on `path`: "kernel" (the default) or "numpy" (HTLAB_KERNELS=numpy)."""
     old = os.environ.get(kernels.ENV)
-    os.environ[kernels.ENV] = "numpy"
-    yield
-    os.environ.pop(kernels.ENV)
-    if old is not None:
-        os.environ[kernels.ENV] = old
+    if path == "numpy":
+        os.environ[kernels.ENV] = "numpy"
+    else:
+        os.environ.pop(kernels.ENV, None)
+    try:
+        assert kernels.enabled() == (path == "kernel")
+        yield
+    finally:
+        os.environ.pop(kernels.ENV, None)
+        if old is not None:
+            os.environ[kernels.ENV] = old
 
 
 def random_inputs(r: np.random.Generator, s: ScenarioSpec, B: int, n: int, sharp: bool = False):
@@ -77,54 +87,62 @@ def inert_of(s: ScenarioSpec) -> np.ndarray:
     return inert
 
 
+@pytest.mark.parametrize("path", PATHS)
 @settings(max_examples=60, deadline=None)
 @given(s=scenarios(), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1), sharp=st.booleans())
-def test_beliefs_stay_distributions(s, n, seed, sharp):
+def test_beliefs_stay_distributions(path, s, n, seed, sharp):
     r = np.random.default_rng(seed)
     inp, t = random_inputs(r, s, 3, n, sharp)
-    out = batched(inp, t, inert_of(s))
+    with on_path(path):
+        out = batched(inp, t, inert_of(s))
     assert out.shape == inp["belief"].shape
     assert np.isfinite(out).all()
     assert (out >= 0).all()
     np.testing.assert_allclose(out.sum(-1), 1.0, atol=1e-9)
 
 
+@pytest.mark.parametrize("path", PATHS)
 @settings(max_examples=40, deadline=None)
 @given(s=scenarios(max_houses=4, max_levels=5), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
        sharp=st.booleans())
-def test_batched_update_equals_reference(s, n, seed, sharp):
+def test_batched_update_equals_reference(path, s, n, seed, sharp):
     r = np.random.default_rng(seed)
     inp, t = random_inputs(r, s, 2, n, sharp)
     inert = inert_of(s)
-    out = batched(inp, t, inert)
+    with on_path(path):
+        out = batched(inp, t, inert)
     for b in range(2):
         for i in range(n):
             np.testing.assert_allclose(out[b, i], reference(inp, t, inert, b, i), rtol=0, atol=1e-10)
 
 
-def test_batched_update_equals_reference_on_presets():
+@pytest.mark.parametrize("path", PATHS)
+def test_batched_update_equals_reference_on_presets(path):
     r = np.random.default_rng(2024)
     for s in (DISASTER_RELIEF, DISASTER_RELIEF_AUX, FIREFIGHTING_CLASSIC):
         for sharp in (False, True):
             inp, t = random_inputs(r, s, 6, 4, sharp)
             inert = inert_of(s)
-            out = batched(inp, t, inert)
+            with on_path(path):
+                out = batched(inp, t, inert)
             for b in range(6):
                 for i in range(4):
                     np.testing.assert_allclose(out[b, i], reference(inp, t, inert, b, i), rtol=0, atol=1e-10)
 
 
-def test_contradicting_evidence_keeps_the_prediction():
+@pytest.mark.parametrize("path", PATHS)
+def test_contradicting_evidence_keeps_the_prediction(path):
     # Intact-only messages (corrupt_share 0) about one house reporting levels 0 and 4:
     # no level explains both; the update must still return a distribution.
     s = ScenarioSpec(houses=1, rescue=False, comm=CommParams(corrupt_share=0.0),
                      observation=ObservationParams(base_accuracy=0.5, accuracy_slope=0.1)).validate()
     t = build_tables(s, 2)
     belief = np.full((1, 2, 1, 1, 5), 0.2)
-    out = beliefs.update(belief, np.zeros((1, 2), int), np.ones((1, 2, 1), int), np.full((1, 2), 5),
-                         np.zeros((1, 2)), np.array([[[0], [4]]]), np.ones((1, 2, 2), bool),
-                         np.array([[[[0], [4]], [[0], [4]]]]), np.full((1, 2), t.comm[5, INTACT]),
-                         np.full((1, 2), t.comm[5, CORRUPTED]), t, np.zeros(1, bool))
+    with on_path(path):
+        out = beliefs.update(belief, np.zeros((1, 2), int), np.ones((1, 2, 1), int), np.full((1, 2), 5),
+                             np.zeros((1, 2)), np.array([[[0], [4]]]), np.ones((1, 2, 2), bool),
+                             np.array([[[[0], [4]], [[0], [4]]]]), np.full((1, 2), t.comm[5, INTACT]),
+                             np.full((1, 2), t.comm[5, CORRUPTED]), t, np.zeros(1, bool))
     np.testing.assert_allclose(out.sum(-1), 1.0)
     bbar = beliefs.predict(belief, np.full((1, 2, 1, 1), 2), t, np.zeros(1, bool))
     np.testing.assert_allclose(out, bbar)
@@ -140,10 +158,15 @@ def test_apply_evidence_fallbacks():
 
 
 def test_uniform_prior():
+    """The one formula (every path calls it), against numbers worked by hand."""
     b = np.array([1.0, 0.0, 0.0, 0.0])
-    np.testing.assert_allclose(beliefs.add_uniform_prior(b, 0.0), b)
-    np.testing.assert_allclose(beliefs.add_uniform_prior(b, 1.0), [2 / 5, 1 / 5, 1 / 5, 1 / 5])
-    np.testing.assert_allclose(beliefs.add_uniform_prior(b, 1e9), 0.25, atol=1e-8)
+    prior = beliefs.uniform_prior
+    np.testing.assert_allclose(prior(b, 0.0, 4), b)
+    np.testing.assert_allclose(prior(b, 1.0, 4), [2 / 5, 1 / 5, 1 / 5, 1 / 5])  # (b + 1) / (1 + 4)
+    np.testing.assert_allclose(prior(b, 1e9, 4), 0.25, atol=1e-8)
+    np.testing.assert_allclose(prior(b, 0.0, 4, mixture=True), b)
+    np.testing.assert_allclose(prior(b, np.log(2), 4, mixture=True), [5 / 8, 1 / 8, 1 / 8, 1 / 8])  # b / 2 + 1 / 8
+    assert prior(0.3, 1.0, 4) == (0.3 + 1.0) / 5.0  # a float in, a float out (the loop reference, the kernels)
 
 
 def test_neighbour_burning_prob_brute_force():
@@ -157,7 +180,8 @@ def test_neighbour_burning_prob_brute_force():
     assert beliefs.neighbour_burning_prob(np.array([0.3]))[0] == 0.0  # a lone house has no neighbour
 
 
-def test_unheard_agents_are_counted_absent():
+@pytest.mark.parametrize("path", PATHS)
+def test_unheard_agents_are_counted_absent(path):
     # Agent 0 at house 1 alone; agent 1 also at house 1 but not heard: agent 0 predicts house 1
     # with its own capability only. Heard: with both.
     s = DISASTER_RELIEF
@@ -168,8 +192,9 @@ def test_unheard_agents_are_counted_absent():
                   own_obs=np.array([[[2, 2], [2, 2]]]), heard_obs=np.array([[[[2, 2], [2, 2]], [[2, 2], [2, 2]]]]),
                   sender_rel=np.full((1, 2), t.comm[2, INTACT]), sender_corrupt=np.full((1, 2), t.comm[2, CORRUPTED]),
                   tables=t, inert=np.zeros(3, bool))
-    deaf = beliefs.update(b, heard=np.zeros((1, 2, 2), bool), **kwargs)
-    told = beliefs.update(b, heard=np.ones((1, 2, 2), bool), **kwargs)
+    with on_path(path):
+        deaf = beliefs.update(b, heard=np.zeros((1, 2, 2), bool), **kwargs)
+        told = beliefs.update(b, heard=np.ones((1, 2, 2), bool), **kwargs)
     k_own = np.zeros((1, 2, 3, 2), int)
     k_own[0, 0, 1] = caps[0, 0]
     k_both = np.zeros((1, 2, 3, 2), int)

@@ -1,5 +1,6 @@
 """The compiled belief update (core/model/kernels.py) equals the numpy reference (core/model/beliefs.py) to 1e-10,
-and HTLAB_KERNELS=numpy selects the reference."""
+and HTLAB_KERNELS=numpy selects the reference. Each path against the loop reference, and the properties
+every update keeps, are tests/core/test_beliefs.py's, parametrised over the path."""
 
 from __future__ import annotations
 
@@ -10,26 +11,16 @@ import pytest
 from core_strategies import scenarios, teams
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_beliefs import batched, inert_of, random_inputs, reference
+from test_beliefs import batched, inert_of, on_path, random_inputs
 
 from core.model import beliefs, env, kernels, rng
 from core.spec import presets
 
 
 def _with(path: str, f, *a):
-    """f(*a) on the given path: "kernel" (the default) or "numpy" (HTLAB_KERNELS=numpy)."""
-    old = os.environ.get(kernels.ENV)
-    if path == "numpy":
-        os.environ[kernels.ENV] = "numpy"
-    else:
-        os.environ.pop(kernels.ENV, None)
-    try:
-        assert kernels.enabled() == (path == "kernel")
+    """f(*a) on the given path (test_beliefs.on_path)."""
+    with on_path(path):
         return f(*a)
-    finally:
-        os.environ.pop(kernels.ENV, None)
-        if old is not None:
-            os.environ[kernels.ENV] = old
 
 
 def test_numba_is_there_and_the_env_var_selects_the_path(monkeypatch):
@@ -51,19 +42,6 @@ def test_kernel_equals_numpy_on_random_inputs(s, n, seed, sharp):
     out = _with("kernel", batched, inp, t, inert)
     assert out.shape == ref.shape
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
-
-
-@settings(max_examples=25, deadline=None)
-@given(s=scenarios(max_houses=4, max_levels=5), n=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
-       sharp=st.booleans())
-def test_kernel_equals_the_loop_reference(s, n, seed, sharp):
-    r = np.random.default_rng(seed)
-    inp, t = random_inputs(r, s, 2, n, sharp)
-    inert = inert_of(s)
-    out = _with("kernel", batched, inp, t, inert)
-    for b in range(2):
-        for i in range(n):
-            np.testing.assert_allclose(out[b, i], reference(inp, t, inert, b, i), rtol=0, atol=1e-10)
 
 
 def test_kernel_takes_the_fallbacks_as_numpy_does():
