@@ -19,7 +19,7 @@ browser-deps:
 	@if [ ! -x /usr/bin/chromium ]; then \
 	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
-	  else echo "chromium missing: browser tests will be skipped"; fi; \
+	  else echo "chromium missing: make test's browser tests will fail (apt-get install chromium)"; fi; \
 	fi
 
 # axe-core for the browser tests' accessibility checks (tests/frontend/test_frontend_a11y.py), from the npm
@@ -38,9 +38,10 @@ $(AXE): package.json package-lock.json
 	$(NPM) ci --no-audit --no-fund --loglevel=error
 	touch $@
 
+# HTLAB_FULL_SUITE=1: a skipped test is a failure (tests/conftest.py); by hand, pytest skips what is missing.
 test: $(STAMP) browser-deps node-deps
 	$(BIN)/ruff check .
-	HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest
+	HTLAB_FULL_SUITE=1 HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest
 
 serve: $(STAMP)
 	$(BIN)/htlab serve

@@ -2,7 +2,12 @@
 
 One headless Chromium per session: Playwright's sync API allows one running
 instance per process, so the dashboard and the reliability browser tests share it.
-`one_torch_thread`: what the core pipeline and the server tests train under."""
+`one_torch_thread`: what the core pipeline and the server tests train under.
+
+Under `make test` (which sets HTLAB_FULL_SUITE=1) a skipped test or module is a failure: what the suite
+needs (Chromium at /usr/bin/chromium, Playwright, axe-core, Ray) is put there by the Makefile's install
+steps, so a skip there hides a broken install. Run by hand without HTLAB_FULL_SUITE, a test whose piece is
+missing (a developer without Chromium: the browser tests) is skipped, saying what installs it."""
 
 from __future__ import annotations
 
@@ -13,12 +18,34 @@ import pytest
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]
+FULL_SUITE = os.environ.get("HTLAB_FULL_SUITE") == "1"
+
+
+def _skip_fails(rep) -> None:
+    if FULL_SUITE and rep.skipped and not hasattr(rep, "wasxfail"):
+        reason = rep.longrepr[2] if isinstance(rep.longrepr, tuple) else str(rep.longrepr)
+        rep.outcome = "failed"
+        rep.longrepr = f"skipped under make test (HTLAB_FULL_SUITE=1), where nothing may be: {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    _skip_fails(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield  # a module-level importorskip
+    _skip_fails(outcome.get_result())
 
 
 @pytest.fixture(scope="session")
 def browser():
+    """Headless Chromium; without /usr/bin/chromium a skip by hand (`make browser-deps` installs it), a
+    failure under `make test`."""
     if not os.path.exists(CHROMIUM):
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); browser tests skipped")
+        pytest.skip(f"{CHROMIUM} is missing (make browser-deps, or apt-get install chromium)")
     sync_api = pytest.importorskip("playwright.sync_api")
     pw = sync_api.sync_playwright().start()
     b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)

@@ -21,12 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="htlab", description="htlab: design heterogeneous multi-agent teams")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:
-                continue  # a subcommand not built yet
-            raise
+        mod = importlib.import_module(name)  # one that does not import is a broken install: say so
         if hasattr(mod, "add_parsers"):
             mod.add_parsers(sub)
         else:

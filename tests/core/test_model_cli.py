@@ -115,11 +115,6 @@ def test_python_dash_m():
 def test_htlab_model_through_the_cli(capsys):
     from server import cli
 
-    try:
-        cli.build_parser().parse_args(["model", "--preset", "firefighting-classic", "--json"])
-    except SystemExit:
-        pytest.skip("htlab model is not wired into server/cli yet")
-    capsys.readouterr()
     assert cli.main(["model", "--preset", "firefighting-classic", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert fire_entry(data, 1, True)[1] == [0.6, 0.4, 0.0]

@@ -1,6 +1,7 @@
 """Fixtures for the dashboard tests: a real `htlab serve` on a free loopback port with a temp database,
 headless Debian Chromium driven by Playwright, and a page that fails the test on any console error or any
-request leaving the server."""
+request leaving the server. Without /usr/bin/chromium these tests skip when run by hand and fail under
+`make test` (HTLAB_FULL_SUITE=1, tests/conftest.py)."""
 
 from __future__ import annotations
 
