@@ -321,10 +321,6 @@ class Storage:
                     out[rid] = ev
         return out
 
-    def evaluation_trials(self, eval_id: int) -> dict[str, list[dict]]:
-        with self.db.read() as c:
-            return evaluations.trials(c, eval_id)
-
     def evaluations_for_run(self, run_id: int) -> list[dict]:
         with self.db.read() as c:
             return evaluations.for_run(c, run_id)

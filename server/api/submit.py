@@ -137,14 +137,7 @@ def submit_study(storage: Storage, settings: Settings, body: StudyNamedJobCreate
 
 
 def _study_preset(storage: Storage, settings: Settings, body: StudyNamedJobCreate) -> dict:
-    try:
-        from core.studies import catalog as studies
-    except ModuleNotFoundError:
-        raise ApiError(503, "study: the paper's studies (core.studies.catalog) are not available in this build",
-                       "study") from None
-    if body.study not in studies.STUDIES:
-        raise ApiError(422, f"study: unknown {body.study!r}; known: {', '.join(studies.STUDIES)}", "study")
-    from core.studies import robustness
+    from core.studies import robustness  # imported here: the web process needs it only for a study job
 
     plan_kw = {k: getattr(body, k) for k in ("episodes", "seeds", "trials", "variants") if getattr(body, k)}
     try:

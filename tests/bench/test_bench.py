@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
+import torch
 from plotly.offline import get_plotlyjs
 
 from bench.cli import table
@@ -30,7 +32,10 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     assert isinstance(result, dict)
     assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "stacking", "scaling"}
     for size in result["potential"].values():  # the exact optimum's time and memory by scenario size
-        assert positive(size["seconds"]) and size["peak_mib"] >= 0 and size["states"] >= 1
+        h, n = size["houses"], size["agents"]
+        assert positive(size["seconds"]) and isinstance(size["peak_mib"], float) and math.isfinite(size["peak_mib"])
+        # disaster-relief: 5 levels of 2 demands per house; each agent picks one of the houses
+        assert size["states"] == 5 ** (2 * h) and size["joint_actions"] == h ** n
     for section, keys in SHAPE.items():
         assert keys <= set(result[section]), section
     for key in ("batched", "reference", "pettingzoo", "ratio_reference", "ratio_pettingzoo"):
@@ -67,9 +72,9 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     assert rest.count("Plotly.newPlot") == 6
     assert "<script src" not in rest and "cdn.plot.ly" not in rest and "https://" not in rest
     m = result["machine"]
-    assert m["cpu_count"] and m["torch_threads"] >= 1 and "blas_threads" in m
+    assert m["cpu_count"] == os.cpu_count() and m["torch_threads"] == torch.get_num_threads() and "blas_threads" in m
     # The human-readable table is made from the same object and names threads and machine.
     text = table(result)
-    assert "threads: torch" in text and "CPUs" in text
+    assert f"threads: torch {m['torch_threads']}" in text and f"{m['cpu_count']} CPUs" in text
     for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential"):
         assert word in text

@@ -106,15 +106,18 @@ def test_a_full_database_gives_503_json_and_recovers_without_a_restart(make_clie
 
 def test_a_read_only_database_gives_503_json(client, storage, monkeypatch):
     job = client.post("/api/jobs", json=train_body(16)).json()
+    done = client.post("/api/jobs", json=train_body(16)).json()
+    assert client.post(f"/api/jobs/{done['id']}/cancel").json()["status"] == "cancelled"  # its run is free
     read_only(monkeypatch)
+    # a free run and one a queued job uses alike: the delete's write transaction is refused first
     for method, path, body in [("POST", "/api/jobs", train_body(16)), ("POST", f"/api/jobs/{job['id']}/cancel", None),
-                               ("DELETE", "/api/runs/1", None)]:
+                               ("DELETE", f"/api/runs/{done['run_id']}", None),
+                               ("DELETE", f"/api/runs/{job['run_id']}", None)]:
         r = client.request(method, path, json=body)
-        if r.status_code == 409:  # the run is in use by the queued job: refused before any write
-            continue
         assert r.status_code == 503, (path, r.text)
         assert "readonly database" in r.json()["detail"] and r.json()["field"] is None
     assert client.get(f"/api/jobs/{job['id']}").json()["status"] == "queued"
+    assert client.get(f"/api/runs/{done['run_id']}").status_code == 200  # nothing was deleted
 
 
 def test_a_worker_on_a_full_disk_requeues_backs_off_then_fails_with_the_reason(client, storage, settings, monkeypatch):

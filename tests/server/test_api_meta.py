@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+
+from core.model.table_views import model_json
+from core.spec.presets import PRESETS
 from storage import SCHEMA_VERSION
 
 
@@ -27,10 +31,13 @@ def test_presets_list_teams_scenarios_studies_and_limits(client):
 
 def test_model_tables_of_a_preset(client):
     r = client.get("/api/model", params={"preset": "fig4-nh1"})
-    if r.status_code == 503:  # core.model.table_views not built yet
-        assert "model tables" in r.json()["detail"]
-    else:
-        assert r.status_code == 200 and isinstance(r.json(), dict) and r.json()
+    assert r.status_code == 200, r.text
+    data = r.json()
+    assert set(data) == {"transition", "observation", "communication", "initial", "scenario"}
+    # what `htlab model --preset fig4-nh1 --json` prints: its scenario's tables for its three agents
+    p = PRESETS["fig4-nh1"]
+    assert data == json.loads(json.dumps(model_json(p.scenario, p.team.n)))
+    assert data["scenario"]["houses"] == p.scenario.houses == 3
     r = client.get("/api/model", params={"preset": "nope"})
     assert r.status_code == 422 and r.json()["field"] == "preset" and "fig4-nh1" in r.json()["detail"]
     r = client.get("/api/model")
@@ -57,7 +64,7 @@ def test_unknown_api_paths_are_json_404(client):
         r = client.request(method, path)
         assert r.status_code == 404 and r.json()["detail"].startswith("not found")
     r = client.put("/api/jobs")
-    assert r.status_code in (404, 405) and "detail" in r.json()
+    assert r.status_code == 405 and r.json()["detail"] == "method PUT not allowed on /api/jobs"
 
 
 def test_a_read_only_database_gives_503_not_500(client, storage, monkeypatch):

@@ -7,12 +7,14 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request
 
 from core.learning.learner import LearnerParams
+from core.model.table_views import model_json
 from core.spec.presets import PRESETS, SCENARIOS
 from core.spec.specs import to_dict
+from core.studies import catalog as studies
+from core.studies import variants as study_variants
 
 from ...versioning import code_version
 from ..deps import StorageDep
-from ..errors import ApiError
 from ..schemas import bounds
 from ..schemas.common import ErrorPublic
 from ..schemas.jobs import MAX_STUDY_CONFIGS
@@ -29,11 +31,6 @@ def health(request: Request, storage: StorageDep):
 
 
 def _studies() -> list[dict]:
-    try:
-        from core.studies import catalog as studies
-        from core.studies import variants as study_variants
-    except ModuleNotFoundError:
-        return []
     known = study_variants.available()
     out = []
     for name, s in studies.STUDIES.items():
@@ -60,12 +57,8 @@ def presets():
 PresetParam = Annotated[Literal[tuple(PRESETS)], Query(description="a preset name (GET /api/presets)")]
 
 
-@router.get("/model", responses={422: {"model": ErrorPublic}, 503: {"model": ErrorPublic}})
+@router.get("/model", responses={422: {"model": ErrorPublic}})
 def model(preset: PresetParam):
     """The model's tables for a preset's scenario and team size (what `htlab model --json` prints)."""
-    try:
-        from core.model.table_views import model_json
-    except ModuleNotFoundError:
-        raise ApiError(503, "model tables are not available yet in this build (core.model.table_views)") from None
     p = PRESETS[preset]
     return model_json(p.scenario, p.team.n)
