@@ -14,6 +14,12 @@ from __future__ import annotations
 import os
 
 import pytest
+from hypothesis import settings
+
+# No timed assertions: hypothesis' default 200 ms deadline per example failed sizing tests on a loaded machine
+# (DeadlineExceeded, 376 ms). Every property test runs without one; pytest-timeout still bounds a hang.
+settings.register_profile("htlab", deadline=None)
+settings.load_profile("htlab")
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
