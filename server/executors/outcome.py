@@ -29,17 +29,13 @@ from collections.abc import Callable
 from storage import JobLost, Storage, StorageError
 
 from ..jobs import Cancelled, Interrupted
+from ..jobs.context import one_line
 
 log = logging.getLogger("htlab.outcome")
 # A full disk or a read-only database is no fault of the job: it is requeued (an attempt used), the worker backs off.
 STORAGE_ERRORS = (sqlite3.OperationalError, StorageError)
 DISK_ERRNOS = (errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EIO)  # checkpoint writes on a full or read-only disk
 MAX_BACKOFF = 30.0  # seconds between tries while the database refuses writes
-
-
-def one_line(e: BaseException) -> str:
-    msg = " ".join(str(e).split())
-    return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
 
 
 def storage_trouble(e: BaseException) -> bool:

@@ -1,5 +1,7 @@
 """A local worker process: `python -m server.executors.worker --settings JSON --worker-id ID --parent PID`.
 
+It runs `Settings.worker_nice` (10) steps nicer than the server, so the API answers first.
+
 Claims queued jobs from SQLite one at a time and runs them. A heartbeat thread
 keeps the job's heartbeat fresh and watches for cancel requests and for the
 parent's death (also PR_SET_PDEATHSIG on Linux), so no worker outlives its
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes
+import faulthandler
 import logging
 import os
 import signal
@@ -138,11 +141,22 @@ def main(argv: list[str] | None = None) -> int:
     set_parent_death_signal()
     if args.parent and os.getppid() != args.parent:
         return 0  # the server died before we started
+    faulthandler.register(signal.SIGUSR2, all_threads=True)  # `kill -USR2 <pid>`: every thread's stack, to stderr
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    settings = Settings.from_json(args.settings)
+    lower_priority(settings.worker_nice)
     import torch
 
     torch.set_num_threads(max(1, args.threads))
-    return Worker(Settings.from_json(args.settings), args.worker_id, args.parent).serve()
+    return Worker(settings, args.worker_id, args.parent).serve()
+
+
+def lower_priority(nice: int) -> None:
+    """Run `nice` steps below the process that started us (the server), never above it: the API's
+    requests are answered before the workers' rounds (issue 23). Only ever lowers: no privilege needed."""
+    if nice > 0:
+        with contextlib.suppress(OSError, AttributeError):
+            os.nice(nice)
 
 
 if __name__ == "__main__":

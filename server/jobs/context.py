@@ -16,6 +16,12 @@ from storage.files import RunFiles
 from ..settings import Settings
 
 
+def one_line(e: BaseException) -> str:
+    """An exception as one line: `Type: message` with its whitespace collapsed (job errors, notes, logs)."""
+    msg = " ".join(str(e).split())
+    return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
+
+
 class Stop(Stopped):
     """Raised inside job code to stop it between steps (core.experiments.pipeline stops on it too)."""
 
@@ -129,6 +135,10 @@ class JobContext(ABC):
     def set_result(self, result: dict) -> None: ...
 
     @abstractmethod
+    def note(self, text: str) -> None:
+        """Set the job's note (what the dashboard shows beside its status), e.g. why a group restarted."""
+
+    @abstractmethod
     def check_stop(self) -> None:
         """Raise Cancelled / Interrupted if the job should stop now."""
 
@@ -205,6 +215,9 @@ class StorageContext(JobContext):
 
     def set_result(self, result) -> None:
         self.storage.set_job_result(self.job["id"], self.attempt, result)
+
+    def note(self, text) -> None:
+        self.storage.set_note(self.job["id"], self.attempt, text)
 
     def check_stop(self) -> None:
         self.stopper.raise_if_stopped()

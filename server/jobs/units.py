@@ -23,6 +23,7 @@ from core.learning.learner import TrainConfig, Trainer, config_from_dict
 
 from ..versioning import code_version
 from .context import JobContext
+from .resume import resume
 
 log = logging.getLogger("htlab.jobs")
 EVAL_SHARE = 0.1  # share of a job's progress bar given to its evaluations when it has both
@@ -61,21 +62,6 @@ class Progress:
         self.ctx.progress(min(self.fraction, 0.999), episodes_done=self.done, phase=phase, **kw)
 
 
-def resume(dirs, configs: list[TrainConfig]) -> Trainer | None:
-    """The group's Trainer continued from its checkpoints, or None when they are missing, disagree or
-    cannot be read (then the group trains from scratch)."""
-    if not all(checkpoint.has_checkpoint(d) for d in dirs):
-        return None
-    try:
-        eps = {checkpoint.read_config(d)[1].get("episodes_done") for d in dirs}
-        if len(eps) == 1:
-            return checkpoint.resume(dirs, configs)
-        log.warning("checkpoints of a stacked group disagree (%s); restarting it", sorted(eps))
-    except Exception as e:  # a corrupt or foreign checkpoint: train again from scratch
-        log.warning("cannot resume from %s (%s: %s); restarting", dirs[0], type(e).__name__, e)
-    return None
-
-
 def _save_all(ctx: JobContext, trainer: Trainer, run_ids: list[int], dirs) -> int:
     for k, (rid, d) in enumerate(zip(run_ids, dirs, strict=True)):
         checkpoint.save(trainer, k, d, {"code_version": code_version(), "run_id": rid, "job_id": ctx.job["id"]})
@@ -105,7 +91,15 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     def save(tr: Trainer) -> None:
         ctx.checkpointed(run_ids, _save_all(ctx, tr, run_ids, dirs))
 
-    hooks = pipeline.Hooks(on_round=on_round, check_stop=ctx.check_stop, resume=lambda cs: resume(dirs, cs),
+    def from_checkpoints(cs: list[TrainConfig]) -> Trainer | None:
+        saved = [ctx.run(rid).get("checkpoint_episode") for rid in run_ids]
+        trainer, why = resume(dirs, run_ids, cs, saved)
+        if why:  # never a silent restart: the job says so where its status is shown
+            log.warning("job %s: restarted from episode 0: %s", ctx.job["id"], why)
+            ctx.note(f"restarted from episode 0: {why}")
+        return trainer
+
+    hooks = pipeline.Hooks(on_round=on_round, check_stop=ctx.check_stop, resume=from_checkpoints,
                            checkpoint=save, checkpoint_every=ctx.checkpoint_every)
     trainer, saved_at = pipeline.start(configs, hooks)
     if saved_at is None:

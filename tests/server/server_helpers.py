@@ -4,6 +4,7 @@ worker process would; `wait_for()` polls with a generous timeout; CSV parsing; `
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -12,6 +13,7 @@ import subprocess
 import sys
 import time
 import warnings
+from pathlib import Path
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -23,7 +25,7 @@ from server.settings import Settings
 from storage import FINAL, Storage
 
 __all__ = ["FAST", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome", "num",
-           "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for"]
+           "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for", "wait_gone"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
 FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
@@ -83,6 +85,42 @@ def pid_alive(pid: int) -> bool:
     return alive(pid)
 
 
+def _proc(pid: int) -> tuple[str, int]:
+    """(state letter, CPU ticks used) of a process, from /proc/<pid>/stat; ("?", 0) once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return "?", 0
+    return fields[0], int(fields[11]) + int(fields[12])  # state, utime + stime
+
+
+def wait_gone(pid: int, what: str, stuck_after: float = 60.0, timeout: float = 240.0, log=None) -> None:
+    """Wait until process `pid` has exited on its own. A process that is slow because the machine is busy
+    (runnable, or still using CPU) is waited for up to `timeout`; one that sleeps without using any CPU
+    for `stuck_after` seconds is stuck: then its Python stacks are dumped into its log (the workers
+    register faulthandler on SIGUSR2) and the wait fails with its state and `log()`'s tail."""
+    deadline = time.monotonic() + timeout
+    last_cpu, idle_since = -1, time.monotonic()
+    while pid_alive(pid):
+        state, cpu = _proc(pid)
+        now = time.monotonic()
+        if cpu != last_cpu or state == "R":
+            last_cpu, idle_since = cpu, now
+        if now - idle_since > stuck_after or now > deadline:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGUSR2)
+            time.sleep(1.0)
+            why = "stuck" if now - idle_since > stuck_after else "still running"
+            try:
+                wchan = Path(f"/proc/{pid}/wchan").read_text()
+            except OSError:
+                wchan = "?"
+            raise AssertionError(f"{what}: pid {pid} {why} (state {state}, wchan {wchan}, {cpu} CPU ticks)"
+                                 + (f"\n{log()}" if log else ""))
+        time.sleep(0.2)
+
+
 class Serve:
     """A real `htlab serve` subprocess on a free loopback port, with its own database."""
 
@@ -121,7 +159,8 @@ class Serve:
         return h if h["executor"] and all(w["alive"] for w in h["executor"]["workers"]) else None
 
     def output(self) -> str:
-        self.log.flush()
+        if not self.log.closed:
+            self.log.flush()
         return self.log_path.read_text(errors="replace")[-4000:]
 
     def stop(self, sig=signal.SIGINT, timeout: float = 60) -> int:

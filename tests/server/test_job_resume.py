@@ -1,5 +1,9 @@
 """A training job stopped mid-way (worker crash, server shutdown) resumes from its checkpoint and ends with
-exactly the curve and the result of an uninterrupted run: counter-based randomness plus checkpoints."""
+exactly the curve and the result of an uninterrupted run: counter-based randomness plus checkpoints.
+
+A restart from scratch would give the same curve (counter-based seeds), so every test here also watches
+what the job reports (`Episodes`): after recovery the episodes done start at the checkpoint and never go
+back. A checkpoint that cannot be used is never a silent restart (tests/server/test_resume_checkpoints.py)."""
 
 from __future__ import annotations
 
@@ -7,6 +11,40 @@ import pytest
 from server_helpers import drain, train_body
 
 from server.jobs.context import StorageContext
+from storage import Storage
+
+
+class Episodes:
+    """Every episode count the jobs write: the runs' at their (re)start and after each round, the job's."""
+
+    def __init__(self, monkeypatch):
+        self.log: list[tuple[str, int, int]] = []  # (what, run or job id, episodes)
+        start, record = Storage.start_runs, Storage.record_progress
+
+        def start_runs(st, job_id, attempt, from_episode, *a, **kw):
+            self.log += [("start", rid, ep) for rid, ep in from_episode.items()]
+            return start(st, job_id, attempt, from_episode, *a, **kw)
+
+        def record_progress(st, job_id, attempt, **kw):
+            self.log += [("run", rid, n) for rid, n in (kw.get("run_episodes") or {}).items()]
+            if kw.get("episodes_done") is not None:
+                self.log.append(("job", job_id, kw["episodes_done"]))
+            return record(st, job_id, attempt, **kw)
+
+        monkeypatch.setattr(Storage, "start_runs", start_runs)
+        monkeypatch.setattr(Storage, "record_progress", record_progress)
+
+    def of(self, what: str, key: int) -> list[int]:
+        return [n for w, k, n in self.log if w == what and k == key]
+
+    def clear(self) -> None:
+        self.log.clear()
+
+
+def never_back(counts: list[int], start: int) -> None:
+    """From `start` on, forward only (a resumed attempt reports its checkpoint's episodes again first)."""
+    assert counts and counts[0] >= start, (start, counts[:5])
+    assert counts == sorted(counts), counts
 
 
 class Crash(BaseException):  # noqa: N818 - not an Exception: nothing in the worker catches it, like SIGKILL
@@ -50,9 +88,14 @@ def test_crash_mid_training_resumes_from_the_last_checkpoint(client, settings, s
     run = storage.get_run(job["run_id"])
     assert run["checkpoint_episode"] == 32 and len(storage.curve(job["run_id"])) == 40
     assert storage.recover_job(job["id"], "worker pid 0 is gone") == "requeued"
+    seen = Episodes(monkeypatch)
     assert drain(settings) == ["succeeded"]
+    monkeypatch.undo()
     got = client.get(f"/api/jobs/{job['id']}").json()
-    assert got["attempts"] == 2 and "requeued" in got["note"]
+    assert got["attempts"] == 2 and "requeued" in got["note"] and "restarted" not in got["note"]
+    assert seen.of("start", job["run_id"]) == [32]  # resumed at its checkpoint, not at 0
+    never_back(seen.of("run", job["run_id"]), 40)
+    never_back(seen.of("job", job["id"]), 32)
     resumed = client.get(f"/api/runs/{job['run_id']}/curve").json()["points"]
     assert [p["episode"] for p in resumed] == list(range(48))
     ref_job = client.post("/api/jobs", json=body).json()
@@ -78,7 +121,13 @@ def test_shutdown_checkpoints_and_requeues_without_using_an_attempt(client, sett
     assert j["status"] == "queued" and j["attempts"] == 0 and "shutdown" in j["note"]
     run = storage.get_run(job["run_id"])
     assert run["status"] == "queued" and run["checkpoint_episode"] == 24  # saved on the way out
+    seen = Episodes(monkeypatch)
     assert drain(settings) == ["succeeded"]
+    monkeypatch.undo()
+    assert seen.of("start", job["run_id"]) == [24]
+    never_back(seen.of("run", job["run_id"]), 32)
+    never_back(seen.of("job", job["id"]), 24)
+    assert "restarted" not in (storage.get_job(job["id"])["note"] or "")
     resumed = client.get(f"/api/runs/{job['run_id']}/curve").json()["points"]
     assert resumed == _reference(client, settings, body)
 
@@ -97,7 +146,13 @@ def test_stacked_group_resumes_together(client, settings, storage, monkeypatch):
         drain(settings)
     monkeypatch.undo()
     storage.recover_job(job["id"], "gone")
+    seen = Episodes(monkeypatch)
     assert drain(settings) == ["succeeded"]
+    monkeypatch.undo()
+    for rid in job["run_ids"]:  # 3 rounds of 8 written, the checkpoint at 16: both runs resume there
+        assert seen.of("start", rid) == [16]
+        never_back(seen.of("run", rid), 24)
+    never_back(seen.of("job", job["id"]), 32)  # the job counts both runs' episodes
     curves = [client.get(f"/api/runs/{r}/curve").json()["points"] for r in job["run_ids"]]
     assert all([p["episode"] for p in c] == list(range(32)) for c in curves)
     assert curves[0] != curves[1]  # two seeds

@@ -12,7 +12,7 @@ import signal
 import sqlite3
 
 import pytest
-from server_helpers import Serve, pid_alive, train_body, wait_for
+from server_helpers import Serve, train_body, wait_for, wait_gone
 
 from storage import Storage
 
@@ -53,7 +53,10 @@ def test_restart_after_kills_loses_nothing(tmp_path):
         worker = _job(c, mid["id"])["pid"]
         assert worker in s1.worker_pids
         s1.kill()  # 1. the server alone dies
-        wait_for(lambda: not pid_alive(worker), 30, what="the orphaned worker to exit")
+        # it notices at once (PR_SET_PDEATHSIG), checkpoints, requeues and exits; at a lower priority than
+        # the test's own processes (os.nice) that can take long on a busy machine, so the wait ends on a
+        # stuck worker (asleep, no CPU used for a minute), not on a slow one
+        wait_gone(worker, "the orphaned worker to exit", log=s1.output)
 
     st = Storage(db)
     j = st.get_job(mid["id"])

@@ -351,6 +351,8 @@ class JobDriver:
             st.run_checkpointed(jid, attempt, p["run_ids"], p["episode"])
         elif kind == "finish_runs":
             st.finish_runs(jid, attempt, p)
+        elif kind == "note":
+            st.set_note(jid, attempt, p)
         elif kind == "evaluation":
             rid = p["run_id"]
             self.eval_ids[rid] = st.save_evaluation(jid, attempt, rid, protocol=p["protocol"], summary=p["summary"],

@@ -8,6 +8,7 @@ to the mailbox. Checkpoints are written to a scratch directory of the task's nod
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import tempfile
@@ -84,6 +85,9 @@ class TaskContext(JobContext):
     def set_result(self, result) -> None:
         raise NotImplementedError("the server sets job results")
 
+    def note(self, text) -> None:
+        self.post("note", text)
+
     def check_stop(self) -> None:
         flag = self.poster.flag
         if flag == "cancel":
@@ -98,6 +102,7 @@ def run_share(spec: dict, mailbox) -> dict:
     import torch
 
     torch.set_num_threads(1)  # tiny networks: parallelism comes from the tasks (as with local workers)
+    nicer_than_the_server()
     base = Path(tempfile.mkdtemp(prefix="htlab-ray-task-"))
     ctx = TaskContext(spec, mailbox, base)
     try:
@@ -119,6 +124,17 @@ def run_share(spec: dict, mailbox) -> dict:
         remove_tree(base)
     # the driver settles the task once it returns: everything it posted must be delivered, or come back here
     return {"status": status, "unacked": ctx.poster.settle(), "resent": ctx.poster.resent}
+
+
+TASK_NICE = 10  # as the local workers (Settings.worker_nice): on the server's node the API answers first
+
+
+def nicer_than_the_server() -> None:
+    """At least TASK_NICE: a Ray worker process runs many tasks, and os.nice would add up."""
+    with contextlib.suppress(OSError, AttributeError):
+        now = os.getpriority(os.PRIO_PROCESS, 0)
+        if now < TASK_NICE:
+            os.setpriority(os.PRIO_PROCESS, 0, TASK_NICE)
 
 
 share_task = ray.remote(num_cpus=1, max_retries=0)(run_share)  # retries are the driver's: visible, resumed
