@@ -14,8 +14,9 @@ none of that is known here.
 * `evaluate` runs the trained teams on the protocol's trials (one batched call) and, where asked, the
   baselines on the same trials; `core.evaluation.evaluate.report` makes the summary (whatever it includes,
   e.g. the team's potential, is passed on as is).
-* `run_group` is train then evaluate: the piece an executor may place anywhere; `split` cuts a plan's
-  groups into pieces of n runs (runs are stacking-invariant, so any cut gives the same numbers).
+* `run_group` is train then evaluate: the piece an executor may place anywhere; `stacks` is the one cut of
+  a group into near-equal stacks of at most n runs, `split` cuts a plan's groups so (runs are
+  stacking-invariant, so any cut gives the same numbers).
 * `summarize(plan, results)`: per-variant statistics with the baselines (and potential) beside each;
   a study's plan (core.studies.catalog.StudyPlan) brings its own summary and claims.
 """
@@ -23,6 +24,7 @@ none of that is known here.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
 
@@ -81,6 +83,10 @@ class Group:
     def part(self, sl: slice) -> Group:
         return Group(self.labels[sl], self.variants[sl], self.seeds[sl], self.configs[sl], self.eval,
                      self.with_baselines[sl])
+
+    def stacks(self, n: int) -> list[Group]:
+        """The group in `stacks(len, n)` pieces: near-equal, at most n runs each, in order."""
+        return [self.part(sl) for sl in stacks(len(self), n)]
 
 
 @dataclass(frozen=True)
@@ -158,13 +164,20 @@ def grid(teams: Mapping[str, TeamSpec], scenarios: Mapping[str, ScenarioSpec], s
     return make_plan(name, configs, eval, labels=labels, variants=variants, **kw)
 
 
+def stacks(size: int, n: int) -> list[slice]:
+    """`size` runs cut into ceil(size / n) contiguous stacks of near-equal size (at most n each, sizes
+    differing by at most one), in order. The one cut of a group into stacks for every executor: Ray tasks,
+    the local worker processes of `htlab reproduce`, a server job's pieces. Runs are stacking-invariant, so
+    the cut changes no number, only how long the stacks take side by side."""
+    k = max(1, math.ceil(size / max(1, n)))
+    bounds = [round(i * size / k) for i in range(k + 1)]
+    return [slice(a, b) for a, b in zip(bounds, bounds[1:], strict=False) if b > a]
+
+
 def split(plan: Plan, runs_per_piece: Callable[[Group], int] | int) -> list[Group]:
-    """The plan's groups cut into pieces of at most n runs each, in plan order."""
-    out = []
-    for g in plan.groups:
-        n = runs_per_piece if isinstance(runs_per_piece, int) else runs_per_piece(g)
-        out.extend(g.part(slice(i, i + n)) for i in range(0, len(g), max(1, n)))
-    return out
+    """The plan's groups cut into stacks of at most n runs each (`stacks`), in plan order."""
+    return [p for g in plan.groups
+            for p in g.stacks(runs_per_piece if isinstance(runs_per_piece, int) else runs_per_piece(g))]
 
 
 # ---------------------------------------------------------------------------------------------- pieces
@@ -321,4 +334,4 @@ def summarize(plan: Plan, results: dict[str, dict]) -> dict:
 
 
 __all__ = ["Group", "Hooks", "Item", "Plan", "Stopped", "beside", "brief", "evaluate", "grid", "make_plan", "run",
-           "run_group", "split", "summarize", "train"]
+           "run_group", "split", "stacks", "summarize", "train"]

@@ -2,9 +2,9 @@
 
 `run_plans(plans, workers, progress)` returns, for each plan, what `core.experiments.pipeline.run(plan)` returns, value
 for value: the plans' groups are cut into pieces (`sizing.local_pieces`: each group whole when that keeps
-the processes busy, else cut into near-equal stacks) and every piece runs through
-`core.experiments.pipeline.run_group`, the code `pipeline.run` runs for a whole group, in a spawned process on one torch
-thread. Runs are stacking-invariant, so the cut and the order change no number
+the processes busy, else cut into near-equal stacks) and every piece runs through `run_piece` (the piece
+runner Ray tasks share: `core.experiments.pipeline.run_group`, the code `pipeline.run` runs for a whole
+group) in a spawned process on one torch thread. Runs are stacking-invariant, so the cut and the order change no number
 (tests/server/test_processes.py). Pieces of different plans share the processes, so a short study does not
 wait for a long one to finish.
 
@@ -19,8 +19,10 @@ import multiprocessing as mp
 import os
 import queue as queue_mod
 import time
+from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 
 from core.experiments import pipeline
 
@@ -45,21 +47,39 @@ def _init(posts) -> None:
     _posts = posts
 
 
-def _run_piece(key: int, piece: pipeline.Group, baselines) -> tuple[dict[str, dict], float]:
+def run_piece(piece: pipeline.Group, baselines, post: Callable[[int], None], *,
+              check_stop: Callable[[], None] | None = None, hooks: pipeline.Hooks | None = None) -> dict[str, dict]:
+    """One piece of a plan (a stack of one group's runs), the code every executor runs for it (these worker
+    processes, Ray tasks: ray_study.train_piece): `pipeline.run_group` on one torch thread, posting the
+    episodes its runs have done after every round (`post(n)`, resumed episodes included), stopping where
+    `check_stop` raises. `hooks` add what a caller keeps (htlab train: checkpoints, resume)."""
+    import torch
+
+    torch.set_num_threads(1)  # tiny networks: the parallelism is the pieces side by side
+    base = hooks or pipeline.Hooks()
+
+    def on_round(trainer, rows) -> None:
+        if base.on_round:
+            base.on_round(trainer, rows)
+        post(sum(min(trainer.episodes_done, c.episodes) for c in piece.configs))
+
+    return pipeline.run_group(piece, replace(base, on_round=on_round, check_stop=check_stop or base.check_stop),
+                              baselines)
+
+
+def _run_piece(key: int, piece: pipeline.Group, baselines, hooks_for=None) -> tuple[dict[str, dict], float]:
     t0 = time.monotonic()
-    done = [0]
-
-    def on_round(_trainer, rows) -> None:
-        done[0] += sum(len(r) for r in rows)
-        _posts.put((key, done[0]))
-
-    return pipeline.run_group(piece, pipeline.Hooks(on_round=on_round), baselines), time.monotonic() - t0
+    result = run_piece(piece, baselines, lambda n: _posts.put((key, n)),
+                       hooks=None if hooks_for is None else hooks_for(piece))
+    return result, time.monotonic() - t0
 
 
 def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: float = 0.2,
-              pieces_out: list | None = None) -> list[dict[str, dict]]:
+              pieces_out: list | None = None, hooks_for=None) -> list[dict[str, dict]]:
     """Every plan's runs on `workers` processes -> one `pipeline.run` result per plan, in plan order.
-    `pieces_out` (a list) gets one entry per piece: its plan, runs, estimated cost and seconds taken."""
+    `pieces_out` (a list) gets one entry per piece: its plan, runs, estimated cost and seconds taken.
+    `hooks_for(piece) -> pipeline.Hooks` (picklable: a module-level function or a partial of one) adds the
+    caller's hooks to every piece in its process (htlab train: checkpoints to its runs' directories)."""
     groups = [(i, g) for i, p in enumerate(plans) for g in p.groups]
     pieces = [(groups[j][0], piece) for j, piece in local_pieces([g for _, g in groups], workers)]
     total = sum(p.total_episodes for p in plans)
@@ -71,7 +91,8 @@ def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: flo
     pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(pieces))), mp_context=ctx,
                                initializer=_init, initargs=(posts,))
     try:
-        futures = {pool.submit(_run_piece, k, piece, plans[i].baselines): k for k, (i, piece) in enumerate(pieces)}
+        futures = {pool.submit(_run_piece, k, piece, plans[i].baselines, hooks_for): k
+                   for k, (i, piece) in enumerate(pieces)}
         pending = set(futures)
         while pending:
             finished, pending = wait(pending, timeout=tick, return_when=FIRST_COMPLETED)

@@ -1,13 +1,14 @@
 """`htlab reproduce --executor ray [--ray-address ADDRESS]`: a study plan's runs as Ray tasks.
 
-`run_plan_on_ray(plan, progress, address)` returns what `core.studies.catalog.run(plan, progress)` returns, for the
-same seeds, value for value: the plan's groups are cut into pieces of `runs_per_task` runs
-(core.experiments.pipeline.split; default auto: one task per team x seed when the cluster has CPUs for them, else a
-few runs stacked per task; a number or `auto` in HTLAB_RAY_RUNS_PER_TASK), and each task runs its piece
-through core.experiments.pipeline.run_group, the code `studies.run` runs for a whole group: trained stacked, evaluated
-on the group's protocol, the baselines beside the lowest seed of each variant. Runs are
-stacking-invariant (counter-based randomness keyed by seed; every team is evaluated on the same trial
-keys), so the split does not change any number.
+`run_plan_on_ray(plan, progress, address)` returns what `core.studies.catalog.run(plan, progress)` returns,
+for the same seeds, value for value: the plan's groups are cut into pieces of at most `runs_per_task` runs
+(core.experiments.pipeline.split, the one cut: near-equal stacks; default auto: one task per team x seed
+when the cluster has CPUs for them, else a few runs stacked per task; a number or `auto` in
+HTLAB_RAY_RUNS_PER_TASK), and each task runs its piece through the piece runner every executor shares
+(processes.run_piece: core.experiments.pipeline.run_group, the code `studies.run` runs for a whole group):
+trained stacked, evaluated on the group's protocol, the baselines beside the lowest seed of each variant.
+Runs are stacking-invariant (counter-based randomness keyed by seed; every team is evaluated on the same
+trial keys), so the split does not change any number.
 
 Tasks post their episode counts to the mailbox (server/executors/ray/mailbox.py), which feeds `progress`.
 A task whose worker or node dies is run again from the start (up to 2 more times; reproduce keeps no
@@ -33,26 +34,20 @@ class _Stop(pipeline.Stopped):
 
 
 def train_piece(piece: pipeline.Group, baselines, job_key: str, task_key: str, mailbox) -> dict[str, dict] | None:
-    """One task: core.experiments.pipeline.run_group on its piece, posting the episodes done after every round.
-    Returns {label: {"curve", "trials", ["baselines", "report"]}}, or None when told to stop."""
-    import torch
-
+    """One task: the piece runner every executor shares (processes.run_piece), posting the episodes done
+    after every round to the mailbox. Returns {label: {"curve", "trials", ["baselines", "report"]}}, or None
+    when told to stop."""
+    from .processes import run_piece
     from .ray.mailbox import Poster
 
-    torch.set_num_threads(1)
     poster = Poster(mailbox, job_key, task_key)
-    done = [0]
-
-    def on_round(_trainer, rows) -> None:
-        done[0] += sum(len(r) for r in rows)
-        poster.post("progress", done[0])
 
     def check_stop() -> None:
         if poster.flag:
             raise _Stop
 
     try:
-        return pipeline.run_group(piece, pipeline.Hooks(on_round=on_round, check_stop=check_stop), baselines)
+        return run_piece(piece, baselines, lambda n: poster.post("progress", n), check_stop=check_stop)
     except _Stop:
         return None
 

@@ -1,6 +1,8 @@
-"""How runs are cut into stacks for processes that run side by side: Ray tasks on a cluster's CPUs
-(`task_size`, server/executors/ray) and the local worker processes of `htlab reproduce --workers N`
-(`local_pieces`, server/executors/processes.py). Both read the measured stacking curve below.
+"""How large the stacks are that run side by side: Ray tasks on a cluster's CPUs (`task_size`,
+server/executors/ray), the local worker processes of `htlab reproduce --workers N` (`local_pieces`,
+server/executors/processes.py) and a server job's pieces on the local workers (server/executors/farm.py).
+All read the measured stacking curve below, and all cut a group the one way, `core.experiments.pipeline.stacks`
+(near-equal stacks of at most s runs).
 
 Runs are stacking-invariant (core.learning.learner: a run stacked with others gets bitwise the curve it gets alone),
 so every cut gives the same numbers; only the wall time depends on it.
@@ -80,13 +82,6 @@ def piece_cost(g: pipeline.Group) -> float:
     return stack_cost(len(g)) / len(g) * sum(run_cost(c) for c in g.configs)
 
 
-def even_parts(g: pipeline.Group, n: int) -> list[pipeline.Group]:
-    """`g` in ceil(len / n) pieces of near-equal size (at most n runs each), in order."""
-    k = max(1, math.ceil(len(g) / max(1, n)))
-    bounds = [round(i * len(g) / k) for i in range(k + 1)]
-    return [g.part(slice(a, b)) for a, b in zip(bounds, bounds[1:], strict=False) if b > a]
-
-
 def makespan(costs: list[float], workers: int) -> float:
     """Longest-first list scheduling on `workers` processes (what a pool fed in that order does)."""
     loads = [0.0] * max(1, workers)
@@ -102,7 +97,7 @@ def local_pieces(groups: list[pipeline.Group], workers: int) -> list[tuple[int, 
     So a machine with a CPU per group runs each group whole, and a large group is cut only when that
     balances the processes. Longest first, the order to feed a pool in."""
     biggest = min(MAX_STACK, max((len(g) for g in groups), default=1))
-    cut = {s: [(i, p) for i, g in enumerate(groups) for p in even_parts(g, s)] for s in range(1, biggest + 1)}
+    cut = {s: [(i, p) for i, g in enumerate(groups) for p in g.stacks(s)] for s in range(1, biggest + 1)}
     wall = {s: makespan([piece_cost(p) for _, p in ps], workers) for s, ps in cut.items()}
     low = min(wall.values())
     s = max(s for s, v in wall.items() if v <= low * NEAR_BEST_LOCAL)

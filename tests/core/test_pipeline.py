@@ -70,9 +70,10 @@ def test_pieces_of_a_plan_give_the_numbers_of_the_whole():
     """What lets an executor put the pieces anywhere: runs are the same stacked or in pieces."""
     p = studies.plan("fig4a", True, episodes=8, seeds=2, trials=12, learner=LP)
     whole = pipeline.run(p)
-    for n in (1, 3):
+    for n in (1, 3, 4, 5):
         parts = pipeline.split(p, n)
-        # fig4a trains n_h = 0, 1, 2 (n_h = 3 is n_h = 0's team, shown as a copy): 3 variants x 2 seeds
+        # fig4a trains n_h = 0, 1, 2 (n_h = 3 is n_h = 0's team, shown as a copy): 3 variants x 2 seeds, cut
+        # into near-equal stacks (pipeline.stacks: 4 and 5 give two of 3, not 4 + 2 or 5 + 1)
         assert [len(g) for g in parts] == ([1] * 6 if n == 1 else [3, 3])
         got: dict = {}
         for g in parts:

@@ -80,21 +80,25 @@ def test_the_cut_covers_every_run_once_and_is_near_the_best(spec, workers):
     # no other uniform cut is more than NEAR_BEST_LOCAL faster by the same estimate
     wall = sizing.makespan(costs, workers)
     for s in range(1, max(len(g) for g in groups) + 1):
-        other = [sizing.piece_cost(p) for g in groups for p in sizing.even_parts(g, s)]
+        other = [sizing.piece_cost(p) for g in groups for p in g.stacks(s)]
         assert wall <= sizing.makespan(other, workers) * sizing.NEAR_BEST_LOCAL + 1e-9
     if workers == 1:  # one process: stacking is never dearer per run, so every group stays whole
         assert len(cut) == len(groups)
 
 
+@settings(deadline=None)
 @given(st.integers(1, 80), st.integers(1, 80))
-def test_even_parts_are_near_equal_and_at_most_n(size, n):
+def test_the_one_cut_gives_near_equal_stacks_of_at_most_n(size, n):
+    """pipeline.stacks: the cut of Ray tasks, local worker processes and a server job's pieces alike."""
     g = _groups([1], [30])[0]
     g = pipeline.Group(list(map(str, range(size))), ["v"] * size, list(range(size)), g.configs * size, g.eval,
                        [False] * size)
-    parts = sizing.even_parts(g, n)
+    parts = g.stacks(n)
     lens = [len(p) for p in parts]
     assert sum(lens) == size and max(lens) <= n and max(lens) - min(lens) <= 1
     assert len(parts) == math.ceil(size / n)
+    assert [lab for p in parts for lab in p.labels] == g.labels  # contiguous, in order, every run once
+    assert pipeline.split(pipeline.Plan("p", [g]), n) == parts
 
 
 @given(st.lists(st.floats(0.1, 100), min_size=1, max_size=7), st.integers(1, 3))

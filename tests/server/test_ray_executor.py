@@ -74,7 +74,7 @@ def test_run_plan_on_ray_equals_studies_run(ray_instance):
     lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
     plan = studies.plan("fig4a", True, episodes=24, seeds=2, trials=20, learner=lp)
     ref = studies.run(plan)
-    for per_task in (1, 3):  # one task per team x seed; and uneven stacks of 3 runs
+    for per_task in (1, 4):  # one task per team x seed; at most 4 a task: pipeline.stacks cuts the 6 runs 3 + 3
         seen = []
         got = run_plan_on_ray(plan, lambda done, total, seen=seen: seen.append((done, total)), runs_per_task=per_task)
         assert seen[-1] == (plan.total_episodes, plan.total_episodes)

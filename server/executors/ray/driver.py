@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import ray
 
+from core.experiments import pipeline
 from core.learning import checkpoint
 
 from ...jobs import Cancelled, Interrupted, run_search, run_study, run_sweep, run_train
@@ -114,8 +115,8 @@ class JobDriver:
         units = self.job["plan"]["units"]
         n = task_size([len(u["runs"]) for u in units], cluster_cpus(), self.ex.runs_per_task)
         for u in units:
-            for i in range(0, len(u["runs"]), n):
-                chunk = u["runs"][i:i + n]
+            for sl in pipeline.stacks(len(u["runs"]), n):  # the one cut of every executor
+                chunk = u["runs"][sl]
                 self.shares.append(Share(len(self.shares), chunk, [{"runs": chunk, "eval": u.get("eval")}]))
         self.runs = {rid: ctx.run(rid) for u in units for rid in u["runs"]}
         evaluated = [rid for u in units if u.get("eval") for rid in u["runs"]]
