@@ -132,8 +132,37 @@ V3 = """
 ALTER TABLE evaluations ADD COLUMN completion_score REAL;
 """
 
+# Pieces of running jobs (issue 23): a study, sweep or search job's work cut so that every idle worker can
+# take part (storage/pieces.py, storage/piece_store.py). A new table: nothing existing is rewritten.
+V4 = """
+CREATE TABLE pieces (
+    id             INTEGER PRIMARY KEY AUTOINCREMENT,
+    job_id         INTEGER NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    attempt        INTEGER NOT NULL,            -- the job's attempt that planned it
+    batch          INTEGER NOT NULL,            -- the attempt's batch: a study's one, a search's stage one, each rung
+    idx            INTEGER NOT NULL,            -- the order pieces are taken in (longest first)
+    spec           TEXT NOT NULL,               -- JSON: {"units": [...]} or {"potentials": {...}}
+    status         TEXT NOT NULL CHECK (status IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+    worker         TEXT,                        -- executor:host:server pid:slot of the worker running it
+    pid            INTEGER,
+    heartbeat      REAL,
+    stop_requested REAL,                        -- when its job ended or went back to the queue while it ran
+    tries          INTEGER NOT NULL DEFAULT 0,  -- workers that died running it
+    done           INTEGER NOT NULL DEFAULT 0,  -- its work done: episodes, or potentials solved
+    result         TEXT NOT NULL DEFAULT '{}',  -- JSON: what the coordinator reads back (a stage one's values)
+    error          TEXT,
+    note           TEXT,                        -- its last requeue or recovery
+    created_at     REAL NOT NULL,
+    started_at     REAL,
+    finished_at    REAL,
+    updated_at     REAL NOT NULL,
+    UNIQUE (job_id, attempt, batch, idx)
+);
+CREATE INDEX pieces_status ON pieces (status, job_id);
+"""
+
 # a step is an SQL script or a function of the connection (inside the migrating transaction)
-MIGRATIONS: list = [V1, v2_explorations, V3]
+MIGRATIONS: list = [V1, v2_explorations, V3, V4]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -12,10 +12,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from . import curves, evaluations, jobs, runs, studies
+from . import curves, evaluations, jobs, pieces, runs, studies
 from .db import Database
 from .errors import StorageError
 from .jobs import ACTIVE, FINAL, JobLost
+from .piece_store import PieceStore
 
 
 class RunBusy(RuntimeError):
@@ -26,7 +27,7 @@ class RunBusy(RuntimeError):
         super().__init__(f"run {run_id} is in use by job {', '.join(map(str, job_ids))}; cancel it first")
 
 
-class Storage:
+class Storage(PieceStore):
     def __init__(self, path: str | Path, **kw):
         self.path = Path(path)
         self.db = Database(self.path, **kw)
@@ -79,6 +80,7 @@ class Storage:
             if job["status"] == "queued":
                 jobs.update(c, job_id, now, status="cancelled", cancel_requested=now, finished_at=now, pid=None)
                 runs.set_status(c, job["run_ids"], "cancelled", now, only_from=ACTIVE)
+                pieces.close_job(c, job_id, now)  # a shutdown's leftovers
             elif job["cancel_requested"] is None:
                 jobs.update(c, job_id, now, cancel_requested=now)
             return jobs.get(c, job_id)
@@ -128,11 +130,13 @@ class Storage:
             return job["cancel_requested"] is not None
 
     def start_runs(self, job_id: int, attempt: int, from_episode: dict[int, int],
-                   checkpoint_dirs: dict[int, str], code_version: str | None = None) -> None:
-        """Runs about to train: status running, curve points after the resume point dropped."""
+                   checkpoint_dirs: dict[int, str], code_version: str | None = None, *,
+                   piece: tuple[int, str] | None = None) -> None:
+        """Runs about to train: status running, curve points after the resume point dropped. `piece`:
+        (piece id, worker) of a piece of the job, which must still be that worker's (storage/pieces.py)."""
         now = time.time()
         with self.db.write() as c:
-            jobs.fence(c, job_id, attempt)
+            _fence(c, job_id, attempt, piece)
             for rid, ep in from_episode.items():
                 curves.truncate(c, rid, ep)
                 extra = {"code_version": code_version} if code_version else {}
@@ -150,26 +154,29 @@ class Storage:
                         episodes_total=int(job["episodes_total"]) + sum(int(r["episodes_total"]) for r in runs_new))
             return ids
 
-    def run_checkpointed(self, job_id: int, attempt: int, run_ids: list[int], episode: int) -> None:
+    def run_checkpointed(self, job_id: int, attempt: int, run_ids: list[int], episode: int, *,
+                         piece: tuple[int, str] | None = None) -> None:
         now = time.time()
         with self.db.write() as c:
-            jobs.fence(c, job_id, attempt)
+            _fence(c, job_id, attempt, piece)
             for rid in run_ids:
                 runs.set_checkpoint(c, rid, episode, now)
 
-    def finish_runs(self, job_id: int, attempt: int, summaries: dict[int, dict], status: str = "succeeded") -> None:
+    def finish_runs(self, job_id: int, attempt: int, summaries: dict[int, dict], status: str = "succeeded", *,
+                    piece: tuple[int, str] | None = None) -> None:
         now = time.time()
         with self.db.write() as c:
-            jobs.fence(c, job_id, attempt)
+            _fence(c, job_id, attempt, piece)
             for rid, patch in summaries.items():
                 runs.merge_summary(c, rid, patch, now)
                 runs.update(c, rid, now, status=status)
 
     def save_evaluation(self, job_id: int, attempt: int, run_id: int, *, protocol: dict, summary: dict,
-                        trials: dict[str, list[dict]], code_version: str, run_summary: dict | None = None) -> int:
+                        trials: dict[str, list[dict]], code_version: str, run_summary: dict | None = None,
+                        piece: tuple[int, str] | None = None) -> int:
         now = time.time()
         with self.db.write() as c:
-            jobs.fence(c, job_id, attempt)
+            _fence(c, job_id, attempt, piece)
             eval_id = evaluations.insert(c, run_id=run_id, job_id=job_id, protocol=protocol, summary=summary,
                                          trials=trials, code_version=code_version, now=now)
             if run_summary is not None:
@@ -196,6 +203,7 @@ class Storage:
             if result is not None:
                 fields["result"] = {**job["result"], **result}
             jobs.update(c, job_id, now, **fields)
+            pieces.close_job(c, job_id, now)  # whoever still runs a piece of it stops at its next write
             run_status = "succeeded" if status == "succeeded" else status
             runs.set_status(c, job["run_ids"], run_status, now, only_from=ACTIVE,
                             error=error if status == "failed" else None)
@@ -237,10 +245,12 @@ class Storage:
             if job["cancel_requested"] is not None:
                 jobs.update(c, job_id, now, status="cancelled", finished_at=now, note=reason)
                 runs.set_status(c, job["run_ids"], "cancelled", now, only_from=ACTIVE)
+                pieces.close_job(c, job_id, now)
                 return "cancelled"
             if count_attempt and job["attempts"] >= job["max_attempts"]:
                 err = f"{reason}; gave up after {job['attempts']} attempts"
                 jobs.update(c, job_id, now, status="failed", finished_at=now, error=err)
+                pieces.close_job(c, job_id, now)
                 runs.set_status(c, job["run_ids"], "failed", now, only_from=ACTIVE, error=err)
                 return "failed"
             note = (f"{reason}; requeued after attempt {job['attempts']} of {job['max_attempts']}, "
@@ -371,6 +381,16 @@ def _requeue(c, job: dict, note: str, now: float, count_attempt: bool) -> None:
     jobs.update(c, job["id"], now, status="queued", pid=None, worker=None, heartbeat=None, note=note,
                 attempts=attempts)
     runs.set_status(c, job["run_ids"], "queued", now, only_from=("running",))
+    # the next claim of a shutdown's requeue has the same attempt number: it takes up the pieces left
+    pieces.close_job(c, job["id"], now, keep=not count_attempt)
+
+
+def _fence(c, job_id: int, attempt: int, piece: tuple[int, str] | None) -> dict:
+    """A worker write's fence: the job's attempt, and for a piece of it the piece too (storage/pieces.py)."""
+    job = jobs.fence(c, job_id, attempt)
+    if piece is not None:
+        pieces.fence(c, *piece)
+    return job
 
 
 __all__ = ["Storage", "JobLost", "RunBusy"]

@@ -51,18 +51,35 @@ def potential_key(space: SearchSpace, comp: Comp) -> tuple:
     return tuple(sorted(t[:d] for t in comp))
 
 
-class Potentials:
-    """The potential of compositions, memoised per `potential_key`."""
+SolveFn = Callable[[list[Comp]], list[dict]]  # the potential of each composition, solved elsewhere (in parallel)
 
-    def __init__(self, space: SearchSpace):
-        self.space, self.ec = space, eval_config(space)
+
+class Potentials:
+    """The potential of compositions, memoised per `potential_key`. With `solve`, what is not known yet is
+    solved through it (an executor's processes or tasks) instead of in this process: `prefill` hands it
+    every key of a list at once."""
+
+    def __init__(self, space: SearchSpace, solve: SolveFn | None = None):
+        self.space, self.ec, self.solve = space, eval_config(space), solve
         self.memo: dict[tuple, dict] = {}
 
     def __call__(self, comp: Comp) -> dict:
         key = potential_key(self.space, comp)
         if key not in self.memo:
-            self.memo[key] = self._compute(comp)
+            self.memo[key] = self.solve([comp])[0] if self.solve else self._compute(comp)
         return self.memo[key]
+
+    def prefill(self, comps: list[Comp]) -> None:
+        """Solve the keys of `comps` not known yet in one call of `solve` (one composition per key)."""
+        if self.solve is None:
+            return
+        todo: dict[tuple, Comp] = {}
+        for c in comps:
+            key = potential_key(self.space, c)
+            if key not in self.memo:
+                todo.setdefault(key, c)
+        if todo:
+            self.memo.update(zip(todo, self.solve(list(todo.values())), strict=True))
 
     def _compute(self, comp: Comp) -> dict:
         sp, ec = self.space, self.ec
@@ -78,14 +95,16 @@ class Potentials:
 
 
 def stage_one(space: SearchSpace, on_progress: ProgressFn | None = None,
-              check_stop: Callable[[], None] | None = None) -> tuple[list[dict], dict]:
+              check_stop: Callable[[], None] | None = None, solve: SolveFn | None = None) -> tuple[list[dict], dict]:
     """Every admissible composition (or a sample) with its potential and cost, best potential first
-    (ties: lower cost, then the canonical order). Returns (rows, info)."""
+    (ties: lower cost, then the canonical order). Returns (rows, info). `solve`: where the potentials are
+    solved (see Potentials; the enumerated compositions' keys all at once, a sample's one by one)."""
     t0, c0 = time.perf_counter(), time.process_time()
-    pot = Potentials(space)
+    pot = Potentials(space, solve)
     count = space.count(space.enumerate_max)
     if count <= space.enumerate_max:
         comps, mode = list(space.enumerate()), "enumerated"
+        pot.prefill(comps)
         values = {}
         for k, c in enumerate(comps):
             if check_stop:

@@ -90,4 +90,13 @@ class Executor(ABC):
             if action:
                 log.warning("job %s: %s -> %s", job["id"], reason, action)
                 out.append((job["id"], action))
+        for p in self.storage.running_pieces():  # pieces of jobs still running elsewhere (server/executors/farm.py)
+            if worker_host(p["worker"]) == self.host and not pid_alive(p["pid"]):
+                reason = f"worker pid {p['pid']} is gone"
+            elif p["heartbeat"] is None or now - p["heartbeat"] > self.settings.stale_after:
+                reason = f"worker {p['worker']} stopped sending heartbeats"
+            else:
+                continue
+            for pid, action in self.storage.recover_pieces(reason, piece_id=p["id"]):
+                log.warning("piece %s: %s -> %s", pid, reason, action)
         return out

@@ -1,12 +1,15 @@
 """The `local` executor: N worker processes on this machine, supervised by a thread of the server.
 
 Workers are `python -m server.executors.worker` subprocesses in their own
-session (Ctrl-C reaches only the server, which then stops them in order).
-The supervisor thread respawns workers that die and recovers their jobs,
-escalates cancels a worker does not honour within `cancel_grace` (SIGTERM,
-then SIGKILL after `kill_grace`), recovers jobs whose heartbeat went stale,
-and on `stop()` shuts every worker down (SIGTERM: checkpoint and requeue;
-SIGKILL after `kill_grace`).
+session (Ctrl-C reaches only the server, which then stops them in order), at
+a lower priority than the server (`Settings.worker_nice`). A study, sweep or
+search job's pieces run on every idle worker (server/executors/farm.py).
+The supervisor thread respawns workers that die and recovers their work (the
+job a worker coordinated; the piece it ran, alone), escalates cancels a worker
+does not honour within `cancel_grace` (SIGTERM, then SIGKILL after
+`kill_grace`), recovers jobs and pieces whose heartbeat went stale, and on
+`stop()` shuts every worker down (SIGTERM: checkpoint and requeue; SIGKILL
+after `kill_grace`).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ class Slot:
     started: float = 0.0
     failures: int = 0  # quick deaths in a row, for the respawn backoff
     next_spawn: float = 0.0
-    term_sent: dict[int, float] = field(default_factory=dict)  # job id -> when SIGTERM was sent
+    term_sent: dict[tuple, float] = field(default_factory=dict)  # ("job"|"piece", id) -> when SIGTERM was sent
 
 
 class LocalExecutor(Executor):
@@ -131,11 +134,15 @@ class LocalExecutor(Executor):
                 self._spawn(s)
 
     def _recover_slot(self, s: Slot, reason: str, count_attempt: bool = True) -> None:
+        """The slot's worker is gone: the job it coordinated is recovered (requeued, or failed after its last
+        attempt), the piece it ran goes back to the queue alone (farm.py), for another worker."""
         for job in self.storage.running_jobs():
             if job["worker"] == s.worker_id:
                 action = self.storage.recover_job(job["id"], reason, attempt=job["attempts"],
                                                   count_attempt=count_attempt)
                 log.warning("job %s: %s -> %s", job["id"], reason, action)
+        for pid, action in self.storage.recover_pieces(reason, worker=s.worker_id, count_try=count_attempt):
+            log.warning("piece %s: %s -> %s", pid, reason, action)
 
     def _scan_jobs(self) -> None:
         now = time.time()
@@ -162,16 +169,50 @@ class LocalExecutor(Executor):
                 continue
             action = self.storage.recover_job(job["id"], reason, attempt=job["attempts"])
             log.warning("job %s: %s -> %s", job["id"], reason, action)
+        self._scan_pieces(ours, now)
+
+    def _scan_pieces(self, ours: dict[str, Slot], now: float) -> None:
+        """Pieces as jobs above: one that should stop (its job cancelled, ended or requeued) and does not
+        is escalated on its worker, a hung one's worker killed, one of a dead worker we did not start
+        requeued."""
+        for p in self.storage.running_pieces():
+            slot = ours.get(p["worker"])
+            if slot is not None:
+                if slot.proc is None or slot.proc.poll() is not None:
+                    continue  # _check_workers handles it
+                if p["cancel_requested"] is not None or p["stop_requested"] is not None \
+                        or p["job_status"] != "running" or p["job_attempt"] != p["attempt"]:
+                    since = min(t for t in (p["cancel_requested"], p["stop_requested"], p["updated_at"]) if t)
+                    self._escalate(slot, ("piece", p["id"]), f"piece {p['idx'] + 1} of job {p['job_id']}",
+                                   since, now)
+                elif p["heartbeat"] is not None and now - p["heartbeat"] > self.settings.stale_after:
+                    log.warning("piece %s of job %s: worker %s is hung (no heartbeat); killing it", p["idx"] + 1,
+                                p["job_id"], slot.worker_id)
+                    self._kill(slot.proc, signal.SIGKILL)
+                continue
+            stale = p["heartbeat"] is None or now - p["heartbeat"] > self.settings.stale_after
+            if worker_host(p["worker"]) == self.host and not pid_alive(p["pid"]):
+                reason = f"worker pid {p['pid']} is gone"
+            elif stale:
+                reason = f"worker {p['worker']} stopped sending heartbeats"
+            else:
+                continue
+            for pid, action in self.storage.recover_pieces(reason, piece_id=p["id"]):
+                log.warning("piece %s: %s -> %s", pid, reason, action)
 
     def _escalate_cancel(self, slot: Slot, job: dict, now: float) -> None:
-        waited = now - job["cancel_requested"]
-        sent = slot.term_sent.get(job["id"])
+        self._escalate(slot, ("job", job["id"]), f"job {job['id']}", job["cancel_requested"], now)
+
+    def _escalate(self, slot: Slot, key: tuple[str, int], what: str, since: float, now: float) -> None:
+        """A worker told to stop (a cancel) that has not within cancel_grace: SIGTERM, then SIGKILL."""
+        waited = now - since
+        sent = slot.term_sent.get(key)
         if sent is None and waited > self.settings.cancel_grace:
-            log.warning("job %s: worker did not honour cancel within %.0f s; SIGTERM", job["id"], waited)
+            log.warning("%s: worker did not honour cancel within %.0f s; SIGTERM", what, waited)
             self._kill(slot.proc, signal.SIGTERM)
-            slot.term_sent[job["id"]] = now
+            slot.term_sent[key] = now
         elif sent is not None and now - sent > self.settings.kill_grace:
-            log.warning("job %s: worker ignored SIGTERM; SIGKILL", job["id"])
+            log.warning("%s: worker ignored SIGTERM; SIGKILL", what)
             self._kill(slot.proc, signal.SIGKILL)
 
     @staticmethod

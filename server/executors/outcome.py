@@ -15,10 +15,15 @@ driver (`ray.driver.JobDriver.run`).
 
 Recording the outcome is retried with a growing delay while the database refuses writes (`Backoff`);
 only a shutdown gives up, leaving the job `running` for recovery to requeue.
+
+`run_piece` is the same for a piece of another worker's job (server/executors/farm.py): done, cancelled,
+requeued (shutdown: no try used; a refused write: a try used), failed (the job's coordinator fails the job
+with its error), or lost (its job ended or it was taken back).
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import sqlite3
@@ -129,3 +134,49 @@ def _storage_failure(storage: Storage, job: dict, e: BaseException, backoff: Bac
         jid, attempt, f"{reason}; requeued after attempt {attempt} of {most}, resumes from its last checkpoint",
         count_attempt=True))
     return "requeued"
+
+
+PIECE_INTERRUPTED = "worker stopped (server shutdown); the piece resumes from its last checkpoint"
+
+
+def run_piece(storage: Storage, piece: dict, worker: str, body: Callable[[], dict], backoff: Backoff) -> str:
+    """Run `body()` for a claimed piece of another worker's job and record how it ended, as `run_job` does for
+    a job: done (with its result) | cancelled (its job is being cancelled) | requeued (shutdown: no try
+    used; the database refused a write: a try used, it fails after max_attempts) | failed (its one-line error;
+    the job's coordinator then fails the job with it) | lost (its job ended or it was taken back: the
+    worker just lets it go)."""
+    pid, who = int(piece["id"]), backoff.who
+    backoff.failed = False
+
+    def release() -> None:
+        with contextlib.suppress(JobLost, *STORAGE_ERRORS):
+            storage.finish_piece(pid, worker, "cancelled")
+
+    try:
+        try:
+            result = body()
+            backoff.write(lambda: storage.finish_piece(pid, worker, "done", result=result))
+            return "done"
+        except Cancelled:
+            backoff.write(lambda: storage.finish_piece(pid, worker, "cancelled"))
+            return "cancelled"
+        except Interrupted:
+            backoff.write(lambda: storage.requeue_piece(pid, worker, PIECE_INTERRUPTED))
+            return "requeued"
+        except JobLost:
+            raise
+        except Exception as e:
+            if storage_trouble(e):
+                backoff.failed = True
+                reason = f"storage unavailable: {' '.join(str(e).split())}"
+                log.error("%s: piece %s of job %s: %s", who, pid, piece["job_id"], reason)
+                backoff.write(lambda: storage.recover_pieces(reason, worker=worker, piece_id=pid))
+                return "requeued"
+            log.error("%s: piece %s of job %s failed:\n%s", who, pid, piece["job_id"], traceback.format_exc())
+            err = one_line(e)
+            backoff.write(lambda: storage.finish_piece(pid, worker, "failed", error=err))
+            return "failed"
+    except JobLost:
+        release()  # told to stop (its job ended, or was requeued): it is no longer anyone's work
+        log.warning("%s: piece %s of job %s was taken away", who, pid, piece["job_id"])
+        return "lost"

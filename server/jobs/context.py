@@ -17,7 +17,10 @@ from ..settings import Settings
 
 
 def one_line(e: BaseException) -> str:
-    """An exception as one line: `Type: message` with its whitespace collapsed (job errors, notes, logs)."""
+    """An exception as one line: `Type: message` with its whitespace collapsed (job errors, notes, logs);
+    one that carries its own `line` (a piece's error, recorded by the worker that ran it) gives that."""
+    if isinstance(getattr(e, "line", None), str):
+        return e.line
     msg = " ".join(str(e).split())
     return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
 

@@ -1,6 +1,7 @@
 """A `search` job: a design search over team compositions (core.experiments.search).
 
-Stage one (every admissible composition's potential) runs here, reporting progress. Stage two's
+Stage one (every admissible composition's potential) runs here, or wherever the executor's `potentials`
+puts it (as pieces on the local workers, as Ray tasks), reporting progress. Stage two's
 successive-halving rungs are planned one at a time, since a rung's candidates are the best of the
 one before: each rung's runs are added to the job (ctx.add_runs), set as the plan's units, and
 trained through `units` (run_units here; the Ray driver's farm_units places them as tasks), their
@@ -81,15 +82,32 @@ class Rungs:
         return out
 
 
-def run(ctx: JobContext, units=run_units) -> dict:
-    """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units: in this process by default,
-    farmed out as Ray tasks by the ray executor; stage one and the decisions are the same code."""
+def solve_piece(ctx) -> list[dict]:
+    """A stage-one piece (server/jobs/piece_context.py): the potential of each of its compositions, in order,
+    its count posted after each solve."""
+    spec = ctx.spec["potentials"]
+    pot = search.Potentials(SearchSpace.from_dict(spec["space"]))
+    out = []
+    for k, comp in enumerate(spec["comps"]):
+        ctx.check_stop()
+        with ctx.interruptible():  # an exact solve of 4 houses takes seconds: a cancel need not wait for it
+            out.append(pot(tuple(tuple(a) for a in comp)))
+        ctx.solved(k + 1)
+    return out
+
+
+def run(ctx: JobContext, units=run_units, potentials=None) -> dict:
+    """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units, and `potentials(space, comps,
+    on_progress, check_stop) -> [potential of each]` solves stage one: in this process by default, as
+    pieces on every local worker (server/executors/farm.py) or as Ray tasks (server/executors/ray/driver.py);
+    the decisions are the same code."""
     space = SearchSpace.from_dict(ctx.job["plan"]["space"])
 
     def on_potential(k: int, n: int) -> None:
         ctx.progress(STAGE_ONE_SHARE * k / max(1, n), phase="potential")
 
-    rows, info = search.stage_one(space, on_potential, ctx.check_stop)
+    solve = None if potentials is None else (lambda comps: potentials(space, comps, on_potential, ctx.check_stop))
+    rows, info = search.stage_one(space, on_potential, ctx.check_stop, solve=solve)
     selected = search.select(space, rows)
     rungs = Rungs(ctx, space, units, list(ctx.job["request"].get("tags", [])))
     history = search.halving(space, [c for c, _ in selected], rungs)

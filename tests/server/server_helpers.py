@@ -24,8 +24,9 @@ from server.executors.worker import Worker
 from server.settings import Settings
 from storage import FINAL, Storage
 
-__all__ = ["FAST", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome", "num",
-           "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for", "wait_gone"]
+__all__ = ["FAST", "LocalApp", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome",
+           "num", "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for",
+           "wait_gone"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
 FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
@@ -192,7 +193,42 @@ class Serve:
         self.cleanup()
 
 
-# ---------------------------------------------------------------------------------------------- Ray
+# ---------------------------------------------------------------------------------------------- executors
+class LocalApp:
+    """The app with a local executor of `workers` real worker processes on its own database, like
+    `htlab serve --workers N`, with short intervals so stops and recoveries happen within seconds."""
+
+    def __init__(self, tmp_path, name="local", workers: int = 2, settings=None):
+        from server.executors.local import LocalExecutor
+
+        (tmp_path / name).mkdir(exist_ok=True)
+        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=2.0,
+                                 kill_grace=2.0, heartbeat_every=0.25, poll_interval=0.1, workers=workers,
+                                 **(settings or {}))
+        self.storage = Storage(self.settings.db_path)
+        self.ex = LocalExecutor(self.storage, self.settings, workers=workers, tick=0.1)
+        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
+
+    def __enter__(self):
+        self.client.__enter__()  # lifespan: executor.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.client.__exit__(*exc)  # lifespan: executor.stop()
+        self.storage.close()
+
+    def submit(self, body) -> dict:
+        r = self.client.post("/api/jobs", json=body)
+        assert r.status_code == 201, r.text
+        return r.json()
+
+    def job(self, job_id) -> dict:
+        return self.client.get(f"/api/jobs/{job_id}").json()
+
+    def wait(self, job_id, timeout=240) -> dict:
+        return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
+
+
 class RayApp:
     """The app with a ray executor on its own database, like `htlab serve --executor ray`."""
 

@@ -31,7 +31,9 @@ def test_a_small_sweep_runs_to_the_end(client, done_sweep, tmp_path):
     assert s["status"] == "succeeded" and s["runs"] == 4 and s["request"]["vary"] == BODY["vary"]
     res = s["results"]
     assert res["shape"] == [2] and [pt["label"] for pt in res["points"]] == ["theta[0]=0.5", "theta[0]=5"]
-    assert client.get(f"/api/jobs/{done_sweep}").json()["result"] == {"sweep": "sweep", "points": 2, "runs": 4}
+    result = client.get(f"/api/jobs/{done_sweep}").json()["result"]
+    assert result.pop("local")["pieces"] == 1  # one worker: its 4 runs as one piece (server/executors/farm.py)
+    assert result == {"sweep": "sweep", "points": 2, "runs": 4}
     runs = {r["label"]: r for r in res["runs"]}
     for pt in res["points"]:
         # the per-seed scores are the runs' own evaluations, as GET /api/runs/{id}/evaluation serves them

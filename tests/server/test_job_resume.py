@@ -11,6 +11,7 @@ import pytest
 from server_helpers import drain, train_body
 
 from server.jobs.context import StorageContext
+from server.jobs.piece_context import PieceContext
 from storage import Storage
 
 
@@ -19,7 +20,7 @@ class Episodes:
 
     def __init__(self, monkeypatch):
         self.log: list[tuple[str, int, int]] = []  # (what, run or job id, episodes)
-        start, record = Storage.start_runs, Storage.record_progress
+        start, record, piece = Storage.start_runs, Storage.record_progress, Storage.record_piece
 
         def start_runs(st, job_id, attempt, from_episode, *a, **kw):
             self.log += [("start", rid, ep) for rid, ep in from_episode.items()]
@@ -31,8 +32,13 @@ class Episodes:
                 self.log.append(("job", job_id, kw["episodes_done"]))
             return record(st, job_id, attempt, **kw)
 
+        def record_piece(st, piece_id, worker, **kw):  # a piece of a study's: its runs' counts
+            self.log += [("run", rid, n) for rid, n in (kw.get("run_episodes") or {}).items()]
+            return piece(st, piece_id, worker, **kw)
+
         monkeypatch.setattr(Storage, "start_runs", start_runs)
         monkeypatch.setattr(Storage, "record_progress", record_progress)
+        monkeypatch.setattr(Storage, "record_piece", record_piece)
 
     def of(self, what: str, key: int) -> list[int]:
         return [n for w, k, n in self.log if w == what and k == key]
@@ -52,18 +58,25 @@ class Crash(BaseException):  # noqa: N818 - not an Exception: nothing in the wor
 
 
 def _stop_after(monkeypatch, n_reports: int, action):
-    real = StorageContext.progress
+    """`action(ctx)` after the n-th round reported, by a whole job or by a piece of one (a study's units run
+    as pieces, server/executors/farm.py)."""
     calls = {"n": 0}
 
-    def progress(self, *a, **kw):
-        out = real(self, *a, **kw)
-        if kw.get("curves"):
-            calls["n"] += 1
-            if calls["n"] == n_reports:
-                action(self)
-        return out
+    def patch(cls):
+        real = cls.progress
 
-    monkeypatch.setattr(StorageContext, "progress", progress)
+        def progress(self, *a, **kw):
+            out = real(self, *a, **kw)
+            if kw.get("curves"):
+                calls["n"] += 1
+                if calls["n"] == n_reports:
+                    action(self)
+            return out
+
+        monkeypatch.setattr(cls, "progress", progress)
+
+    patch(StorageContext)
+    patch(PieceContext)
 
 
 def _reference(client, settings, body):

@@ -14,6 +14,7 @@ from server_helpers import drain, train_body
 from core.learning import checkpoint
 from server.jobs import resume as resume_mod
 from server.jobs.context import StorageContext
+from server.jobs.piece_context import PieceContext
 
 RESTARTED = "restarted from episode 0: "
 
@@ -25,17 +26,17 @@ class Crash(BaseException):  # noqa: N818 - like SIGKILL: nothing in the worker 
 def _crashed_job(client, settings, storage, monkeypatch, body=None, rounds=3):
     """A job whose worker died after `rounds` rounds (checkpoint at 16), recovered and queued again."""
     job = client.post("/api/jobs", json=body or train_body(32, checkpoint_every=16)).json()
-    real, calls = StorageContext.progress, {"n": 0}
+    calls = {"n": 0}
+    for cls in (StorageContext, PieceContext):  # a train job's rounds, or a study's pieces'
+        def progress(self, *a, real=cls.progress, **kw):
+            out = real(self, *a, **kw)
+            if kw.get("curves"):
+                calls["n"] += 1
+                if calls["n"] == rounds:
+                    raise Crash
+            return out
 
-    def progress(self, *a, **kw):
-        out = real(self, *a, **kw)
-        if kw.get("curves"):
-            calls["n"] += 1
-            if calls["n"] == rounds:
-                raise Crash
-        return out
-
-    monkeypatch.setattr(StorageContext, "progress", progress)
+        monkeypatch.setattr(cls, "progress", progress)
     with pytest.raises(Crash):
         drain(settings)
     monkeypatch.undo()

@@ -188,15 +188,17 @@ def test_the_status_and_kind_enums_are_the_schema_checks(tmp_path):
     """The migrated schema's CHECK constraints list exactly the enums' values (a new status needs a migration)."""
     import re
 
-    from storage import KINDS, STATUSES, JobKind, JobStatus
+    from storage import KINDS, PIECE_STATUSES, STATUSES, JobKind, JobStatus, PieceStatus
 
     s = Storage(tmp_path / "h.sqlite")
     with s.db.read() as c:
-        sql = "\n".join(r[0] for r in c.execute("SELECT sql FROM sqlite_schema WHERE type = 'table'"))
+        tables = dict(c.execute("SELECT name, sql FROM sqlite_schema WHERE type = 'table'").fetchall())
     s.close()
-    checks = re.findall(r"CHECK \((kind|status) IN \(([^)]*)\)\)", sql)
-    assert checks, "no CHECK constraint found"
-    for col, values in checks:
-        listed = tuple(v.strip().strip("'") for v in values.split(","))
-        assert listed == (STATUSES if col == "status" else KINDS), col
-    assert tuple(JobStatus) == STATUSES and tuple(JobKind) == KINDS
+    expected = {"jobs": {"status": STATUSES, "kind": KINDS}, "runs": {"status": STATUSES},
+                "pieces": {"status": PIECE_STATUSES}}
+    for table, columns in expected.items():
+        checks = dict(re.findall(r"CHECK \((kind|status) IN \(([^)]*)\)\)", tables[table]))
+        assert set(checks) == set(columns), table
+        for col, values in checks.items():
+            assert tuple(v.strip().strip("'") for v in values.split(",")) == columns[col], (table, col)
+    assert tuple(JobStatus) == STATUSES and tuple(JobKind) == KINDS and tuple(PieceStatus) == PIECE_STATUSES
