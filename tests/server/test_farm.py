@@ -9,7 +9,7 @@ import os
 import signal
 
 import pytest
-from server_helpers import LocalApp, differences, local_outcome, outcome, study_body, train_body, wait_for
+from server_helpers import LocalApp, differences, drain, local_outcome, outcome, study_body, train_body, wait_for
 
 from storage import Storage
 
@@ -170,3 +170,23 @@ def test_a_shutdown_keeps_the_pieces_done_and_a_new_attempt_plans_its_own(tmp_pa
     assert {q["status"] for q in fresh} == {"queued"} and not {q["id"] for q in fresh} & {p0["id"], p1["id"]}
     assert st.job_pieces(a["id"]) == fresh  # the first attempt's are gone
     st.close()
+
+
+def test_a_search_on_two_workers_gives_the_numbers_of_one_process(tmp_path, client, settings):
+    """Stage one's potentials and every rung's runs as pieces on both workers: the summary of one process."""
+    from test_api_search import SMALL
+    from test_ray_search import _comparable
+
+    with LocalApp(tmp_path, workers=2) as app:
+        job, _ = _on_both_workers(app, SMALL)
+        done = app.wait(job["id"])
+        assert done["status"] == "succeeded", done["error"]
+        pieces = app.storage.job_pieces(job["id"])
+        assert {p["batch"] for p in pieces} == {0, 1, 2}  # stage one, then each of the two rungs
+        assert all("potentials" in p["spec"] for p in pieces if p["batch"] == 0) and len(pieces) > 3
+        got = app.client.get(f"/api/searches/{job['id']}").json()["results"]
+    ref_job = client.post("/api/jobs", json=SMALL).json()
+    assert drain(settings) == ["succeeded"]
+    ref = client.get(f"/api/searches/{ref_job['id']}").json()["results"]
+    a, b = _comparable(got), _comparable(ref)
+    assert a == b, differences(a, b)[:5]

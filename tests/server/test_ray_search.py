@@ -1,5 +1,6 @@
-"""A design search on the `ray` executor: stage two's rungs farmed out as Ray tasks (farm_units once per rung)
-give the summary the local executor gives (the potentials to 1e-12: their sums follow the BLAS thread count)."""
+"""A design search on the `ray` executor: stage one's potentials solved as Ray tasks (never in the driver) and
+stage two's rungs farmed out as Ray tasks (farm_units once per rung) give the summary the local executor gives
+(the potentials to 1e-12: their sums follow the BLAS thread count)."""
 
 from __future__ import annotations
 
@@ -20,10 +21,17 @@ def _comparable(res: dict) -> dict:
     return res
 
 
-def test_search_on_ray_matches_local(ray_instance, tmp_path, client, settings):
+def test_search_on_ray_matches_local(ray_instance, tmp_path, client, settings, monkeypatch):
+    from core.experiments import search
+
+    def not_here(*_):
+        raise AssertionError("stage one solved a potential in the driver")
+
     with RayApp(tmp_path, runs_per_task=2) as app:
+        monkeypatch.setattr(search.Potentials, "_compute", not_here)  # the driver's process: stage one is tasks'
         job = app.submit(SMALL)
         done = app.wait(job["id"], timeout=180)
+        monkeypatch.undo()
         assert done["status"] == "succeeded", done["error"]
         assert done["result"]["ray"]["task_runs"] == [2, 1, 2]  # rung 1: 3 runs as 2 tasks; rung 2: 2 runs
         assert done["progress"] == 1.0

@@ -23,6 +23,8 @@ How it works (docs/scaling.md has the operator's view), module by module:
   server's disk: it checkpoints into a scratch directory of its own node and ships the files (state.pt +
   config.json, as bytes); the driver writes them where a local executor would have put them. A retried or
   resumed task gets the server's latest files back as task arguments.
+* `stage_one`: a search's stage one, the compositions' potentials, as Ray tasks (a few per CPU), not in the
+  driver.
 * `mailbox`: the actor tasks post to, on the server's node; it restarts if it dies, and no message is lost
   (tasks keep what the driver has not acknowledged and post it again to a new instance).
 * Cancel: every post returns the job's stop flag, so a task stops at its next round (cooperatively).

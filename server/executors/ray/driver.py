@@ -22,6 +22,7 @@ from ...jobs.context import JobContext, Stopper, StorageContext
 from ...jobs.units import Progress
 from ...versioning import code_version
 from ..outcome import Backoff, one_line, run_job
+from . import stage_one
 from .cluster import cluster_cpus, task_size
 from .mailbox import Inbox
 from .tasks import CHECKPOINT_FILES, failure_kind, share_task, task_error
@@ -102,8 +103,9 @@ class JobDriver:
             return run_study.run(self.ctx, units=self.farm_units)
         if kind == "sweep":
             return run_sweep.run(self.ctx, units=self.farm_units)
-        if kind == "search":
-            return run_search.run(self.ctx, units=self.farm_units)
+        if kind == "search":  # stage one as Ray tasks too, not in this driver (stage_one.py)
+            return run_search.run(self.ctx, units=self.farm_units,
+                                  potentials=lambda *a: stage_one.solve(self, *a))
         if kind == "train":
             return run_train.run(self.ctx, units=self.farm_units)
         if kind == "evaluate":
