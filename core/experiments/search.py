@@ -285,14 +285,15 @@ def rung_configs(space: SearchSpace, r: int, seeds: int, episodes: int, comps: l
     return configs, labels, variants
 
 
-def local_trainer(space: SearchSpace, on_progress: ProgressFn | None = None) -> TrainFn:
-    """Stage two's training in this process through core.experiments.pipeline (htlab search)."""
+def local_trainer(space: SearchSpace, on_progress: ProgressFn | None = None, run=None) -> TrainFn:
+    """Stage two's training through core.experiments.pipeline (htlab search): each rung's plan run by
+    `run(plan, on_progress)`, in this process by default (pipeline.run), or by a caller's worker processes."""
     from core.experiments import pipeline
 
     def train(r: int, seeds: int, episodes: int, comps: list[Comp]) -> dict[Comp, list[TrialResults]]:
         configs, labels, _ = rung_configs(space, r, seeds, episodes, comps)
         plan = pipeline.make_plan(f"search-rung{r}", configs, eval_config(space), labels=labels)
-        results = pipeline.run(plan, on_progress)
+        results = (run or pipeline.run)(plan, on_progress)
         return {c: [results[lab]["trials"] for lab in rung_labels(r, c, seeds)] for c in comps}
 
     return train

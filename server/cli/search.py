@@ -1,4 +1,5 @@
-"""`htlab search --config SPACE.json --out DIR`: a design search over team compositions in this process.
+"""`htlab search --config SPACE.json --out DIR [--workers N]`: a design search over team compositions, both
+stages on N local worker processes (default one per CPU; 1: in this process).
 
 The same pipeline as a search job on the server (core.experiments.search): stage one ranks every admissible
 composition by its potential, stage two trains the top ones and a few random others stacked with
@@ -23,8 +24,11 @@ from core.spec.specs import SpecError
 
 from .. import search_csv
 from ..csvout import write_csv
+from ..executors.processes import run_potentials
 from ..progress import Progress
 from ..versioning import code_version
+from .workers import add_workers, workers
+from .workers import run as run_workers
 
 
 def add_parser(sub):
@@ -35,6 +39,7 @@ def add_parser(sub):
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a top-level field of the space (JSON value), e.g. --set episodes=200")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_workers(p, " for both stages (stage one's potentials, each rung's runs)")
     p.set_defaults(func=run)
     return p
 
@@ -81,14 +86,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"stage one: {space.count(space.enumerate_max)} admissible compositions (counted to "
           f"{space.enumerate_max}) of {space.team_size} agents; rungs {space.rung_budgets()} (seeds, episodes)",
           file=sys.stderr)
+    n = workers(args.workers)
     bar = _Bars("stage one: potential", "team", args.quiet)
-    rows, info = search.stage_one(space, on_progress=bar)
+    solve = None if n == 1 else (lambda comps: run_potentials(space, comps, n, bar))  # on n worker processes
+    rows, info = search.stage_one(space, on_progress=bar, solve=solve)
     bar.close()
     print(f"stage one: {info['ranked']} compositions ranked by potential ({info['mode']}, "
           f"{', '.join(info['methods'])}) in {info['seconds']:.1f} s", file=sys.stderr)
     selected = search.select(space, rows)
     bar = _Bars("stage two: rung", "ep", args.quiet)
-    history = search.halving(space, [c for c, _ in selected], search.local_trainer(space, bar))
+    trainer = search.local_trainer(space, bar, run=lambda plan, progress: run_workers([plan], n, progress)[0])
+    history = search.halving(space, [c for c, _ in selected], trainer)
     bar.close()
     res = search.results(space, rows, selected, history, info)
     res["code_version"] = code_version()

@@ -1,14 +1,16 @@
 """`htlab train` and `htlab evaluate`: a run directory holds config.json, state.pt
 (the checkpoint), curve.csv and, after evaluation, evaluation.csv/.json.
 
-`htlab train --seeds N` trains N seeds of one config stacked in one Trainer through core.experiments.pipeline
-(seeds S..S+N-1 from --seed S or the config's), each saved as a run directory DIR/seed<s>/; with
+`htlab train --seeds N` trains N seeds of one config stacked through core.experiments.pipeline (seeds S..S+N-1
+from --seed S or the config's), in stacks on the local worker processes (--workers, default one per CPU, at
+most one per seed; every count gives the same numbers), each saved as a run directory DIR/seed<s>/; with
 `--trials T` every seed is evaluated on the same T trials beside the baselines and the potential and
 the evaluation table printed (each seed, the seeds pooled, the baselines)."""
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from dataclasses import replace
@@ -22,8 +24,10 @@ from core.learning.learner import curve_table
 from core.spec.specs import SpecError
 
 from ..csvout import write_csv
+from ..executors.processes import run_plans
 from ..progress import Progress
 from ..versioning import code_version
+from .workers import add_workers, workers
 
 SEEDS_MAX = 64
 
@@ -44,6 +48,7 @@ def add_parsers(sub) -> None:
     t.add_argument("--checkpoint-every", type=int, default=100, metavar="EPISODES")
     t.add_argument("--resume", action="store_true", help="continue from the checkpoint(s) in --out")
     t.add_argument("--out", type=Path, required=True)
+    add_workers(t, " for --seeds (at most one per seed)")
     t.set_defaults(func=run_train)
 
     e = sub.add_parser("evaluate", help="evaluate a trained run directory")
@@ -118,10 +123,22 @@ def run_train(args: argparse.Namespace) -> int:
     meta = {"code_version": code_version()}
     seeds = f"seed {cfgs[0].seed}" if len(cfgs) == 1 else f"seeds {cfgs[0].seed}..{cfgs[-1].seed}"
     bar = Progress(plan.total_episodes, f"train {variant} {seeds}")
-    results: dict[str, dict] = {}
-    for g in plan.groups:  # the seeds of one config share a Trainer: one group
-        gdirs = [dir_of[lab] for lab in g.labels]
-        results.update(pipeline.run_group(g, _hooks(args, gdirs, meta, bar), plan.baselines))
+    n = min(workers(args.workers), len(cfgs))
+    if n > 1:  # the seeds cut into stacks on n worker processes, each saving its own runs' checkpoints
+        hooks_for = functools.partial(piece_hooks, dir_of=dir_of, checkpoint_every=args.checkpoint_every,
+                                      resume=args.resume, meta=meta)
+        shown = [0]
+
+        def progress(done: int, _total: int) -> None:
+            bar.update(done - shown[0])
+            shown[0] = done
+
+        results = run_plans([plan], n, progress, hooks_for=hooks_for)[0]
+    else:
+        results = {}
+        for g in plan.groups:  # the seeds of one config share a Trainer: one group
+            gdirs = [dir_of[lab] for lab in g.labels]
+            results.update(pipeline.run_group(g, _hooks(args, gdirs, meta, bar), plan.baselines))
     bar.close()
     where = str(args.out) if len(dirs) == 1 else f"{args.out}/seed<s>/"
     print(f"trained {len(cfgs)} run{'s' if len(cfgs) > 1 else ''} of {cfgs[0].episodes} episodes -> {where} "
@@ -131,11 +148,26 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _hooks(args, dirs: list[Path], meta: dict, bar: Progress) -> pipeline.Hooks:
+def _saver(dirs: list[Path], meta: dict):
     def save(trainer) -> None:
         for k, d in enumerate(dirs):
             checkpoint.save(trainer, k, d, meta)
             write_csv(d / "curve.csv", curve_table(trainer.curves[k]))
+
+    return save
+
+
+def piece_hooks(piece: pipeline.Group, *, dir_of: dict[str, Path], checkpoint_every: int, resume: bool,
+                meta: dict) -> pipeline.Hooks:
+    """A worker process's hooks for its stack of seeds (run_plans(hooks_for=...)): each run's checkpoint and
+    curve.csv in its own directory, and --resume from them, as in one process."""
+    dirs = [dir_of[lab] for lab in piece.labels]
+    return pipeline.Hooks(checkpoint=_saver(dirs, meta), checkpoint_every=checkpoint_every,
+                          resume=(lambda configs: checkpoint.resume(dirs, configs)) if resume else None)
+
+
+def _hooks(args, dirs: list[Path], meta: dict, bar: Progress) -> pipeline.Hooks:
+    save = _saver(dirs, meta)
 
     def on_round(trainer, rows) -> None:
         recent = [r["system_score"] for c in trainer.curves for r in c[-20:]]

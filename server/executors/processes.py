@@ -1,4 +1,5 @@
-"""`htlab reproduce --workers N` (and `htlab sweep`): the plans' runs in N worker processes on this machine.
+"""`htlab reproduce --workers N` (and `htlab sweep`, `htlab search`, `htlab train --seeds`): the plans' runs in
+N worker processes on this machine; `run_potentials`: a search's stage one on them.
 
 `run_plans(plans, workers, progress)` returns, for each plan, what `core.experiments.pipeline.run(plan)` returns, value
 for value: the plans' groups are cut into pieces (`sizing.local_pieces`: each group whole when that keeps
@@ -20,7 +21,7 @@ import os
 import queue as queue_mod
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 
@@ -130,3 +131,43 @@ def _drain(posts, done: list[int]) -> None:
         except queue_mod.Empty:
             return
         done[k] = max(done[k], n)
+
+
+# ------------------------------------------------------------------------------ a search's stage one
+SOLVES_PER_WORKER = 4  # compositions in about this many pieces per process (solves differ in cost)
+
+
+def _solve(space: dict, comps: list) -> list[dict]:
+    from core.experiments import search
+    from core.experiments.search_space import SearchSpace
+
+    pot = search.Potentials(SearchSpace.from_dict(space))
+    return [pot(tuple(tuple(a) for a in c)) for c in comps]
+
+
+def run_potentials(space, comps: list, workers: int, progress=None) -> list[dict]:
+    """`htlab search --workers N`'s stage one: the potential of each composition (core.experiments.search
+    Potentials, as in one process), solved in pieces on `workers` spawned processes. `progress(done, total)`."""
+    chunks = [comps[sl] for sl in pipeline.stacks(len(comps), -(-len(comps) // (SOLVES_PER_WORKER * workers)))]
+    out: list[list[dict] | None] = [None] * len(chunks)
+    ctx = mp.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(chunks))), mp_context=ctx, initializer=_init,
+                               initargs=(ctx.Queue(),))
+    try:
+        futures = {pool.submit(_solve, space.to_dict(), [list(map(list, c)) for c in chunk]): i
+                   for i, chunk in enumerate(chunks)}
+        for f in as_completed(futures):
+            try:
+                out[futures[f]] = f.result()
+            except BrokenProcessPool:
+                raise RuntimeError("htlab search: a worker process died solving potentials") from None
+            if progress is not None:
+                progress(sum(len(chunks[i]) for i, r in enumerate(out) if r is not None), len(comps))
+    except BaseException:
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return [v for chunk in out for v in chunk]
+

@@ -1,5 +1,6 @@
 """`htlab train --seeds N`: N seeds stacked in one Trainer through core.experiments.pipeline, each a run directory that
-trains, resumes and evaluates like a single run; with --trials, the evaluation table."""
+trains, resumes and evaluates like a single run; with --trials, the evaluation table; on worker processes
+(--workers), the files of one process."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ def test_seeds_are_stacked_in_one_trainer_and_train_as_each_alone(tmp_path, monk
 
     monkeypatch.setattr(pipeline, "Trainer", spy)
     out = tmp_path / "seeds"
-    assert main(["train", *TINY, "--seed", "3", "--seeds", "2", "--out", str(out)]) == 0
+    assert main(["train", *TINY, "--seed", "3", "--seeds", "2", "--workers", "1", "--out", str(out)]) == 0
     assert made == [[3, 4]]  # one Trainer, both seeds
     assert sorted(p.name for p in out.iterdir()) == ["seed3", "seed4"]
     for s in (3, 4):
@@ -74,3 +75,25 @@ def test_seeds_resume_and_refuse_bad_input(tmp_path, capsys):
         assert main(["train", *TINY, *bad, "--out", str(tmp_path / "bad")]) == 2
         assert text in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_seeds_on_worker_processes_write_what_one_process_writes(tmp_path):
+    one, two = tmp_path / "one", tmp_path / "two"
+    seeds = [*TINY[:2], "--episodes", "8", "--horizon", "10", "--seeds", "3", "--trials", "20"]
+    assert main(["train", *seeds, "--workers", "1", "--out", str(one)]) == 0
+    assert main(["train", *seeds, "--workers", "2", "--out", str(two)]) == 0  # stacks of 2 and 1 seeds
+    for more in ("1", "2"):  # and resumed on each
+        assert main(["train", "--resume", "--episodes", "16", "--workers", more, "--out", str(one if more == "1"
+                                                                                              else two)]) == 0
+
+    def steady(path):  # an evaluation less how long its potential took
+        doc = json.loads(path.read_text())
+        return {k: v for k, v in doc.items() if k not in ("potential", "code_version")}
+
+    for s in range(3):
+        a, b = one / f"seed{s}", two / f"seed{s}"
+        assert (a / "curve.csv").read_text() == (b / "curve.csv").read_text() and \
+            len((a / "curve.csv").read_text().splitlines()) == 1 + 16
+        assert json.loads((a / "config.json").read_text()) == json.loads((b / "config.json").read_text())
+        assert (a / "evaluation.csv").read_text() == (b / "evaluation.csv").read_text()
+        assert steady(a / "evaluation.json") == steady(b / "evaluation.json")
