@@ -49,9 +49,17 @@ function askToken() {
   return asked;
 }
 
+// What a finished run, evaluation or summary returns never changes: the server tags it (ETag) and answers 304
+// with no body while the tag we send is current (docs/api.md, "Caching"). The answers it tagged, by path (the
+// newest TAGGED_MAX); a poll of something finished then costs the server no body and no statistics.
+const tagged = new Map();
+const TAGGED_MAX = 64;
+
 async function request(method, path, body, { signal } = {}, retried = false) {
   const opts = { method, headers: { Accept: "application/json" }, signal };
   if (token) opts.headers.Authorization = `Bearer ${token}`;
+  const kept = method === "GET" ? tagged.get(path) : undefined;
+  if (kept) opts.headers["If-None-Match"] = kept.etag;
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(body);
@@ -67,6 +75,11 @@ async function request(method, path, body, { signal } = {}, retried = false) {
     asked = null;
     return request(method, path, body, { signal }, true);
   }
+  if (res.status === 304 && kept) {
+    tagged.delete(path);
+    tagged.set(path, kept); // the newest last
+    return structuredClone(kept.data); // callers may change what they get
+  }
   const text = await res.text();
   let data = null;
   try {
@@ -77,6 +90,12 @@ async function request(method, path, body, { signal } = {}, retried = false) {
   if (!res.ok) {
     const detail = data && typeof data.detail === "string" ? data.detail : `${res.status} ${res.statusText}`;
     throw new ApiError(res.status, detail, data ? data.field ?? null : null);
+  }
+  const etag = method === "GET" ? res.headers.get("ETag") : null;
+  tagged.delete(path);
+  if (etag) {
+    tagged.set(path, { etag, data: structuredClone(data) });
+    if (tagged.size > TAGGED_MAX) tagged.delete(tagged.keys().next().value);
   }
   return data;
 }

@@ -8,7 +8,8 @@ shutdown (what `htlab serve` does); without one, jobs just queue.
 
 Middleware, outermost first: security headers (CSP, nosniff, ...), CORS (only with
 `settings.cors_origins`), Host and Origin checks, the API token (`settings.token`), the
-request body limit.
+request body limit, gzip of /api answers over 1 kB (server/api/caching.py, which also holds
+the ETags of what is final).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from storage import Storage
 from ..settings import Settings
 from ..versioning import code_version
 from . import errors, security
+from .caching import ApiGZipMiddleware
 from .limits import BodyLimitMiddleware
 from .routes import api_router
 from .schemas.common import SEED_MAX
@@ -138,6 +140,7 @@ def create_app(db_path: str | Path | None = None, *, storage: Storage | None = N
 
 def _install_middleware(app: FastAPI, settings: Settings) -> None:
     # add_middleware wraps: the last one added runs first
+    app.add_middleware(ApiGZipMiddleware)  # innermost: what it compresses is the answer as the routes made it
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(security.AuthMiddleware, token=settings.token, public_reads=settings.public_reads)
     app.add_middleware(security.OriginMiddleware, cors_origins=settings.cors_origins,
@@ -147,8 +150,8 @@ def _install_middleware(app: FastAPI, settings: Settings) -> None:
 
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins),
                            allow_methods=["GET", "POST", "PATCH", "DELETE"],
-                           allow_headers=["Authorization", "Content-Type"],
-                           expose_headers=["Content-Disposition", "Retry-After"], allow_credentials=False,
+                           allow_headers=["Authorization", "Content-Type", "If-None-Match"],
+                           expose_headers=["Content-Disposition", "Retry-After", "ETag"], allow_credentials=False,
                            max_age=600)
     app.add_middleware(security.SecurityHeadersMiddleware,
                        page_hashes=security.PageHashes(frontend_dir() / "index.html"))

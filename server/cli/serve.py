@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import os
 import signal
 import sqlite3
 import sys
@@ -22,7 +21,11 @@ from ..settings import Settings
 
 
 def default_workers() -> int:
-    return max(1, min(4, (os.cpu_count() or 2) // 2))
+    """One worker per CPU this process may run on (a job alone uses them all, several share them; the
+    workers run at a lower priority than the server, so the API still answers first)."""
+    from ..executors.processes import default_workers as cpus
+
+    return max(1, min(64, cpus()))
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -34,7 +37,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--db", type=Path, default=Path("htlab.sqlite"),
                    help="SQLite database (default ./htlab.sqlite); checkpoints go to <db>.d/")
     p.add_argument("--workers", type=int, default=default_workers(),
-                   help=f"worker processes (default {default_workers()} on this machine)")
+                   help=f"worker processes (default one per CPU: {default_workers()} here); a study, sweep or "
+                        "search job's pieces run on every idle one")
     p.add_argument("--executor", choices=["local", "ray"], default="local",
                    help="where jobs run: local worker processes (default), or ray tasks (pip install 'htlab[ray]'; "
                         "--workers is then the number of jobs driven at once)")

@@ -6,9 +6,10 @@ from __future__ import annotations
 import re
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 
 from ...csvout import csv_response
+from .. import caching
 from ..compare_groups import METRICS, SUMMARY_COLUMNS, compare_groups, summary_rows
 from ..deps import StorageDep
 from ..errors import ApiError
@@ -24,6 +25,7 @@ RunsParam = Annotated[str, Query(max_length=400, pattern=RUNS_PATTERN, descripti
 Window = Annotated[IntIn(1, 1000), Query(description="episodes in the rolling mean / std")]
 Group = Annotated[Bool, Query(description="group runs whose configs differ only in the seed (else one per run)")]
 ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+CACHED = {**ERRORS, **caching.NOT_MODIFIED}  # over finished runs only
 ASCII_ID = re.compile(r"[0-9]+")  # str.isdigit() also takes superscripts and other scripts' digits
 
 
@@ -41,11 +43,15 @@ def parse_ids(text: str) -> list[int]:
     return ids
 
 
-def _load(storage, ids: list[int], window: int):
+def _runs(storage, ids: list[int]) -> list[dict]:
     runs = storage.get_runs(ids)
     missing = sorted(set(ids) - {r["id"] for r in runs})
     if missing:
         raise ApiError(404, f"runs: run {missing[0]} not found", "runs")
+    return runs
+
+
+def _load(storage, runs: list[dict], window: int):
     curves = {r["id"]: curve_points(storage.curve(r["id"]), window, None) for r in runs}
     episodes, cols = align(curves)
     return runs, episodes, cols
@@ -57,12 +63,19 @@ def _groups(storage, rows, episodes, cols, grouped: bool) -> tuple[list[dict], d
     return compare_groups(rows, cols, len(episodes), trials, grouped), evs
 
 
-@router.get("/compare", response_model=ComparePublic, responses=ERRORS)
-def compare(storage: StorageDep, runs: RunsParam, window: Window = 20, group: Group = True):
+@router.get("/compare", response_model=ComparePublic, responses=CACHED)
+def compare(storage: StorageDep, runs: RunsParam, request: Request, response: Response, window: Window = 20,
+            group: Group = True):
     """Curves aligned on one episode axis, per run and per group of seeds, with the groups' summary
-    statistics (t-intervals of means, Wilson interval of the failure rate) over their evaluations' trials."""
+    statistics (t-intervals of means, Wilson interval of the failure rate) over their evaluations' trials.
+    Over finished runs only, the answer has an ETag (304 when none of them changed)."""
     ids = parse_ids(runs)
-    rows, episodes, cols = _load(storage, ids, window)
+    found_runs = _runs(storage, ids)
+    tag = caching.runs_tag(request, found_runs)
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
+    rows, episodes, cols = _load(storage, found_runs, window)
     groups, evs = _groups(storage, rows, episodes, cols, group)
     evals = {}
     for r in rows:
@@ -74,8 +87,8 @@ def compare(storage: StorageDep, runs: RunsParam, window: Window = 20, group: Gr
             "groups": groups, "runs": [run_public(r) for r in rows], "evaluations": evals}
 
 
-@router.get("/compare.csv", responses=ERRORS, response_class=Response)
-def compare_csv(storage: StorageDep, runs: RunsParam, window: Window = 20, group: Group = True,
+@router.get("/compare.csv", responses=CACHED, response_class=Response)
+def compare_csv(storage: StorageDep, runs: RunsParam, request: Request, window: Window = 20, group: Group = True,
                 table: Annotated[Literal["curves", "summary"], Query(description="which table")] = "curves"):
     """`table=curves`: one row per episode; per run r: run<r>_system_score, run<r>_system_score_mean<w>,
     run<r>_system_score_std<w>, run<r>_belief_reward, run<r>_belief_reward_mean<w>, run<r>_belief_reward_std<w>
@@ -83,11 +96,16 @@ def compare_csv(storage: StorageDep, runs: RunsParam, window: Window = 20, group
     group<g>_<metric>_mean<w>, group<g>_<metric>_std<w>, group<g>_<metric>_n.
     `table=summary`: one row per group with its summary statistics."""
     ids = parse_ids(runs)
-    rows, episodes, cols = _load(storage, ids, window)
+    found_runs = _runs(storage, ids)
+    tag = caching.runs_tag(request, found_runs)
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    rows, episodes, cols = _load(storage, found_runs, window)
     groups, _ = _groups(storage, rows, episodes, cols, group)
     if table == "summary":
-        return csv_response(summary_rows(groups), f"htlab-compare-runs-{'-'.join(map(str, ids))}-summary.csv",
-                            SUMMARY_COLUMNS)
+        return caching.mark(csv_response(summary_rows(groups),
+                                         f"htlab-compare-runs-{'-'.join(map(str, ids))}-summary.csv",
+                                         SUMMARY_COLUMNS), tag)
     names = {"system_score": "system_score", "system_score_mean": f"system_score_mean{window}",
              "system_score_std": f"system_score_std{window}", "belief_reward": "belief_reward",
              "belief_reward_mean": f"belief_reward_mean{window}", "belief_reward_std": f"belief_reward_std{window}"}
@@ -104,4 +122,4 @@ def compare_csv(storage: StorageDep, runs: RunsParam, window: Window = 20, group
             for (m, k), n in gnames.items():
                 row[f"group{j + 1}_{n}"] = g["curves"][m][k][i]
         out.append(row)
-    return csv_response(out, f"htlab-compare-runs-{'-'.join(map(str, ids))}.csv", header)
+    return caching.mark(csv_response(out, f"htlab-compare-runs-{'-'.join(map(str, ids))}.csv", header), tag)

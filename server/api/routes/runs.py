@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Path, Query, Response
+from fastapi import APIRouter, Body, Path, Query, Request, Response
 
 from storage import RunBusy
 
 from ...csvout import csv_response
+from .. import caching
 from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
 from ..present import curve_points, iso, run_detail, run_facets, run_list_item
@@ -23,6 +24,7 @@ Window = Annotated[IntIn(1, 1000), Query(description="episodes in the rolling me
 After = Annotated[IntIn(-1, 10**9), Query(description="only points with episode > after (live polling)")]
 EvalId = Annotated[IntIn(1, MAX_ID), Query(description="a specific evaluation; default the latest")]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+CACHED = {**ERRORS, **caching.NOT_MODIFIED}  # a finished run's answers have an ETag
 SORT_VALUES = [*RUN_SORTS, *(f"-{s}" for s in RUN_SORTS)]
 # the keys storage/runs.py builds: f<fire>r<rescue>s<sensing>c<comm>[t<theta>] per agent, joined by "-"
 TEAM_KEY = r"^f[0-9]+r[0-9]+s[0-9]+c[0-9]+(t[0-9.eE+-]+)?(-f[0-9]+r[0-9]+s[0-9]+c[0-9]+(t[0-9.eE+-]+)?)*$"
@@ -84,9 +86,14 @@ def get_facets(storage: StorageDep):
     return run_facets(storage.run_facets())
 
 
-@router.get("/{run_id}", response_model=RunDetail, responses=ERRORS)
-def get_run(storage: StorageDep, run_id: Id):
+@router.get("/{run_id}", response_model=RunDetail, responses=CACHED)
+def get_run(storage: StorageDep, run_id: Id, request: Request, response: Response):
+    """A run with its config and evaluations. A finished run's answer has an ETag (304 when it is unchanged)."""
     run = get_or_404(storage, run_id)
+    tag = caching.run_tag(request, run)
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
     return run_detail(run, storage.evaluations_for_run(run_id))
 
 
@@ -123,11 +130,17 @@ def _curve(storage, run_id: int, window: int, after: int | None, limit: int | No
     return run, out if limit is None else out[:limit]
 
 
-@router.get("/{run_id}/curve", response_model=CurvePublic, responses=ERRORS)
-def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After = None,
+@router.get("/{run_id}/curve", response_model=CurvePublic, responses=CACHED)
+def get_curve(storage: StorageDep, run_id: Id, request: Request, response: Response, window: Window = 20,
+              after: After = None,
               limit: Annotated[IntIn(1, 1_000_000), Query(description="at most this many points")] = None):
     """The learning curve, one point per episode, with a trailing rolling mean / std.
-    Poll with ?after=<last_episode> to get only the points written since; page with ?after=&limit=."""
+    Poll with ?after=<last_episode> to get only the points written since; page with ?after=&limit=.
+    A finished run's curve has an ETag (304 when it is unchanged)."""
+    tag = caching.run_tag(request, get_or_404(storage, run_id))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
     run, pts = _curve(storage, run_id, window, after, limit)
     last = pts[-1]["episode"] if pts else after
     return {"run_id": run_id, "status": run["status"], "episodes_done": run["episodes_done"],
@@ -135,10 +148,13 @@ def get_curve(storage: StorageDep, run_id: Id, window: Window = 20, after: After
             "points": pts}
 
 
-@router.get("/{run_id}/curve.csv", responses=ERRORS, response_class=Response)
-def get_curve_csv(storage: StorageDep, run_id: Id, window: Window = 20):
+@router.get("/{run_id}/curve.csv", responses=CACHED, response_class=Response)
+def get_curve_csv(storage: StorageDep, run_id: Id, request: Request, window: Window = 20):
     """Columns: episode, system_score, belief_reward, belief_reward_a<i> per agent, epsilon, and the rolling
     system_score_mean<w>, system_score_std<w>, belief_reward_mean<w>, belief_reward_std<w>."""
+    tag = caching.run_tag(request, get_or_404(storage, run_id))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
     run, pts = storage.run_with_curve(run_id)
     if run is None:
         raise ApiError(404, f"run {run_id} not found", "run_id")
@@ -152,11 +168,10 @@ def get_curve_csv(storage: StorageDep, run_id: Id, window: Window = 20):
         row.update({f"belief_reward_a{i}": v for i, v in enumerate(p["agent_belief_rewards"])})
         row.update({f"{c}{window}": p[c] for c in stats})
         rows.append(row)
-    return csv_response(rows, f"htlab-run{run_id}-{run['label'] or 'run'}-curve.csv", cols)
+    return caching.mark(csv_response(rows, f"htlab-run{run_id}-{run['label'] or 'run'}-curve.csv", cols), tag)
 
 
 def _evaluation(storage, run_id: int, eval_id: int | None, trial: int | None = None) -> dict:
-    get_or_404(storage, run_id)
     ev = storage.evaluation(run_id, eval_id, trial=trial)
     if ev is None:
         what = f"evaluation {eval_id} of run {run_id}" if eval_id else f"an evaluation of run {run_id}"
@@ -165,13 +180,18 @@ def _evaluation(storage, run_id: int, eval_id: int | None, trial: int | None = N
     return ev
 
 
-@router.get("/{run_id}/evaluation", response_model=EvaluationPublic, responses=ERRORS)
-def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None,
+@router.get("/{run_id}/evaluation", response_model=EvaluationPublic, responses=CACHED)
+def get_evaluation(storage: StorageDep, run_id: Id, request: Request, response: Response, eval_id: EvalId = None,
                    trial: Annotated[IntIn(0, 99_999), Query(
                        description="only this trial's rows (the team's and each baseline's; none beyond the "
                                    "last trial); `protocol.trials` still counts every trial")] = None):
     """Per-trial results of the team and of the baselines on the same trials, and their summaries.
-    With `trial`, only that trial's rows: what the replay view reads (the count is `protocol.trials`)."""
+    With `trial`, only that trial's rows: what the replay view reads (the count is `protocol.trials`).
+    A finished run's has an ETag (304 when it is unchanged)."""
+    tag = caching.run_tag(request, get_or_404(storage, run_id))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
     ev = _evaluation(storage, run_id, eval_id, trial)
     trials = ev["trials"]
     return {"run_id": run_id, "eval_id": ev["id"], "job_id": ev["job_id"], "protocol": ev["protocol"],
@@ -179,12 +199,16 @@ def get_evaluation(storage: StorageDep, run_id: Id, eval_id: EvalId = None,
             "trials": trials.get("team", []), "baseline_trials": {k: v for k, v in trials.items() if k != "team"}}
 
 
-@router.get("/{run_id}/evaluation.csv", responses=ERRORS, response_class=Response)
-def get_evaluation_csv(storage: StorageDep, run_id: Id, eval_id: EvalId = None):
+@router.get("/{run_id}/evaluation.csv", responses=CACHED, response_class=Response)
+def get_evaluation_csv(storage: StorageDep, run_id: Id, request: Request, eval_id: EvalId = None):
     """One row per trial and policy: policy (team or a baseline), trial, score, completion_step, failed,
     completion_score (the score with system_w = 0; empty for evaluations stored before it was recorded)."""
+    tag = caching.run_tag(request, get_or_404(storage, run_id))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
     ev = _evaluation(storage, run_id, eval_id)
     order = ["team", *sorted(k for k in ev["trials"] if k != "team")]
     rows = [{"policy": p, **r} for p in order for r in ev["trials"].get(p, [])]
-    return csv_response(rows, f"htlab-run{run_id}-eval{ev['id']}-trials.csv",
-                        ["policy", "trial", "score", "completion_step", "failed", "completion_score"])
+    return caching.mark(csv_response(rows, f"htlab-run{run_id}-eval{ev['id']}-trials.csv",
+                                     ["policy", "trial", "score", "completion_step", "failed", "completion_score"]),
+                        tag)

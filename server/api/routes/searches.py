@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, Path, Request, Response
 
 from ... import search_csv
 from ...csvout import csv_response
+from .. import caching
 from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
@@ -21,6 +22,7 @@ from ..submit_search import preview, read_space
 router = APIRouter(prefix="/searches", tags=["searches"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="the search job's id")]
 ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+CACHED = {**ERRORS, **caching.NOT_MODIFIED}  # a finished search's answers have an ETag
 
 
 @router.post("/preview", response_model=SearchPreviewPublic, responses={422: {"model": ErrorPublic}})
@@ -31,11 +33,16 @@ def search_preview(body: SearchPreviewIn):
 
 
 
-@router.get("/{job_id}", response_model=SearchPublic, responses=ERRORS)
-def get_search(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}", response_model=SearchPublic, responses=CACHED)
+def get_search(storage: StorageDep, job_id: Id, request: Request, response: Response):
     """The search's job state, and once it succeeded its results: `ranked` (every composition by potential,
-    with the learned score of those trained), `scatter` (learned score vs potential, Spearman), `pareto`."""
+    with the learned score of those trained), `scatter` (learned score vs potential, Spearman), `pareto`.
+    A finished job's answer has an ETag (304 when it is unchanged)."""
     job = job_of_kind(storage, job_id, "search")
+    tag = caching.job_tag(request, job)
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
     st = storage.get_study(job_id)
     return {"job_id": job_id, "status": job["status"], "progress": job["progress"], "phase": job["phase"],
             "request": job["request"], "results": st["results"] if st else None}
@@ -49,28 +56,32 @@ def _results(storage, job_id: int) -> dict:
     return st["results"]
 
 
-def _csv(storage, job_id: int, name: str):
+def _csv(storage, job_id: int, name: str, request: Request):
+    tag = caching.job_tag(request, job_of_kind(storage, job_id, "search"))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
     rows_of, cols = search_csv.TABLES[name]
-    return csv_response(rows_of(_results(storage, job_id)), f"htlab-search-job{job_id}-{name}.csv", cols)
+    return caching.mark(csv_response(rows_of(_results(storage, job_id)), f"htlab-search-job{job_id}-{name}.csv",
+                                     cols), tag)
 
 
-@router.get("/{job_id}/ranked.csv", responses=ERRORS, response_class=Response)
-def ranked_csv(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}/ranked.csv", responses=CACHED, response_class=Response)
+def ranked_csv(storage: StorageDep, job_id: Id, request: Request):
     """Every composition ranked by potential: its agents (fire/rescue/sensing/comm), potential and method,
     cost, whether it was trained (selected top / random, the rung reached) and its learned score (95% CI
     across seeds) and failure rate at the last rung it reached."""
-    return _csv(storage, job_id, "ranked")
+    return _csv(storage, job_id, "ranked", request)
 
 
-@router.get("/{job_id}/scatter.csv", responses=ERRORS, response_class=Response)
-def scatter_csv(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}/scatter.csv", responses=CACHED, response_class=Response)
+def scatter_csv(storage: StorageDep, job_id: Id, request: Request):
     """Learned score vs potential of every trained composition at rung 0 (the budget they all had), with
     Spearman's rank correlation."""
-    return _csv(storage, job_id, "scatter")
+    return _csv(storage, job_id, "scatter", request)
 
 
-@router.get("/{job_id}/pareto.csv", responses=ERRORS, response_class=Response)
-def pareto_csv(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}/pareto.csv", responses=CACHED, response_class=Response)
+def pareto_csv(storage: StorageDep, job_id: Id, request: Request):
     """Learned score, failure rate and cost of every trained composition at rung 0, and whether it is on the
     Pareto front (no other has a score as high, a failure rate and a cost as low, and one strictly better)."""
-    return _csv(storage, job_id, "pareto")
+    return _csv(storage, job_id, "pareto", request)

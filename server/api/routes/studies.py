@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 
 from ...csvout import csv_response
+from .. import caching
 from ..deps import StorageDep, job_of_kind
 from ..errors import ApiError
 from ..present import iso
@@ -16,6 +17,7 @@ from ..schemas.meta import StudiesPublic, StudyPublic
 router = APIRouter(prefix="/studies", tags=["studies"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="the study job's id")]
 ERRORS = {404: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+CACHED = {**ERRORS, **caching.NOT_MODIFIED}  # a finished study's answers have an ETag
 SKIP = {"histogram", "curve", "team", "seed_means", "runs"}
 
 
@@ -31,10 +33,16 @@ def _study(storage, job_id: int) -> tuple[dict, dict | None]:
     return job_of_kind(storage, job_id, "study"), storage.get_study(job_id)
 
 
-@router.get("/{job_id}", response_model=StudyPublic, responses=ERRORS)
-def get_study(storage: StorageDep, job_id: Id):
-    """The study's results once its job succeeded: per-variant statistics, curves, histograms and claims."""
-    job, st = _study(storage, job_id)
+@router.get("/{job_id}", response_model=StudyPublic, responses=CACHED)
+def get_study(storage: StorageDep, job_id: Id, request: Request, response: Response):
+    """The study's results once its job succeeded: per-variant statistics, curves, histograms and claims.
+    A finished job's answer has an ETag (304 when it is unchanged)."""
+    job = job_of_kind(storage, job_id, "study")
+    tag = caching.job_tag(request, job)
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
+    caching.mark(response, tag)
+    st = storage.get_study(job_id)
     req = job["request"]
     return {"job_id": job_id, "name": st["name"] if st else (req.get("study") or req.get("name") or "custom"),
             "quick": st["quick"] if st else bool(req.get("quick", False)), "status": job["status"],
@@ -61,10 +69,13 @@ def _results(storage, job_id: int) -> tuple[dict, dict]:
     return job, st
 
 
-@router.get("/{job_id}/summary.csv", responses=ERRORS, response_class=Response)
-def study_summary_csv(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}/summary.csv", responses=CACHED, response_class=Response)
+def study_summary_csv(storage: StorageDep, job_id: Id, request: Request):
     """One row per study and variant: its x value, mean score with 95% CI, std, failure rate with CI,
     completion step, seeds and trials."""
+    tag = caching.job_tag(request, job_of_kind(storage, job_id, "study"))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
     _, st = _results(storage, job_id)
     rows = []
     for name, study in st["results"].get("studies", {}).items():
@@ -73,16 +84,20 @@ def study_summary_csv(storage: StorageDep, job_id: Id):
     cols: list[str] = []
     for r in rows:
         cols.extend(k for k in r if k not in cols)
-    return csv_response(rows, f"htlab-study-{st['name']}-job{job_id}-summary.csv", cols or ["study", "label"])
+    return caching.mark(csv_response(rows, f"htlab-study-{st['name']}-job{job_id}-summary.csv",
+                                     cols or ["study", "label"]), tag)
 
 
-@router.get("/{job_id}/claims.csv", responses=ERRORS, response_class=Response)
-def study_claims_csv(storage: StorageDep, job_id: Id):
+@router.get("/{job_id}/claims.csv", responses=CACHED, response_class=Response)
+def study_claims_csv(storage: StorageDep, job_id: Id, request: Request):
     """One row per claim of the paper: id, statement, metric, the three-valued verdict, whether
     the point estimates agree, and a note."""
+    tag = caching.job_tag(request, job_of_kind(storage, job_id, "study"))
+    if caching.fresh(request, tag):
+        return caching.not_modified(tag)
     _, st = _results(storage, job_id)
     rows = [{"id": c.get("id"), "statement": c.get("statement"), "metric": c.get("metric"),
              "verdict": c.get("verdict"), "agrees": c.get("agrees"), "note": c.get("note")}
             for c in st["results"].get("claims", [])]
-    return csv_response(rows, f"htlab-study-{st['name']}-job{job_id}-claims.csv",
-                        ["id", "statement", "metric", "verdict", "agrees", "note"])
+    return caching.mark(csv_response(rows, f"htlab-study-{st['name']}-job{job_id}-claims.csv",
+                                     ["id", "statement", "metric", "verdict", "agrees", "note"]), tag)
