@@ -21,9 +21,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="threads: torch's for every learner (htlab's and the baseline's), and the batched "
                         "rollout split over N Python threads (default 1: every figure on one core)")
+    p.add_argument("--only", type=_sections, metavar="SECTIONS",
+                   help="comma-separated sections among rollout, training, sweep, potential, curves (the default: "
+                        "all of these), load (50 clients for 40 s against a server whose workers a study keeps "
+                        "busy) and fig4a (the full Fig. 4a study through the server against htlab reproduce, "
+                        "projected to 16 cores); load and fig4a start their own server and take minutes")
     p.add_argument("--size", choices=SIZES, help=argparse.SUPPRESS)  # "tiny": the test's smoke run
     p.set_defaults(func=run)
     return p
+
+
+def _sections(text: str) -> tuple[str, ...]:
+    from .runner import SECTIONS
+
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [n for n in names if n not in SECTIONS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"must be sections among {', '.join(SECTIONS)}, got {text!r}")
+    return names
 
 
 def _fmt_rate(x: float) -> str:
@@ -35,6 +50,18 @@ def _fmt_ratio(x) -> str:
 
 
 def table(r: dict) -> str:
+    from .server_bench import table as server_table
+
+    m = r["machine"]
+    head = [f"htlab bench ({m['bench_size']}) on {m['processor']}, {m['cpu_count']} CPUs, {m['platform']}",
+            f"threads: torch {m['torch_threads']}, BLAS {m['blas_threads']}; python {m['python']}, "
+            f"numpy {m['numpy']}, torch {m['torch']}"]
+    if not {"rollout", "training", "sweep", "potential", "stacking"} <= set(r):
+        return "\n".join(head + server_table(r))  # some sections only (--only)
+    return "\n".join(_core_table(r) + server_table(r))
+
+
+def _core_table(r: dict) -> list[str]:
     ro, tr, sw, m = r["rollout"], r["training"], r["sweep"], r["machine"]
     race = tr["time_to_score"]
     rows = [
@@ -76,7 +103,7 @@ def table(r: dict) -> str:
         *(f"  {k}  {v['seconds']:.2f} / {v['cpu_seconds']:.2f} s  ({v['states']:,} states, "
           f"{v['peak_mib']:.0f} MiB)" for k, v in r["potential"].items()),
     ]
-    return "\n".join(rows)
+    return rows
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,8 +114,12 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     size = args.size or ("quick" if args.quick else "full")
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
-    result = runner.run(size, progress, threads=max(1, args.threads))
+    result = runner.run(size, progress, threads=max(1, args.threads), **({"only": args.only} if args.only else {}))
     if args.html:
+        if "stacking" not in result:
+            print("htlab bench: --html draws the stacking curve and scaling table: add curves to --only",
+                  file=sys.stderr)
+            return 2
         from .page import write
 
         write(result, args.html)

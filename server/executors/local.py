@@ -15,6 +15,7 @@ after `kill_grace`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 import signal
@@ -90,7 +91,9 @@ class LocalExecutor(Executor):
         # One torch thread per worker: the networks are tiny, and intra-op threads only fight over the cores
         # (ten times slower on a busy 2-core machine). Parallelism comes from the workers.
         threads = 1
-        cmd = [sys.executable, "-m", "server.executors.worker", "--settings", self.settings.to_json(),
+        # the worker count the workers see is this executor's: a coordinator cuts its job's pieces for it
+        settings = dataclasses.replace(self.settings, workers=self.n)
+        cmd = [sys.executable, "-m", "server.executors.worker", "--settings", settings.to_json(),
                "--worker-id", slot.worker_id, "--parent", str(os.getpid()), "--threads", str(threads)]
         env = dict(os.environ if self.env is None else self.env)
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

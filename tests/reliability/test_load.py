@@ -29,3 +29,18 @@ def test_50_clients_read_while_two_jobs_write_without_a_single_failure(tmp_path)
             assert c.post(f"/api/jobs/{j}/cancel").status_code == 200
         log = s.output()
         assert "locked" not in log and "Traceback" not in log, log
+
+
+def test_with_every_worker_busy_nothing_fails_and_every_job_finishes(tmp_path):
+    """bench/load.py's `--busy all` (htlab bench --only load): a study of one run per worker, sized to outlast
+    the load, ends by itself after it."""
+    from bench.load import measure
+
+    with Serve(tmp_path, workers=2, checkpoint_every=400) as s:
+        summary = measure(s.url, clients=8, seconds=3.0, busy="all", workers=2)
+        print("\n" + report(summary, 8, 2))
+        assert summary["failures"] == 0, summary["failure_samples"]
+        assert summary["every_job_finished"] and [w["status"] for w in summary["writers"]] == ["succeeded"]
+        assert summary["requests"] > 0 and set(summary["latency_ms"]) >= {"all", "compare", "jobs"}
+        log = s.output()
+        assert "locked" not in log and "Traceback" not in log, log
