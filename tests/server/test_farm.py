@@ -5,6 +5,7 @@ every piece; and the claim shares the workers out between jobs (storage, no proc
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 
@@ -95,6 +96,28 @@ def test_cancelling_a_split_job_stops_every_piece(tmp_path):
         runs = [app.storage.get_run(r) for r in done["run_ids"]]
         assert {r["status"] for r in runs} == {"cancelled"} and all(r["episodes_done"] < 100_000 for r in runs)
         nxt = app.submit(train_body(16))  # both workers are free again
+        assert app.wait(nxt["id"])["status"] == "succeeded"
+
+
+def test_a_failing_piece_fails_the_job_with_its_own_error(tmp_path):
+    """Both workers busy, a study queued whose evaluation fails at run time (its plan tampered with): once
+    they are free, its pieces fail on both, and the job fails with the pieces' one-line error."""
+    with LocalApp(tmp_path, workers=2) as app:
+        blockers = [app.submit({**BLOCKER, "seed": s}) for s in (0, 1)]
+        wait_for(lambda: all(app.job(b["id"])["status"] == "running" for b in blockers), 120, 0.1, "the blockers")
+        job = app.submit(study_body(episodes=16))
+        with app.storage.db.write() as c:  # evaluated on -5 trials: a SpecError once trained, in the worker
+            plan = json.loads(c.execute("SELECT plan FROM jobs WHERE id = ?", (job["id"],)).fetchone()[0])
+            for u in plan["units"]:
+                u["eval"]["trials"] = -5
+            c.execute("UPDATE jobs SET plan = ? WHERE id = ?", (json.dumps(plan), job["id"]))
+        for b in blockers:
+            app.client.post(f"/api/jobs/{b['id']}/cancel")
+        done = app.wait(job["id"])
+        assert done["status"] == "failed" and done["error"].startswith("SpecError: evaluation.trials"), done
+        wait_for(lambda: not app.storage.running_pieces(), 120, 0.1, "every piece to end")
+        assert {p["status"] for p in app.storage.job_pieces(job["id"])} <= {"failed", "cancelled"}
+        nxt = app.submit(train_body(16))
         assert app.wait(nxt["id"])["status"] == "succeeded"
 
 
