@@ -108,7 +108,7 @@ class Farm:
         batch, self.batch = self.batch, self.batch + 1
         rows = self.storage.plan_pieces(self.jid, self.attempt, batch, specs)
         if len(rows) > 1:
-            self.ctx.note(f"running as {len(rows)} pieces on up to {min(self.workers, len(rows))} local workers")
+            self.ctx.note(f"split into {len(rows)} pieces for up to {min(self.workers, len(rows))} local workers")
         self._report = lambda: report(self.storage.batch_pieces(self.jid, self.attempt, batch))
         try:
             while True:

@@ -45,7 +45,7 @@ def test_a_study_on_two_workers_gives_the_numbers_of_one_process(tmp_path, clien
         assert len({p["worker"] for p in pieces}) == 2, pieces  # each worker ran one
         assert {p["status"] for p in pieces} == {"done"} and all(p["tries"] == 0 for p in pieces)
         assert done["result"]["local"]["pieces"] == 2 and done["result"]["local"]["workers"] == 2
-        assert "running as 2 pieces" in done["note"]
+        assert done["note"] == "split into 2 pieces for up to 2 local workers"
         got = outcome(app.client, done)
     # the job's count adds every piece's up, and only moves forward
     assert seen == sorted(seen) and seen[-1] == done["episodes_total"] == 4 * 64
