@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import ray
 
+from core.experiments import pipeline
 from core.learning import checkpoint
 
 from ...jobs import Cancelled, Interrupted, run_search, run_study, run_sweep, run_train
@@ -21,6 +22,7 @@ from ...jobs.context import JobContext, Stopper, StorageContext
 from ...jobs.units import Progress
 from ...versioning import code_version
 from ..outcome import Backoff, one_line, run_job
+from . import stage_one
 from .cluster import cluster_cpus, task_size
 from .mailbox import Inbox
 from .tasks import CHECKPOINT_FILES, failure_kind, share_task, task_error
@@ -101,8 +103,9 @@ class JobDriver:
             return run_study.run(self.ctx, units=self.farm_units)
         if kind == "sweep":
             return run_sweep.run(self.ctx, units=self.farm_units)
-        if kind == "search":
-            return run_search.run(self.ctx, units=self.farm_units)
+        if kind == "search":  # stage one as Ray tasks too, not in this driver (stage_one.py)
+            return run_search.run(self.ctx, units=self.farm_units,
+                                  potentials=lambda *a: stage_one.solve(self, *a))
         if kind == "train":
             return run_train.run(self.ctx, units=self.farm_units)
         if kind == "evaluate":
@@ -114,8 +117,8 @@ class JobDriver:
         units = self.job["plan"]["units"]
         n = task_size([len(u["runs"]) for u in units], cluster_cpus(), self.ex.runs_per_task)
         for u in units:
-            for i in range(0, len(u["runs"]), n):
-                chunk = u["runs"][i:i + n]
+            for sl in pipeline.stacks(len(u["runs"]), n):  # the one cut of every executor
+                chunk = u["runs"][sl]
                 self.shares.append(Share(len(self.shares), chunk, [{"runs": chunk, "eval": u.get("eval")}]))
         self.runs = {rid: ctx.run(rid) for u in units for rid in u["runs"]}
         evaluated = [rid for u in units if u.get("eval") for rid in u["runs"]]
@@ -351,6 +354,8 @@ class JobDriver:
             st.run_checkpointed(jid, attempt, p["run_ids"], p["episode"])
         elif kind == "finish_runs":
             st.finish_runs(jid, attempt, p)
+        elif kind == "note":
+            st.set_note(jid, attempt, p)
         elif kind == "evaluation":
             rid = p["run_id"]
             self.eval_ids[rid] = st.save_evaluation(jid, attempt, rid, protocol=p["protocol"], summary=p["summary"],
