@@ -27,6 +27,7 @@ class JobKind(StrEnum):
     study = "study"
     sweep = "sweep"  # one or two fields varied over values x seeds (core.experiments.sweep)
     search = "search"  # a design search over team compositions (core.experiments.search)
+    potential = "potential"  # a team's potential and planner score, beyond what a request computes
 
 
 STATUSES = tuple(s.value for s in JobStatus)

@@ -106,24 +106,41 @@ CREATE TABLE studies (
 """
 
 
-def v2_explorations(c: sqlite3.Connection) -> None:
-    """Job kinds `sweep` and `search` (their summaries go to `studies`, keyed by job id like a study's).
+def _widen_kinds(c: sqlite3.Connection, old: tuple[str, ...], new: tuple[str, ...], to: int) -> None:
+    """Let `jobs.kind` take the kinds `new` (it took `old`).
 
     Only the CHECK of `jobs.kind` widens. Rebuilding `jobs` would cascade-delete every run, evaluation and
     study that references it (DROP TABLE runs an implicit DELETE with foreign keys on, and a transaction
     cannot turn them off), so the table's SQL is edited in place: SQLite's documented procedure for
     loosening a CHECK, which changes nothing on disk (https://sqlite.org/lang_altertable.html, section 7).
     """
-    old = "CHECK (kind IN ('train', 'evaluate', 'study'))"
-    new = "CHECK (kind IN ('train', 'evaluate', 'study', 'sweep', 'search'))"
+    def check(kinds):
+        return "CHECK (kind IN (" + ", ".join(f"'{k}'" for k in kinds) + "))"
+
     (sql,) = c.execute("SELECT sql FROM sqlite_schema WHERE type = 'table' AND name = 'jobs'").fetchone()
-    if old not in sql:
-        raise StorageError("jobs table has an unexpected kind constraint; cannot migrate to version 2")
+    if check(old) not in sql:
+        raise StorageError(f"jobs table has an unexpected kind constraint; cannot migrate to version {to}")
+    sql = sql.replace(check(old), check(new))
     version = int(c.execute("PRAGMA schema_version").fetchone()[0])
     c.execute("PRAGMA writable_schema=ON")
-    c.execute("UPDATE sqlite_schema SET sql = ? WHERE type = 'table' AND name = 'jobs'", (sql.replace(old, new),))
+    c.execute("UPDATE sqlite_schema SET sql = ? WHERE type = 'table' AND name = 'jobs'", (sql,))
     c.execute(f"PRAGMA schema_version={version + 1}")  # every connection re-reads the schema
     c.execute("PRAGMA writable_schema=OFF")
+
+
+V1_KINDS = ("train", "evaluate", "study")
+V2_KINDS = (*V1_KINDS, "sweep", "search")
+
+
+def v2_explorations(c: sqlite3.Connection) -> None:
+    """Job kinds `sweep` and `search` (their summaries go to `studies`, keyed by job id like a study's)."""
+    _widen_kinds(c, V1_KINDS, V2_KINDS, 2)
+
+
+def v4_potential_jobs(c: sqlite3.Connection) -> None:
+    """Job kind `potential`: a team's potential and planner score beyond what a request computes (its answer
+    is the job's `result`)."""
+    _widen_kinds(c, V2_KINDS, (*V2_KINDS, "potential"), 4)
 
 
 # Each trial's completion-only score (the discounted system score with system_w = 0; NULL: evaluated before
@@ -133,7 +150,7 @@ ALTER TABLE evaluations ADD COLUMN completion_score REAL;
 """
 
 # a step is an SQL script or a function of the connection (inside the migrating transaction)
-MIGRATIONS: list = [V1, v2_explorations, V3]
+MIGRATIONS: list = [V1, v2_explorations, V3, v4_potential_jobs]
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -117,11 +117,17 @@ class Problem:
         D = self.dims[1]
         return sum(len(np.unique(k[:, : (h + 1) * D], axis=0)) for h in range(self.dims[0]))
 
+    @property
+    def work(self) -> int:
+        """What a solve costs: states x contractions per step x horizon (MAX_WORK bounds it; the API's
+        request bound too). Raises ValueError beyond MAX_JOINT joint actions."""
+        return self.states * self.contractions * self.scenario.horizon
+
     def fits(self) -> bool:
         s = self.scenario
         if s.houses ** self.params.n > MAX_JOINT or self.states > MAX_STATES:
             return False
-        return self.states * self.contractions * s.horizon <= MAX_WORK
+        return self.work <= MAX_WORK
 
     @cached_property
     def level_table(self) -> np.ndarray:

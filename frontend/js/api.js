@@ -2,11 +2,13 @@
 // one-line message and the dotted field it names, so forms can mark the offending input.
 
 export class ApiError extends Error {
-  constructor(status, detail, field = null) {
+  /** asJob: a valid request beyond the work one request may do; the job kind that computes it. */
+  constructor(status, detail, field = null, asJob = null) {
     super(detail);
     this.status = status;
     this.detail = detail;
     this.field = field;
+    this.asJob = asJob;
   }
 }
 
@@ -76,7 +78,7 @@ async function request(method, path, body, { signal } = {}, retried = false) {
   }
   if (!res.ok) {
     const detail = data && typeof data.detail === "string" ? data.detail : `${res.status} ${res.statusText}`;
-    throw new ApiError(res.status, detail, data ? data.field ?? null : null);
+    throw new ApiError(res.status, detail, data ? data.field ?? null : null, data ? data.as_job ?? null : null);
   }
   return data;
 }
@@ -133,6 +135,8 @@ export const api = {
   search: (jobId) => request("GET", `/api/searches/${jobId}`),
   /** What a search body would do: admissible compositions counted by the server, the rungs of stage two. */
   searchPreview: (body) => request("POST", "/api/searches/preview", body),
+  /** A team's potential (and planner) computed in the request; beyond its bound a 422 with asJob "potential". */
+  potential: (body, { signal } = {}) => request("POST", "/api/potential", body, { signal }),
 };
 
 /** Server-made CSV files (header row, one row per record, a meaningful file name). */

@@ -107,6 +107,7 @@ export function mount(root) {
   });
 
   return () => {
+    launch.stop();
     if (ctx.state) store(ctx.state);
   };
 }

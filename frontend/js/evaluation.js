@@ -9,6 +9,9 @@ export const BASELINE_ORDER = ["optimum", "stay", "random", "worst"];
 export const BASELINE_COLORS = { optimum: "#59a14f", random: "#9aa5b4", stay: "#edc948", worst: "#b07aa1" };
 export const FRACTION_HELP = "share of the way from the random baseline's mean score to the optimum's";
 export const HEURISTIC = "heuristic (not a bound)";
+// what each reference knows, shown wherever it appears (issue 22)
+export const POTENTIAL_HELP = "knows the state";
+export const PLANNER_HELP = "knows the model, decides from its own belief";
 
 /** The summary's baselines in display order (optimum, stay, random, worst, then any other). */
 export function orderedBaselines(baselines) {

@@ -18,6 +18,7 @@ export function subject(job) {
   if (job.kind === "evaluate") return `run #${r.run_id ?? job.run_id}`;
   if (job.kind === "sweep") return `${r.name || r.preset || "sweep"}: ${(r.vary || []).map((v) => v.field).join(" × ")}`;
   if (job.kind === "search") return `design search: ${r.team_size} agents, ${Object.keys(r.ranges || { fire: 0, rescue: 0 }).join(" and ")} varied`;
+  if (job.kind === "potential") return `potential of ${r.preset || (r.config && r.config.team && r.config.team.name) || "a team"}`;
   const team = r.label || r.preset || (r.config && r.config.team && r.config.team.name) || "custom";
   const seed = r.seed ?? (r.config ? r.config.seed : undefined);
   return seed !== undefined && seed !== null ? `${team} · seed ${seed}` : team;

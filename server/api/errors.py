@@ -30,8 +30,10 @@ STORAGE_RETRY_AFTER = 10  # seconds, on a 503 from a database that is full, read
 class ApiError(Exception):
     """An error with a status, a one-line message and the field it is about."""
 
-    def __init__(self, status: int, detail: str, field: str | None = None, headers: dict | None = None):
-        self.status, self.detail, self.field, self.headers = status, detail, field, headers
+    def __init__(self, status: int, detail: str, field: str | None = None, headers: dict | None = None,
+                 as_job: str | None = None):
+        """as_job: a valid request beyond what a request computes; the job kind that computes it."""
+        self.status, self.detail, self.field, self.headers, self.as_job = status, detail, field, headers, as_job
         super().__init__(detail)
 
     @classmethod
@@ -118,8 +120,12 @@ def one_line(text: str | None) -> str | None:
     return None if text is None else CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
 
 
-def _json(status: int, detail: str, field: str | None, headers: dict | None = None) -> JSONResponse:
-    return JSONResponse({"detail": one_line(detail), "field": one_line(field)}, status_code=status, headers=headers)
+def _json(status: int, detail: str, field: str | None, headers: dict | None = None,
+          as_job: str | None = None) -> JSONResponse:
+    body = {"detail": one_line(detail), "field": one_line(field)}
+    if as_job:
+        body["as_job"] = as_job
+    return JSONResponse(body, status_code=status, headers=headers)
 
 
 def install(app: FastAPI) -> None:
@@ -130,7 +136,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(ApiError)
     async def _api(request: Request, exc: ApiError):
-        return _json(exc.status, exc.detail, exc.field, exc.headers)
+        return _json(exc.status, exc.detail, exc.field, exc.headers, exc.as_job)
 
     @app.exception_handler(SpecError)
     async def _spec(request: Request, exc: SpecError):

@@ -3,6 +3,8 @@ or allocate more than it has. Violations raise `SpecError` naming the field to c
 
 from __future__ import annotations
 
+import dataclasses
+
 from core.evaluation.evaluate import EvalConfig
 from core.learning.learner import TrainConfig
 from core.spec.specs import ScenarioSpec, SpecError
@@ -39,6 +41,44 @@ def check_eval(ec: EvalConfig, scenario: ScenarioSpec, n_agents: int, teams: int
         most = MAX_EVAL_CELLS // max(1, teams * n_agents * scenario.houses * scenario.demands * scenario.levels)
         raise SpecError(field, f"must be at most {most} for {teams} team(s) of {n_agents} agents on "
                                f"{scenario.houses} houses, got {ec.trials}")
+
+
+# ---------------------------------------------------------------------------- work inside one request
+# A request answers within about a second, so the server stays quick while it computes (issue 23). The exact
+# solve costs about 1e8 units of core.potential.exact.Problem.work a second of one core (docs/performance.md:
+# 3 houses x 3 agents, 2.9e7, 0.2-0.5 s; 4 x 3, 1.9e9, 9-25 s): a request solves at most REQUEST_WORK, which
+# takes every team of up to 4 agents on 3 houses (and smaller). Beyond it, or beyond the solver's budget (the
+# heuristic then stands in, and simulating it costs ms a trial), the same body runs as a `potential` job.
+REQUEST_WORK = 100_000_000
+REQUEST_TRIALS = 1000  # trials a request simulates (the optimum, the planner's beliefs, random): see schemas
+
+
+def check_request_potential(cfg: TrainConfig, ec: EvalConfig, where: str = "config") -> None:
+    """Raise ApiError 422 with `as_job` when the potential of `cfg` under `ec` is more than a request computes:
+    naming `<where>.team.agents` when the scenario with one agent would fit (the team makes it big), else
+    `<where>.scenario.houses`."""
+    from core.evaluation.evaluate import eval_params
+    from core.potential.exact import Problem
+
+    from .errors import ApiError
+
+    def work(team) -> float | None:
+        """The exact solve's work, or None beyond the solver's budget (the heuristic stands in)."""
+        pb = Problem(eval_params(cfg.scenario, [team], dataclasses.replace(ec, trials=1)))
+        return pb.work if pb.fits() else None
+
+    w = work(cfg.team)
+    if w is not None and w <= REQUEST_WORK:
+        return
+    one = work(dataclasses.replace(cfg.team, agents=cfg.team.agents[:1]))
+    field = f"{where}.team.agents" if one is not None and one <= REQUEST_WORK else f"{where}.scenario.houses"
+    size = f"{cfg.team.n} agent{'s' if cfg.team.n > 1 else ''} on {cfg.scenario.houses} houses"
+    why = (f"the exact potential of {size} is {w:.2g} units of solver work, more than a request computes "
+           f"(at most {REQUEST_WORK:.0e}, about a second)" if w is not None else
+           f"{size} is beyond the exact solver's budget: its heuristic is simulated trial by trial, which a "
+           "request does not do")
+    raise ApiError(422, f"{field}: {why}; run it as a job: POST /api/jobs with the same body and "
+                        '"kind": "potential"', field, as_job="potential")
 
 
 # ---------------------------------------------------------------------------- the job queue

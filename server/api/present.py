@@ -27,11 +27,20 @@ def job_public(j: dict, now: float | None = None) -> dict:
     return {
         "id": j["id"], "kind": j["kind"], "status": j["status"], "progress": j["progress"], "phase": j["phase"],
         "episodes_done": j["episodes_done"], "episodes_total": j["episodes_total"], "elapsed": elapsed, "eta": eta,
-        "run_id": run_ids[0] if len(run_ids) == 1 else None, "run_ids": run_ids, "result": j["result"],
+        "run_id": run_ids[0] if len(run_ids) == 1 else None, "run_ids": run_ids, "result": _result(j),
         "error": j["error"], "note": j["note"], "pid": j["pid"] if j["status"] == "running" else None,
         "attempts": j["attempts"], "cancel_requested": j["cancel_requested"] is not None, "request": j["request"],
         "created_at": iso(j["created_at"]), "started_at": iso(started), "finished_at": iso(finished),
     }
+
+
+def _result(j: dict) -> dict:
+    """The job's result; a potential job's is exactly what POST /api/potential answers (its response model)."""
+    if j["kind"] == "potential" and j["status"] == "succeeded" and j["result"]:
+        from .schemas.potential import PotentialPublic
+
+        return PotentialPublic.model_validate(j["result"]).model_dump(mode="json")
+    return j["result"]
 
 
 def run_public(r: dict) -> dict:

@@ -192,8 +192,23 @@ def submit_search(storage: Storage, settings: Settings, body) -> dict:
     return plan_and_create(storage, settings, body)
 
 
+def submit_potential(storage: Storage, settings: Settings, body) -> dict:
+    """A PotentialPresetJobCreate or PotentialConfigJobCreate: what POST /api/potential would answer, as a job
+    (no run; the answer is the job's `result`)."""
+    from .schemas.potential import DEFAULT_TRIALS
+
+    cfg = build_train_config(body)
+    ev = body.evaluation or EvaluationIn(trials=DEFAULT_TRIALS)
+    if body.heavy:
+        ev = ev.model_copy(update={"heavy": True})
+    ec = build_eval(ev, cfg, prefix="evaluation")
+    plan = {"config": cfg.to_dict(), "eval": eval_to_dict(ec)}
+    return storage.create_job("potential", body.model_dump(exclude_none=True), plan=plan,
+                              max_attempts=settings.max_attempts)
+
+
 SUBMITTERS = {"train": submit_train, "evaluate": submit_evaluate, "study": submit_study, "sweep": submit_sweep,
-              "search": submit_search}
+              "search": submit_search, "potential": submit_potential}
 
 
 _queue_lock = threading.Lock()  # the web process is the only submitter: the queue bound is exact

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from . import run_evaluate, run_search, run_study, run_sweep, run_train
+from . import run_evaluate, run_potential, run_search, run_study, run_sweep, run_train
 from .context import JobContext
 
 RUNNERS = {"train": run_train.run, "evaluate": run_evaluate.run, "study": run_study.run, "sweep": run_sweep.run,
-           "search": run_search.run}
+           "search": run_search.run, "potential": run_potential.run}
 
 
 def execute(ctx: JobContext) -> dict:

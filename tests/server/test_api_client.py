@@ -102,6 +102,10 @@ def bodies(m, run_id: int) -> dict:
         "SweepJobCreate": m.SweepJobCreate(
             kind="sweep", preset=m.Preset.FIG4_NH1, config=m.ConfigIn(learner=fast), seeds=1, episodes=8, trials=10,
             vary=[m.VaryIn(field=m.VaryInField.THETA, agents=[0], values=[0.5, 5.0])]),
+        "PotentialPresetJobCreate": m.PotentialPresetJobCreate(kind="potential", preset=m.Preset.FIG4_NH1, horizon=6,
+                                                               evaluation=m.EvaluationIn(trials=20)),
+        "PotentialConfigJobCreate": m.PotentialConfigJobCreate(kind="potential", config=full, heavy=True,
+                                                               evaluation=m.EvaluationIn(trials=20)),
         "SearchJobCreate": m.SearchJobCreate(
             kind="search", team_size=2, budget=m.BudgetIn(mean=m.MeanIn(fire=1.5, rescue=1.5)),
             ranges=m.RangesIn(fire=[0, 3], rescue=[0, 3]), horizon=5, top=2, random=1, seeds=1, episodes=8,
@@ -136,9 +140,33 @@ def test_one_job_of_each_form_through_its_typed_model(served, generated):
 
     evaluated = submit(rest.pop("EvaluateJobCreate"))
     assert evaluated.run_id == trained.run_id
+    potentials = [submit(rest.pop(k)) for k in ("PotentialPresetJobCreate", "PotentialConfigJobCreate")]
+    for j in potentials:  # seconds each: their answers, as POST /api/potential gives them
+        done = final(j.id)
+        assert done.status == m.JobStatus.SUCCEEDED and not done.run_ids, done.error
+        result = done.result.to_dict()
+        assert result["method"] == "exact" and result["simulated"]["trials"] == 20
+    assert potentials[1].request.to_dict()["heavy"] is True
     queued = [submit(b) for b in rest.values()]
     assert all(j.run_ids for j in queued if j.kind != m.JobKind.SEARCH)  # a search plans its runs as it goes
     for j in queued:
         assert cancel.sync(client=client, job_id=j.id).cancel_requested
     assert final(evaluated.id).status == m.JobStatus.SUCCEEDED
     assert {final(j.id).status for j in queued} <= {m.JobStatus.CANCELLED, m.JobStatus.SUCCEEDED}
+
+
+def test_the_potential_endpoint_through_its_typed_models(served, generated):
+    """POST /api/potential's body is one generated model per form (preset, config) and its answer a typed
+    PotentialPublic; beyond the request bound, the typed ErrorPublic names the job kind that computes it."""
+    m = importlib.import_module(f"{PACKAGE}.models")
+    post = api(generated, "potential.potential_of_config")
+    body = typing.get_type_hints(post.sync)["body"]
+    assert {t.__name__ for t in typing.get_args(body)} == {"PotentialPresetCreate", "PotentialConfigCreate"}, body
+    client = importlib.import_module(PACKAGE).Client(base_url=served.url, timeout=60)
+    got = post.sync(client=client, body=m.PotentialPresetCreate(preset=m.Preset.FIG4_NH1, horizon=6,
+                                                               evaluation=m.RequestEvaluationIn(trials=20)))
+    assert isinstance(got, m.PotentialPublic) and got.method.value == "exact" and got.simulated.trials == 20
+    team = m.TeamIn(agents=[m.AgentIn(fire=2, rescue=2)] * 3)
+    big = post.sync(client=client, body=m.PotentialConfigCreate(
+        config=m.FullConfigIn(scenario=m.ScenarioIn(houses=4), team=team)))
+    assert isinstance(big, m.ErrorPublic) and big.as_job == "potential" and big.field == "config.scenario.houses"

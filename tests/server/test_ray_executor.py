@@ -310,3 +310,21 @@ def test_without_the_extra_executor_ray_says_how_to_install_it(tmp_path, monkeyp
               "--out", str(tmp_path / "r")])
     assert str(e.value) == f"htlab reproduce: --executor ray needs Ray: {HINT}"
     assert "\n" not in str(e.value)
+
+
+def test_a_potential_job_runs_as_one_ray_task_with_the_local_answer(ray_instance, tmp_path, client, settings):
+    """A `potential` job on Ray: one task (never the server's process) whose answer is the local worker's."""
+    body = {"kind": "potential", "preset": "fig4-nh1", "horizon": 6, "evaluation": {"trials": 40}}
+    with RayApp(tmp_path) as app:
+        done = app.wait(app.submit(body)["id"])
+        assert done["status"] == "succeeded", done["error"]
+        assert [t["status"] for t in app.ex.tasks(done["id"])] == ["done"]
+        got = done["result"]
+    client.post("/api/jobs", json=body)
+    assert drain(settings) == ["succeeded"]
+    ref = client.get("/api/jobs", params={"kind": "potential"}).json()["items"][0]["result"]
+    volatile = {"seconds", "cpu_seconds", "cached"}
+    # equal but for the last digits of the exact solve's sums, which follow the BLAS threads (docs/reproduction.md)
+    want = near({k: v for k, v in ref.items() if k not in volatile})
+    assert {k: v for k, v in got.items() if k not in volatile} == want
+    assert got["method"] == "exact" and got["simulated"]["trials"] == 40

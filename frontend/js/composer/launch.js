@@ -3,6 +3,7 @@
 import { api } from "../api.js";
 import { card, fill, h, icon, toast } from "../dom.js";
 import { go } from "../state/url.js";
+import { estimateBody, estimateBox } from "./estimate.js";
 import { CAPS, teamStats } from "./state.js";
 import { markVaried, sweepSize, varyBody } from "./vary.js";
 
@@ -83,9 +84,11 @@ export function launchCard(ctx) {
   const modelLink = h("a", { href: "#/model", class: "small" }, "Model tables of this scenario");
   const plan = h("dl", { class: "kv plan", id: "launch-plan" });
   ctx.launchMsg = launchMsg;
+  // what the team could reach before training: the first seed's body, without training fields
+  const estimate = estimateBox(ctx, () => estimateBody(jobBody(ctx.state, 0)));
   const el = card("Launch", {
     id: "launch-card",
-    body: h("div", { class: "card-b launch-box" }, plan, launchBtn, launchMsg,
+    body: h("div", { class: "card-b launch-box" }, plan, estimate.el, launchBtn, launchMsg,
       h("div", { class: "row between small" }, h("a", { href: "#/jobs", class: "small" }, "Jobs"), modelLink)),
   });
 
@@ -106,6 +109,7 @@ export function launchCard(ctx) {
         : seedsText(tr.seeds, tr.seed)),
       h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate || sweepSize(state) ? `${tr.trials} trials after training` : "none"),
       ...sweepPlan(state));
+    estimate.changed();
   }
 
   /** The plan's sweep lines: points x seeds = runs, and the estimated time (see sweepSeconds). */
@@ -203,5 +207,5 @@ export function launchCard(ctx) {
   launchBtn.addEventListener("click", launch);
   topTrain.addEventListener("click", launch);
 
-  return { el, topTrain, paintPlan, paintButtons, paintModelLink };
+  return { el, topTrain, paintPlan, paintButtons, paintModelLink, stop: estimate.stop };
 }

@@ -163,3 +163,5 @@ def forms_by(field: str, table: dict[str, tuple[Form, ...]]) -> Any:
 class ErrorPublic(BaseModel):
     detail: str = Field(description="one line: the field, what is allowed, what was given")
     field: str | None = Field(None, description="dotted path of the offending field, if any")
+    as_job: str | None = Field(None, description="a valid request beyond the work one request may do (a 422): "
+                                                 "POST the same body to /api/jobs with this `kind` to compute it")

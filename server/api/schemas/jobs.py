@@ -176,6 +176,22 @@ class StudyCustomJobCreate(StudyJobFields):
         return data
 
 
+class PotentialJobFields(Strict):
+    kind: Literal[JobKind.potential]
+    tags: list[Tag] = Field(default_factory=list, max_length=16)
+    evaluation: EvaluationIn | None = Field(None, description="the protocol (default 500 trials)")
+    heavy: Bool = Field(False, description="heavy initial demands; the same as evaluation.heavy")
+
+
+class PotentialPresetJobCreate(PresetRunIn, PotentialJobFields):
+    """A preset's potential and planner score (kind "potential" with "preset"), beyond what POST
+    /api/potential computes in a request; the job's `result` is that endpoint's answer."""
+
+
+class PotentialConfigJobCreate(ConfigRunIn, PotentialJobFields):
+    """The potential and planner score of a team given in full (kind "potential" without "preset")."""
+
+
 # Each kind's forms, in order: the first whose key is in the body is its form (None: any body).
 JOB_FORMS: dict[str, tuple[Form, ...]] = {
     JobKind.train.value: (("preset", TrainPresetJobCreate), (None, TrainConfigJobCreate)),
@@ -183,6 +199,7 @@ JOB_FORMS: dict[str, tuple[Form, ...]] = {
     JobKind.study.value: (("study", StudyNamedJobCreate), (None, StudyCustomJobCreate)),
     JobKind.sweep.value: ((None, SweepJobCreate),),
     JobKind.search.value: ((None, SearchJobCreate),),
+    JobKind.potential.value: (("preset", PotentialPresetJobCreate), (None, PotentialConfigJobCreate)),
 }
 assert set(JOB_FORMS) == set(KINDS), "every job kind has its forms here"
 JobCreate = forms_by("kind", JOB_FORMS)

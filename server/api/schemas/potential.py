@@ -8,8 +8,9 @@ from pydantic import BaseModel, Field
 
 from storage import JobKind
 
-from .common import Bool, IntIn, Tag
-from .jobs import TrainSpec
+from ..limits import REQUEST_TRIALS
+from .common import Bool, IntIn, Strict, Tag, forms
+from .jobs import ConfigRunIn, PresetRunIn
 from .specs import MAX_EPISODES, EvaluationIn
 
 Share = Annotated[float, Field(ge=0.0, le=1.0)]
@@ -18,15 +19,37 @@ ByLevel = Annotated[list[Share | None], Field(
                 "share with two or more agents there (null if no house was)")]
 
 
-class PotentialCreate(TrainSpec):
-    """The same body as a train job (POST /api/jobs, kind "train"); training fields are ignored,
-    `evaluation` is the protocol the potential is computed under."""
+DEFAULT_TRIALS = 500  # trials when a body gives no `evaluation` (a request or a potential job alike)
 
-    kind: Literal[JobKind.train] | None = None
+
+class RequestEvaluationIn(EvaluationIn):
+    """The protocol a request simulates: at most REQUEST_TRIALS trials; more, as a `potential` job."""
+
+    trials: IntIn(1, REQUEST_TRIALS) = Field(
+        DEFAULT_TRIALS, description=f"simulated in the request: at most {REQUEST_TRIALS} (a potential job takes more)")
+
+
+class PotentialFields(Strict):
+    """What POST /api/potential reads beside the team and scenario. It takes a potential job's body, or a
+    train job's (training fields ignored), so the composer can send what it would launch."""
+
+    kind: Literal[JobKind.potential, JobKind.train] | None = None
     tags: list[Tag] = Field(default_factory=list, max_length=16, description="ignored")
     checkpoint_every: IntIn(1, MAX_EPISODES) | None = Field(None, description="ignored")
-    evaluation: EvaluationIn | None = Field(None, description="the protocol (default: 500 trials)")
+    evaluation: RequestEvaluationIn | None = Field(None, description=f"the protocol (default {DEFAULT_TRIALS} trials)")
     heavy: Bool = Field(False, description="heavy initial demands; the same as evaluation.heavy")
+
+
+class PotentialPresetCreate(PresetRunIn, PotentialFields):
+    """A preset's team and scenario (`config` overrides them)."""
+
+
+class PotentialConfigCreate(ConfigRunIn, PotentialFields):
+    """A team and scenario given in full."""
+
+
+# The body's two forms, as a train job's: the preset form when the body has "preset".
+PotentialCreate = forms(("preset", PotentialPresetCreate), (None, PotentialConfigCreate))
 
 
 class ScoreSummary(BaseModel):

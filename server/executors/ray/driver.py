@@ -107,6 +107,8 @@ class JobDriver:
             return run_train.run(self.ctx, units=self.farm_units)
         if kind == "evaluate":
             return self.farm_evaluate()
+        if kind == "potential":
+            return self.farm_potential()
         raise ValueError(f"kind: unknown job kind {kind!r}")
 
     def farm_units(self, ctx: JobContext) -> dict[int, int]:
@@ -134,6 +136,16 @@ class JobDriver:
         self.progress = Progress(self.ctx, 0, 1)
         self._loop()
         return {"eval_id": self.eval_ids[rid]}
+
+    def farm_potential(self) -> dict:
+        """A potential job as one Ray task (its solve and simulation never run in the server's process)."""
+        self.shares = [Share(0, [], None)]
+        self.progress = Progress(self.ctx, 0, 1)
+        self.result: dict | None = None
+        self._loop()
+        if self.result is None:
+            raise RuntimeError("the potential task ended without its result")
+        return self.result
 
     def summary(self) -> dict:
         return {"tasks": len(self.shares), "runs_per_task": self.ex.runs_per_task or "auto",
@@ -351,6 +363,8 @@ class JobDriver:
             st.run_checkpointed(jid, attempt, p["run_ids"], p["episode"])
         elif kind == "finish_runs":
             st.finish_runs(jid, attempt, p)
+        elif kind == "result":  # a potential job's answer
+            self.result = p
         elif kind == "evaluation":
             rid = p["run_id"]
             self.eval_ids[rid] = st.save_evaluation(jid, attempt, rid, protocol=p["protocol"], summary=p["summary"],
@@ -363,7 +377,7 @@ class JobDriver:
 
     def _report(self, phase: str | None, **kw) -> None:
         pr = self.progress
-        pr.done = sum(s.episodes for s in self.shares if s.run_ids[0] in self.runs)  # this farm_units call's
+        pr.done = sum(s.episodes for s in self.shares if s.run_ids and s.run_ids[0] in self.runs)  # this call's
         if self.storage.record_progress(self.jid, self.attempt, progress=min(pr.fraction, 0.999),
                                         episodes_done=pr.done, phase=phase, curves_new=kw.get("curves"),
                                         run_episodes=kw.get("run_episodes")):

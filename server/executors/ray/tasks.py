@@ -1,4 +1,4 @@
-"""The task side: a share of a job (some runs of its units, or an evaluate job) run as one Ray task.
+"""The task side: a share of a job (some runs of its units, an evaluate job, a potential job) run as one Ray task.
 
 A task runs the local workers' job code (server.jobs: `run_units`, `run_evaluate`, i.e. core.experiments.pipeline)
 through a `TaskContext`: reads come with the task's arguments, and each write (runs started, a round's
@@ -19,7 +19,7 @@ import ray
 from core.learning import checkpoint
 from storage.files import RunFiles, remove_tree
 
-from ...jobs import Cancelled, Interrupted, run_evaluate
+from ...jobs import Cancelled, Interrupted, run_evaluate, run_potential
 from ...jobs.context import JobContext
 from ...jobs.units import run_units
 from ...versioning import code_version
@@ -108,6 +108,8 @@ def run_share(spec: dict, mailbox) -> dict:
         ctx.check_stop()
         if spec["job"]["kind"] == "evaluate":
             run_evaluate.run(ctx)
+        elif spec["job"]["kind"] == "potential":  # no run: the answer is the job's result
+            ctx.post("result", run_potential.run(ctx))
         else:
             run_units(ctx)
         status = "done"
