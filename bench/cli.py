@@ -9,6 +9,8 @@ import argparse
 import json
 import sys
 
+from .planner import lines as planner_lines
+
 SIZES = ("full", "quick", "tiny")
 
 
@@ -75,6 +77,8 @@ def table(r: dict) -> str:
         "potential (exact optimum), wall / CPU seconds:",
         *(f"  {k}  {v['seconds']:.2f} / {v['cpu_seconds']:.2f} s  ({v['states']:,} states, "
           f"{v['peak_mib']:.0f} MiB)" for k, v in r["potential"].items()),
+        "",
+        *planner_lines(r["planner"]),
     ]
     return "\n".join(rows)
 

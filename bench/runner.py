@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from bench import curves, suite
+from bench import planner as planner_bench
 
 
 def run(size: str = "full", progress: Callable[[str], None] | None = None, threads: int = 1) -> dict:
@@ -22,6 +23,8 @@ def run(size: str = "full", progress: Callable[[str], None] | None = None, threa
     out["sweep"] = suite.sweep(sz)
     say("potential")
     out["potential"] = suite.potential(sz)
+    say("planner")
+    out["planner"] = planner_bench.run(sz.eval_trials)
     say("stacking curve and scaling table")
     out.update(curves.run(size))
     out["machine"] = {**suite.machine(), "bench_size": size}

@@ -11,6 +11,9 @@ import plotly.graph_objects as go
 from plotly.offline import get_plotlyjs
 from plotly.subplots import make_subplots
 
+from core.potential.planner import KNOWS as PLANNER_KNOWS
+
+SHOWN = ("stay", "random", "optimum", "planner")  # the baselines beside every study's variants
 PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
@@ -67,7 +70,7 @@ def sweep_figure(study: dict, metric: str = "mean") -> go.Figure:
     fig = go.Figure(go.Bar(x=xs, y=y, error_y={"type": "data", "array": hi, "arrayminus": lo},
                            marker_color=PALETTE[0], name=f"learned team: {label}"))
     key = "failure_rate" if metric == "failure_rate" else "mean"
-    for i, b in enumerate(("stay", "random", "optimum")):
+    for i, b in enumerate(SHOWN):
         ys = [v.get("baselines", {}).get(b, {}).get(key) for v in study["variants"]]
         if any(y is not None for y in ys):
             fig.add_trace(go.Scatter(x=xs, y=ys, mode="markers", name=f"baseline: {b}",
@@ -208,16 +211,17 @@ def markdown(results: dict) -> str:
                   f"{s['episodes']} training episodes x {s['seeds']} seeds per variant; {s['trials']} evaluation "
                   f"trials per run; protocol {json.dumps(s['protocol'])}.", "",
                   f"| {s['x_label']} | mean score | 95% CI | completion-only | std | failure rate "
-                  "| first completion step | of potential | stay: score / completion-only / failure "
-                  "| random: score / completion-only / failure | optimum: score / completion-only / failure |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| first completion step | of potential | of planner | "
+                  + " | ".join(f"{k}: score / completion-only / failure" for k in SHOWN) + " |",
+                  "|---|---|---|---|---|---|---|---|---|" + "---|" * len(SHOWN)]
         for v in s["variants"]:
             b = v.get("baselines", {})
             base = " | ".join(f"{_fmt(b[k]['mean'])} / {_fmt(b[k].get('completion_score'))} / "
-                              f"{_fmt(b[k]['failure_rate'])}" if k in b else "-" for k in ("stay", "random", "optimum"))
+                              f"{_fmt(b[k]['failure_rate'])}" if k in b else "-" for k in SHOWN)
             lines.append(f"| {v['x']} | {_fmt(v['mean'])} | [{_fmt(v['ci95'][0])}, {_fmt(v['ci95'][1])}] | "
                          f"{_fmt(v.get('completion_score'))} | {_fmt(v['std'])} | {_fmt(v['failure_rate'])} | "
-                         f"{_fmt(v['completion_step_mean'], 1)} | {_fmt(v.get('potential_fraction'))} | {base} |")
+                         f"{_fmt(v['completion_step_mean'], 1)} | {_fmt(v.get('potential_fraction'))} | "
+                         f"{_fmt(v.get('planner_fraction'))} | {base} |")
         same = [v for v in s["variants"] if v.get("same_as")]
         if same:
             lines += [""] + [f"*{s['x_label']} = {v['x']}*: {v['note']}." for v in same]
@@ -230,8 +234,13 @@ def markdown(results: dict) -> str:
         pots = {(v.get("potential") or {}).get("method") for v in s["variants"]} - {None}
         if pots:
             lines += ["", "*of potential*: the fraction of the way from random to the optimum on the same trials; "
-                      "the optimum is " + (" / ".join(sorted(pots))) + " (a heuristic is a full-information "
-                      "policy, never a bound)."]
+                      "the optimum knows the state and is " + (" / ".join(sorted(pots))) + " (a heuristic is a "
+                      "full-information policy, never a bound)."]
+        plans = {(v.get("planner") or {}).get("method") for v in s["variants"]} - {None}
+        if plans:
+            lines += ["", "*of planner*: the fraction of the way from random to the planner on the same trials; "
+                      f"the planner {PLANNER_KNOWS} (each agent alone; " + " / ".join(sorted(plans))
+                      + ": QMDP on the exact optimum's Q-values, or the look-ahead heuristic from its belief)."]
     return "\n".join(lines) + "\n"
 
 

@@ -4,11 +4,12 @@
 from __future__ import annotations
 
 ATTRS = ("fire", "rescue", "sensing", "comm")
-RANKED = ["rank", "label", "agents", "potential", "method", "cost", "selected", "stage", "score", "score_ci95_low",
+RANKED = ["rank", "label", "agents", "potential", "method", "planner_rank", "planner", "planner_ci95_low",
+          "planner_ci95_high", "planner_method", "cost", "selected", "stage", "score", "score_ci95_low",
           "score_ci95_high", "failure_rate", "failure_ci95_low", "failure_ci95_high", "seeds", "episodes",
           "rung_scores", "run_ids"]
-SCATTER = ["rank", "label", "potential", "score", "score_ci95_low", "score_ci95_high", "selected", "spearman",
-           "p_value", "seeds", "episodes"]
+SCATTER = ["rank", "label", "potential", "planner_rank", "planner", "score", "score_ci95_low", "score_ci95_high",
+           "selected", "spearman", "p_value", "spearman_planner", "p_value_planner", "seeds", "episodes"]
 PARETO = ["rank", "label", "score", "failure_rate", "cost", "pareto", "selected"]
 
 
@@ -18,11 +19,12 @@ def _pair(row: dict, key: str) -> dict:
 
 
 def ranked(res: dict) -> list[dict]:
-    """Every composition ranked by potential; agents as fire/rescue/sensing/comm each."""
+    """Every composition ranked by potential, with its rank by planner score; agents as fire/rescue/sensing/comm."""
     out = []
     for r in res["ranked"]:
         agents = " ".join("/".join(str(a[k]) for k in ATTRS) for a in r["agents"])
         out.append({**r, "agents": agents, **_pair(r, "score_ci95"), **_pair(r, "failure_ci95"),
+                    **_pair(r, "planner_ci95"),
                     "rung_scores": " ".join(f"{x:.6g}" for x in r["rung_scores"]),
                     "run_ids": " ".join(str(i) for ids in r["run_ids"] for i in ids)})
     return out
@@ -31,6 +33,7 @@ def ranked(res: dict) -> list[dict]:
 def scatter(res: dict) -> list[dict]:
     sc = res["scatter"]
     return [{**p, **_pair(p, "score_ci95"), "spearman": sc["spearman"], "p_value": sc["p_value"],
+             "spearman_planner": sc.get("spearman_planner"), "p_value_planner": sc.get("p_value_planner"),
              "seeds": sc["seeds"], "episodes": sc["episodes"]} for p in sc["points"]]
 
 

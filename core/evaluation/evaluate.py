@@ -6,9 +6,13 @@ done by the deadline). The baselines (random, stay, worst-believed house)
 run on the very same trials: same keys, so same initial states and, where
 their actions agree, same draws. So does `optimum`, the team's potential
 (core.potential.exact): the exact centralised full-information policy when the
-state fits the solver's budget, else the look-ahead heuristic, labelled so.
-Every summary then gets `potential_fraction`, the share of the way from
-random to the optimum on the same trials.
+state fits the solver's budget, else the look-ahead heuristic, labelled so; it
+knows the state. And `planner` (core.potential.planner): every agent alone, from
+its own belief, by QMDP on the optimum's Q-values (beyond the budget the
+look-ahead from its belief, labelled heuristic); it knows the model, never the
+state. Every summary then gets `potential_fraction` and `planner_fraction`, the
+share of the way from random to the optimum and to the planner on the same
+trials (`fractions`, the one place they are computed).
 
 Beside the partial-credit score every trial has its completion-only score: the
 discounted system score with `system_w = 0` (1 per step with every demand at
@@ -30,13 +34,15 @@ from core import stats
 from core.model import env, rng
 from core.model.policies import BASELINES, decide, random_policy, stay_policy, worst_believed_policy
 from core.potential import exact as potential
+from core.potential import planner as planner_mod
 from core.potential import sharing as potential_stats
 from core.spec.specs import ScenarioSpec, SpecError, TeamSpec, _int
 
 S_EVAL = 9001
 EVAL_SEED = 20_000  # evaluation keys live apart from every training episode's keys
 OPTIMUM = "optimum"
-ALL_BASELINES = (*BASELINES, OPTIMUM)
+PLANNER = planner_mod.PLANNER
+ALL_BASELINES = (*BASELINES, OPTIMUM, PLANNER)
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,13 @@ class OptimumResults(TrialResults):
     potential: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class PlannerResults(TrialResults):
+    """The planner's trials, and what it is: `planner` (method, knows, tables, seconds)."""
+
+    planner: dict = field(default_factory=dict)
+
+
 def mean_ci(x: np.ndarray) -> tuple[float, float, float, float]:
     """Mean, std and the 95% t-interval of the mean (core.stats; NaN where it does not exist)."""
     return tuple(stats.t_interval(x)[:4])
@@ -164,6 +177,12 @@ def trial_keys(cfg: EvalConfig, n_teams: int) -> np.ndarray:
     return np.tile(rng.seed_keys(cfg.seed, cfg.trials), n_teams)
 
 
+def thetas(teams: list[TeamSpec], trials: int) -> np.ndarray:
+    """[K trials, n] every row's θ (NaN: rational), team-major as core.model.env.make_params lays rows out."""
+    theta = np.array([[np.nan if a.theta is None else a.theta for a in t.agents] for t in teams])
+    return np.repeat(theta, trials, axis=0)
+
+
 def learned_policy(q_fn: Callable[[env.EnvState], np.ndarray], theta: np.ndarray) -> Policy:
     """Greedy for rational agents, Eq. 7 for noisy-rational ones; no exploration. `q_fn` gets the
     whole EnvState: a network may read what its agent received besides its belief (learner inputs)."""
@@ -188,6 +207,13 @@ def baseline_policy(name: str, params: env.EnvParams) -> Policy:
     return policy
 
 
+def planner_policy(params: env.EnvParams, teams: list[TeamSpec]) -> tuple[Policy, object]:
+    """(the planner as a Policy, its values) for len(teams) stacked teams of params: each agent decides from
+    its own belief with the same uniforms and decision rule as a learned team (learned_policy)."""
+    values = planner_mod.planner_values(params, len(teams))
+    return learned_policy(values, thetas(teams, params.batch // len(teams))), values
+
+
 def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) -> dict[str, TrialResults]:
     cfg = cfg.validate(scenario)
     params = eval_params(scenario, [team], cfg)
@@ -197,6 +223,8 @@ def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) 
     for b in cfg.baselines:
         if b == OPTIMUM:
             out[b] = evaluate_optimum(team, cfg, params, keys, deadline)
+        elif b == PLANNER:
+            out[b] = evaluate_planner(team, cfg, params, keys, deadline)
         else:
             out[b] = rollout(params, keys, baseline_policy(b, params), deadline)
     return out
@@ -258,6 +286,36 @@ def _evaluate_optimum(cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray, 
     return OptimumResults(res.score, res.completion_step, res.failed, res.completion_score, potential=info)
 
 
+_PLANNER_RUNS: dict[tuple, PlannerResults] = {}  # the seeds of one variant share it (the planner is not trained)
+_PLANNER_RUNS_MAX = 64
+
+
+def evaluate_planner(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray,
+                     deadline: int) -> PlannerResults:
+    """The planner on the evaluation's trials (core.potential.planner; cached in-process per team and protocol:
+    unlike the optimum it depends on every field of the team, its beliefs and decisions too)."""
+    key = (params.scenario, team, cfg, params.aux_active, params.sudden_event)
+    if key in _PLANNER_RUNS:
+        return _PLANNER_RUNS[key]
+    t0, c0 = time.perf_counter(), time.process_time()
+    policy, values = planner_policy(params, [team])
+    res = rollout(params, keys, policy, deadline)
+    part = values.parts[0]
+    info = {"method": values.method, "knows": planner_mod.KNOWS, "seconds": time.perf_counter() - t0,
+            "cpu_seconds": time.process_time() - c0}
+    if values.method == "exact":
+        info.update(tables="kept" if part.tables.kept else "per step",
+                    table_bytes=planner_mod.table_bytes(part.tables.solution.problem))
+    else:
+        info.update(window=part.look.window, search="exhaustive" if part.small else "coordinate ascent",
+                    note="the look-ahead heuristic planned from the agent's own belief: no optimum behind it")
+    out = PlannerResults(res.score, res.completion_step, res.failed, res.completion_score, planner=info)
+    if len(_PLANNER_RUNS) >= _PLANNER_RUNS_MAX:
+        _PLANNER_RUNS.pop(next(iter(_PLANNER_RUNS)))
+    _PLANNER_RUNS[key] = out
+    return out
+
+
 def potential_report(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) -> dict:
     """The potential alone (`htlab potential`, /api/potential): `potential`'s fields, and the summaries
     of the optimum (`simulated`) and of random on the same trials, under the protocol cfg."""
@@ -278,23 +336,40 @@ def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalC
     cfg = cfg.validate(scenario)
     K, n = len(teams), teams[0].n
     params = eval_params(scenario, teams, cfg)
-    theta = np.array([[np.nan if a.theta is None else a.theta for a in t.agents] for t in teams])
-    theta = np.repeat(theta, cfg.trials, axis=0)
-    policy = learned_policy(lambda b: q_values(net, b, K, n), theta)
+    policy = learned_policy(lambda b: q_values(net, b, K, n), thetas(teams, cfg.trials))
     res = rollout(params, trial_keys(cfg, K), policy, params.scenario.deadline or params.scenario.horizon)
     N = cfg.trials
     return [res.part(slice(k * N, (k + 1) * N)) for k in range(K)]
 
 
+def fraction(mean: float | None, lo: float | None, hi: float | None) -> float | None:
+    """The share of the way from lo to hi that mean goes: (mean - lo) / (hi - lo); None if any is missing or
+    hi and lo are equal."""
+    if mean is None or lo is None or hi is None or abs(hi - lo) <= 1e-12:
+        return None
+    return (float(mean) - float(lo)) / (float(hi) - float(lo))
+
+
+def fractions(mean: float | None, means: dict[str, float | None]) -> dict[str, float | None]:
+    """THE place the shares are computed: `potential_fraction` of the way from random to the optimum and
+    `planner_fraction` from random to the planner, from the baselines' mean scores on the same trials."""
+    lo = means.get("random")
+    return {"potential_fraction": fraction(mean, lo, means.get(OPTIMUM)),
+            "planner_fraction": fraction(mean, lo, means.get(PLANNER))}
+
+
 def report(learned: TrialResults, baselines: dict[str, TrialResults]) -> dict:
-    """Summary of a team beside its baselines on the same trials. With the `optimum` baseline,
-    `potential` says what it is, and every summary gets potential_fraction = (mean - random mean) /
-    (optimum mean - random mean) on the same trials (None without random or optimum, or if equal)."""
+    """Summary of a team beside its baselines on the same trials. With the `optimum` baseline `potential`
+    says what it is, with `planner` `planner` does, and every summary gets `fractions`: potential_fraction =
+    (mean - random mean) / (optimum mean - random mean) and planner_fraction the same to the planner's mean
+    (None without those baselines, or if equal)."""
     out = {"team": learned.summary(), "baselines": {k: v.summary() for k, v in baselines.items()}}
-    opt, rand = baselines.get(OPTIMUM), baselines.get("random")
-    span = float(opt.score.mean() - rand.score.mean()) if opt is not None and rand is not None else 0.0
+    means = {k: float(v.score.mean()) for k, v in baselines.items()}
     for s in (out["team"], *out["baselines"].values()):
-        s["potential_fraction"] = (s["mean"] - float(rand.score.mean())) / span if abs(span) > 1e-12 else None
+        s.update(fractions(s["mean"], means))
+    opt, plan = baselines.get(OPTIMUM), baselines.get(PLANNER)
     if isinstance(opt, OptimumResults):
-        out["potential"] = dict(opt.potential)
+        out["potential"] = {**opt.potential, "knows": planner_mod.POTENTIAL_KNOWS}
+    if isinstance(plan, PlannerResults):
+        out["planner"] = dict(plan.planner)
     return out

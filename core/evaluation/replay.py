@@ -14,13 +14,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.evaluation.evaluate import EvalConfig, Policy, baseline_policy, eval_params, learned_policy, trial_keys
+from core.evaluation.evaluate import (
+    OPTIMUM,
+    PLANNER,
+    EvalConfig,
+    Policy,
+    baseline_policy,
+    eval_params,
+    learned_policy,
+    planner_policy,
+    trial_keys,
+)
 from core.model import env, rng
 from core.model.tables import CORRUPTED, INTACT
+from core.potential import planner as planner_mod
 from core.spec.specs import ScenarioSpec, SpecError, TeamSpec, _choice, _int
 
 OUTCOMES = {INTACT: "intact", CORRUPTED: "corrupted"}
-REPLAY_POLICIES = ("team", "random", "stay", "worst", "optimum")
+REPLAY_POLICIES = ("team", "random", "stay", "worst", OPTIMUM, PLANNER)
+# what a policy knows, where it is shown: the potential sees the state, the planner only its own belief
+KNOWS = {OPTIMUM: planner_mod.POTENTIAL_KNOWS, PLANNER: planner_mod.KNOWS}
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,8 @@ def setup(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig, trial: int, p
         )
 
         pol = potential.optimum_policy(params)
+    elif policy == PLANNER:  # each agent from its own belief (exact QMDP, or the heuristic beyond the budget)
+        pol = planner_policy(params, [team])[0]
     else:
         pol = baseline_policy(policy, params)
     return ReplaySetup(params, keys, pol, trial, policy)
@@ -110,7 +125,8 @@ def replay(s: ReplaySetup) -> dict:
         })
     comp = int(state.completion[0])
     deadline = sc.deadline or sc.horizon
-    return {"trial": s.trial, "policy": s.policy_name, "houses": sc.houses, "auxiliary": sc.auxiliary,
+    return {"trial": s.trial, "policy": s.policy_name, "knows": KNOWS.get(s.policy_name), "houses": sc.houses,
+            "auxiliary": sc.auxiliary,
             "demands": sc.demands, "levels": sc.levels, "agents": p.n, "horizon": sc.horizon,
             "score": score, "completion_step": comp if comp >= 0 else None,
             "failed": bool(comp < 0 or comp > deadline), "steps": steps}

@@ -28,13 +28,21 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from core.evaluation.evaluate import OPTIMUM, EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
+from core.evaluation.evaluate import (
+    EvalConfig,
+    TrialResults,
+    evaluate_baselines,
+    evaluate_nets,
+    fractions,
+    report,
+)
 from core.evaluation.evaluate import summarize as trial_summary
 from core.learning.learner import LearnerParams, TrainConfig, Trainer, stack_key
 from core.spec.specs import ScenarioSpec, TeamSpec
 
 # a baseline's fields in a summary; completion_score: the same score with system_w = 0 (completion only)
 BRIEF = ("mean", "ci95", "std", "failure_rate", "completion_step_mean", "completion_score", "completion_score_ci95")
+FRACTIONS = ("potential_fraction", "planner_fraction")  # a baseline's shares of the way, from its report
 
 
 class Stopped(Exception):  # noqa: N818 - control flow, not an error
@@ -275,23 +283,26 @@ def brief(r: TrialResults) -> dict:
 
 def beside(results: dict[str, dict], labels: list[str], mean: float | None = None) -> dict:
     """What a variant is shown beside: the baselines of its first run that has them (they do not depend on
-    the seed: every run plays the same trials), and the team's potential when core.evaluation.evaluate's report
-    gives one, with the variant's `mean` as a fraction of the way from random to the optimum."""
+    the seed: every run plays the same trials), the team's potential (knows the state) and planner (knows the
+    model, decides from its own belief) when core.evaluation.evaluate's report gives them, and the variant's
+    `mean` as the shares of the way from random to each (core.evaluation.evaluate.fractions)."""
     r = next((results[lab] for lab in labels if "baselines" in results[lab]), {})
     rep = r.get("report") or {}
     base = {}
     for k, b in r.get("baselines", {}).items():
         base[k] = brief(b)
-        frac = rep.get("baselines", {}).get(k, {}).get("potential_fraction")
-        if frac is not None:
-            base[k]["potential_fraction"] = frac
+        for f in FRACTIONS:
+            frac = rep.get("baselines", {}).get(k, {}).get(f)
+            if frac is not None:
+                base[k][f] = frac
     out: dict = {"baselines": base}
-    if rep.get("potential") is not None:
-        # how long the solve took, and whether a cache had it, say nothing about the team
-        out["potential"] = {k: v for k, v in rep["potential"].items() if not _volatile(k)}
-        lo, hi = base.get("random", {}).get("mean"), base.get(OPTIMUM, {}).get("mean")
-        if mean is not None and lo is not None and hi is not None and abs(hi - lo) > 1e-12:
-            out["potential_fraction"] = (mean - lo) / (hi - lo)
+    for what in ("potential", "planner"):
+        if rep.get(what) is not None:
+            # how long the solve took, and whether a cache had it, say nothing about the team
+            out[what] = {k: v for k, v in rep[what].items() if not _volatile(k)}
+    if mean is not None:
+        out.update({k: v for k, v in fractions(mean, {k: b["mean"] for k, b in base.items()}).items()
+                    if v is not None})
     return out
 
 

@@ -1,12 +1,19 @@
 """Design search over team compositions (issue 14, item 2): rank by potential, then train a few.
 
-Stage one ranks every admissible composition of a core.experiments.search_space.SearchSpace by its potential
-(core.potential.exact: the exact centralised full-information optimum under the evaluation protocol;
-beyond the solver's budget core.potential.heuristic's look-ahead, labelled "heuristic", its mean
-over `potential_trials` simulated trials). The potential reads the true state, so it depends on
-fire and rescue only: compositions that differ in sensing, comm or decision fields share it.
-Where the space has more than `enumerate_max` compositions, Optuna samples it (ask/tell; TPE, or
-NSGA-II on potential vs cost for the objective "score_cost"), each sample made canonical.
+Stage one (core.experiments.search_rank) ranks every admissible composition of a
+core.experiments.search_space.SearchSpace by its potential (core.potential.exact: the exact centralised
+full-information optimum under the evaluation protocol; beyond the solver's budget
+core.potential.heuristic's look-ahead, labelled "heuristic", its mean over `potential_trials` simulated
+trials). The potential reads the true state, so it depends on fire and rescue only: compositions that
+differ in sensing, comm or decision fields share it. Where the space has more than `enumerate_max`
+compositions, Optuna samples it (ask/tell; TPE, or NSGA-II on potential vs cost for the objective
+"score_cost"), each sample made canonical.
+
+Stage one also scores every composition by its planner (core.potential.planner: each agent alone from its
+own belief, QMDP on the optimum's Q-values; beyond the budget the look-ahead from its belief, labelled
+"heuristic"), its mean over `planner_trials` evaluation trials, no training: what the team could reach
+with its own information. It depends on every attribute (sensing and comm shape the beliefs), so it is
+memoised per composition. The rows carry both ranks; stage two's candidates are still the potential's.
 
 Stage two trains the top `top` and `random` others (a check of whether the potential predicts the
 learned score) with synchronous successive halving: rung r trains its candidates' seeds stacked
@@ -21,141 +28,30 @@ CLI trains in-process (`local_trainer`, core.experiments.pipeline) and a job thr
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
-from dataclasses import replace
 
 import numpy as np
 
 from core import stats
-from core.evaluation.evaluate import OPTIMUM, EvalConfig, TrialResults, eval_params, evaluate_baselines
+from core.evaluation.evaluate import TrialResults
 from core.evaluation.evaluate import summarize as trial_summary
+from core.experiments.search_rank import (  # stage one, re-exported: search.stage_one is the search's entry
+    EVAL_BASELINES,
+    Planners,
+    Potentials,
+    ProgressFn,
+    _num,
+    eval_config,
+    planner_ranks,
+    potential_key,
+    sample,
+    stage_one,
+)
 from core.experiments.search_space import Comp, SearchSpace, label
-from core.potential import exact as potential
 from core.spec.specs import ATTRIBUTES
 
-EVAL_BASELINES = ("random", OPTIMUM)  # stage two's evaluations: potential_fraction on every run
 # (rung, seeds, episodes, compositions) -> {composition: [TrialResults of each seed]}
 TrainFn = Callable[[int, int, int, list[Comp]], dict[Comp, list[TrialResults]]]
-ProgressFn = Callable[[int, int], None]
-
-
-def eval_config(space: SearchSpace) -> EvalConfig:
-    return EvalConfig(trials=space.trials, baselines=EVAL_BASELINES).validate(space.scenario)
-
-
-# ---------------------------------------------------------------------------------------------- stage one
-def potential_key(space: SearchSpace, comp: Comp) -> tuple:
-    """What the potential depends on: the multiset of (fire, rescue) (fire alone without rescue)."""
-    d = space.scenario.demands
-    return tuple(sorted(t[:d] for t in comp))
-
-
-class Potentials:
-    """The potential of compositions, memoised per `potential_key`."""
-
-    def __init__(self, space: SearchSpace):
-        self.space, self.ec = space, eval_config(space)
-        self.memo: dict[tuple, dict] = {}
-
-    def __call__(self, comp: Comp) -> dict:
-        key = potential_key(self.space, comp)
-        if key not in self.memo:
-            self.memo[key] = self._compute(comp)
-        return self.memo[key]
-
-    def _compute(self, comp: Comp) -> dict:
-        sp, ec = self.space, self.ec
-        team = sp.team(comp)
-        t0 = time.process_time()
-        sol = potential.solved(eval_params(sp.scenario, [team], replace(ec, trials=1)))
-        if sol is not None:
-            return {"value": sol.value(ec.heavy or None), "method": "exact", "cpu_seconds": time.process_time() - t0}
-        res = evaluate_baselines(sp.scenario, team, replace(ec, trials=sp.potential_trials, baselines=(OPTIMUM,)))
-        s = res[OPTIMUM].summary()
-        return {"value": s["mean"], "method": "heuristic", "ci95": s["ci95"], "trials": sp.potential_trials,
-                "cpu_seconds": time.process_time() - t0}
-
-
-def stage_one(space: SearchSpace, on_progress: ProgressFn | None = None,
-              check_stop: Callable[[], None] | None = None) -> tuple[list[dict], dict]:
-    """Every admissible composition (or a sample) with its potential and cost, best potential first
-    (ties: lower cost, then the canonical order). Returns (rows, info)."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    pot = Potentials(space)
-    count = space.count(space.enumerate_max)
-    if count <= space.enumerate_max:
-        comps, mode = list(space.enumerate()), "enumerated"
-        values = {}
-        for k, c in enumerate(comps):
-            if check_stop:
-                check_stop()
-            values[c] = pot(c)
-            if on_progress:
-                on_progress(k + 1, len(comps))
-    else:
-        values, mode = sample(space, pot, on_progress, check_stop), "sampled"
-        comps = list(values)
-    rows = [{"composition": c, "potential": values[c]["value"], "method": values[c]["method"],
-             "potential_ci95": values[c].get("ci95"), "cost": space.cost_of(c)} for c in comps]
-    rows.sort(key=lambda r: (-r["potential"], r["cost"], r["composition"]))
-    info = {"mode": mode, "admissible": count if mode == "enumerated" else None,
-            "admissible_more_than": space.enumerate_max if mode == "sampled" else None,
-            "ranked": len(rows), "solves": len(pot.memo), "seconds": time.perf_counter() - t0,
-            "cpu_seconds": time.process_time() - c0,
-            "methods": sorted({r["method"] for r in rows})}
-    return rows, info
-
-
-def _propose(space: SearchSpace, trial) -> Comp | None:
-    """A composition from an Optuna trial: each agent's varied capabilities suggested, the last agent's
-    mean-budgeted ones derived from the team sum; None when that falls outside the range or the cost."""
-    targets, n = space.targets(), space.team_size
-    agents = []
-    for i in range(n):
-        t = []
-        for j, a in enumerate(ATTRIBUTES):
-            lo, hi = space.ranges[a]
-            if lo == hi:
-                t.append(lo)
-            elif j in targets and i == n - 1:
-                t.append(targets[j] - sum(x[j] for x in agents))
-            else:
-                t.append(trial.suggest_int(f"a{i}.{a}", lo, hi))
-        agents.append(tuple(t))
-    comp = tuple(sorted(agents))
-    return comp if space.admissible(comp) else None
-
-
-def sample(space: SearchSpace, pot: Potentials, on_progress: ProgressFn | None = None,
-           check_stop: Callable[[], None] | None = None) -> dict[Comp, dict]:
-    """`samples` distinct admissible compositions found by Optuna (at most 20 asks per sample)."""
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    multi = space.objective == "score_cost"
-    sampler = (optuna.samplers.NSGAIISampler(seed=space.seed) if multi
-               else optuna.samplers.TPESampler(seed=space.seed))
-    study = optuna.create_study(directions=["maximize", "minimize"] if multi else ["maximize"], sampler=sampler,
-                                storage=optuna.storages.InMemoryStorage())
-    seen: dict[Comp, dict] = {}
-    for _ in range(20 * space.samples):
-        if len(seen) >= space.samples:
-            break
-        if check_stop:
-            check_stop()
-        trial = study.ask()
-        comp = _propose(space, trial)
-        if comp is None:
-            study.tell(trial, state=optuna.trial.TrialState.FAIL)
-            continue
-        if comp not in seen:
-            seen[comp] = pot(comp)
-            if on_progress:
-                on_progress(len(seen), space.samples)
-        v = seen[comp]["value"]
-        study.tell(trial, [v, space.cost_of(comp)] if multi else v)
-    return seen
 
 
 def pareto(points: list[tuple[float, ...]], senses: tuple[int, ...]) -> list[bool]:
@@ -280,10 +176,6 @@ def local_trainer(space: SearchSpace, on_progress: ProgressFn | None = None) -> 
 
 
 # ---------------------------------------------------------------------------------------------- results
-def _num(x):
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
-
-
 def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str]],
             history: dict[Comp, list[dict]], info: dict, runs: dict[Comp, list[list[int]]] | None = None) -> dict:
     """The search's summary: the ranked table, the scatter of learned score vs potential (rung 0, where
@@ -298,7 +190,8 @@ def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str
         table.append({
             "rank": rank, "label": label(c, space.varied), "agents": [dict(zip(ATTRIBUTES, t, strict=True)) for t in c],
             "potential": r["potential"], "method": r["method"], "potential_ci95": r["potential_ci95"],
-            "cost": r["cost"],
+            "planner": r.get("planner"), "planner_ci95": r.get("planner_ci95"),
+            "planner_method": r.get("planner_method"), "planner_rank": r.get("planner_rank"), "cost": r["cost"],
             "selected": why.get(c), "stage": len(h), "score": last.get("score"), "score_ci95": last.get("score_ci95"),
             "failure_rate": last.get("failure_rate"), "failure_ci95": last.get("failure_ci95"),
             "seeds": last.get("seeds"), "episodes": last.get("episodes"),
@@ -309,9 +202,13 @@ def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str
     pts = [(t, first[rows[t["rank"] - 1]["composition"]]) for t in trained]
     rho, p = stats.rank_correlation([t["potential"] for t, _ in pts], [m["score"] for _, m in pts]) if pts \
         else (math.nan, math.nan)
+    has_planner = bool(pts) and all(t["planner"] is not None for t, _ in pts)
+    rho_pl, p_pl = stats.rank_correlation([t["planner"] for t, _ in pts], [m["score"] for _, m in pts]) \
+        if has_planner else (math.nan, math.nan)
     front = pareto([(m["score"], m["failure_rate"], t["cost"]) for t, m in pts], (1, -1, -1)) if pts else []
     budgets = space.rung_budgets()
-    points = [{"rank": t["rank"], "label": t["label"], "potential": t["potential"], "score": m["score"],
+    points = [{"rank": t["rank"], "label": t["label"], "potential": t["potential"], "planner": t["planner"],
+               "planner_rank": t["planner_rank"], "score": m["score"],
                "score_ci95": m["score_ci95"], "failure_rate": m["failure_rate"], "cost": t["cost"],
                "selected": t["selected"], "pareto": f} for (t, m), f in zip(pts, front, strict=True)]
     return _finite({
@@ -320,7 +217,8 @@ def results(space: SearchSpace, rows: list[dict], selected: list[tuple[Comp, str
                    "candidates": sum(1 for h in history.values() if len(h) > r)} for r, (s, e) in enumerate(budgets)],
         "ranked": table,
         "scatter": {"rung": 0, "seeds": budgets[0][0], "episodes": budgets[0][1], "points": points,
-                    "spearman": _num(rho), "p_value": _num(p)},
+                    "spearman": _num(rho), "p_value": _num(p),  # learned score against the potential
+                    "spearman_planner": _num(rho_pl), "p_value_planner": _num(p_pl)},  # ... against the planner
         "pareto": {"rung": 0, "objectives": ["score (max)", "failure_rate (min)", "cost (min)"],
                    "front": [q["rank"] for q in points if q["pareto"]]},
         "best": next((t["rank"] for t in sorted(trained, key=lambda t: (-t["stage"], -(t["score"] or -math.inf)))),
@@ -347,5 +245,6 @@ def run(space: SearchSpace, train: TrainFn | None = None, on_progress: ProgressF
     return results(space, rows, selected, history, info)
 
 
-__all__ = ["Potentials", "halving", "local_trainer", "pareto", "results", "run", "rung_configs", "rung_labels",
-           "sample", "seed_metrics", "select", "stage_one"]
+__all__ = ["EVAL_BASELINES", "Planners", "Potentials", "eval_config", "halving", "local_trainer", "pareto",
+           "planner_ranks", "potential_key", "results", "run", "rung_configs", "rung_labels", "sample",
+           "seed_metrics", "select", "stage_one"]

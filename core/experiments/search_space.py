@@ -52,6 +52,7 @@ SEARCH_BOUNDS = {
     "enumerate_max": Bound("int", 1, 5_000),
     "samples": Bound("int", 1, 2_000),
     "potential_trials": Bound("int", 10, 10_000),
+    "planner_trials": Bound("int", 10, 10_000),
     "seed": Bound("int", 0, 2**31 - 1),
     "objective": Bound("choice", choices=OBJECTIVES),
     "reward": Bound("choice", choices=REWARDS),
@@ -66,7 +67,8 @@ SEARCH_BOUNDS = {
     "w": Bound("float", 0.0, 1.0),
 }
 DEFAULTS = {"top": 4, "random": 2, "seeds": 3, "episodes": 3000, "trials": 1000, "rungs": 2, "eta": 2,
-            "enumerate_max": 500, "samples": 200, "potential_trials": 200, "seed": 0, "objective": "score"}
+            "enumerate_max": 500, "samples": 200, "potential_trials": 200, "planner_trials": 300, "seed": 0,
+            "objective": "score"}
 DEFAULT_RANGES = {"fire": (0, CAPABILITY_MAX), "rescue": (0, CAPABILITY_MAX)}
 DEFAULT_FIXED = {"sensing": 2, "comm": 2}
 DECISION_DEFAULTS = {"theta": None, "theta_agents": None, "b_th": 0.9, "u": 0.0, "w": 0.4}
@@ -95,6 +97,7 @@ class SearchSpace:
     enumerate_max: int = 500
     samples: int = 200
     potential_trials: int = 200
+    planner_trials: int = 300  # stage one's planner score: its mean over this many evaluation trials
     seed: int = 0
     objective: str = "score"
     preset: str | None = None

@@ -63,8 +63,8 @@ def _at_least(s: dict, lo: float) -> dict:
 
 def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
     """A point's statistics across its seeds: per seed the trials' mean (score, failure rate, completion
-    step of the completed trials, potential fraction), then a t-interval across seeds; the failure rate
-    also pooled over every trial (Wilson)."""
+    step of the completed trials, the shares of the way from random to the potential and to the planner),
+    then a t-interval across seeds; the failure rate also pooled over every trial (Wilson)."""
     trials = [results[lab]["trials"] for lab in labels]
     reports = [(results[lab].get("report") or {}).get("team") or {} for lab in labels]
     comp = [float(t.completion_step[t.completion_step >= 0].mean()) if (t.completion_step >= 0).any() else math.nan
@@ -76,6 +76,7 @@ def point_stats(results: dict[str, dict], labels: list[str]) -> dict:
         "completion_step": _at_least(stats.mean_summary(comp), 1.0),
         "completed": _rate([float((t.completion_step >= 0).mean()) for t in trials]),
         "potential_fraction": stats.mean_summary([_opt(r.get("potential_fraction")) for r in reports]),
+        "planner_fraction": stats.mean_summary([_opt(r.get("planner_fraction")) for r in reports]),
         "seed_scores": [float(t.score.mean()) for t in trials],
         "trials": int(sum(len(t.score) for t in trials)),
     }
@@ -94,8 +95,9 @@ def summarize(p, results: dict[str, dict]) -> dict:
         labels = by_variant[pt.label]
         st = point_stats(results, labels)
         near = pipeline.beside(results, labels, st["score"]["mean"])
-        # beside() gives the fraction of the seeds' mean score; the across-seed interval is point_stats'
+        # beside() gives the fractions of the seeds' mean score; the across-seed intervals are point_stats'
         near["potential_fraction_of_mean"] = near.pop("potential_fraction", None)
+        near["planner_fraction_of_mean"] = near.pop("planner_fraction", None)
         curves = [results[lab]["curve"] for lab in labels]
         points.append({
             "index": list(pt.index), "label": pt.label, "values": list(pt.values), "runs": labels, "seeds": len(labels),
@@ -132,7 +134,8 @@ def _brief(cfg) -> dict:
 
 
 GRID_METRICS = {"score": ("score", "mean"), "failure_rate": ("failure_rate", "mean"),
-                "completion_step": ("completion_step", "mean"), "potential_fraction": ("potential_fraction", "mean")}
+                "completion_step": ("completion_step", "mean"), "potential_fraction": ("potential_fraction", "mean"),
+                "planner_fraction": ("planner_fraction", "mean")}
 
 
 def grid(spec, points: list[dict]) -> dict | None:
@@ -180,6 +183,7 @@ def chart_rows(summary: dict, chart: str) -> tuple[list[str], list[dict]]:
             if "completion_score" in pt:
                 _ci(row, "completion_score", pt["completion_score"])
             _ci(row, "potential_fraction", pt["potential_fraction"])
+            _ci(row, "planner_fraction", pt.get("planner_fraction"))
             for b, s in pt.get("baselines", {}).items():
                 row[f"{b}_mean"] = s.get("mean")
         if chart in ("failure", "points"):
@@ -193,6 +197,8 @@ def chart_rows(summary: dict, chart: str) -> tuple[list[str], list[dict]]:
         if chart == "points" and pt.get("potential"):
             row["potential_value"] = pt["potential"].get("value")
             row["potential_method"] = pt["potential"].get("method")
+        if chart == "points" and pt.get("planner"):
+            row["planner_method"] = pt["planner"].get("method")
         rows.append(row)
     columns: list[str] = []
     for r in rows:

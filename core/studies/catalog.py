@@ -1,10 +1,9 @@
 """The paper's studies (Sec. III) as presets, and the claims each one tests.
 
-A study is a set of variants (team / reward / scenario) x seeds, trained and
-then evaluated under the study's protocol. `plan(name, quick)` lays the runs
-out as a core.experiments.pipeline plan (`StudyPlan`); `run(plan)` trains and evaluates
-them through the pipeline; `summarize` turns per-run results into per-variant
-statistics and the study's claims, which are data on each study (`Claim`).
+A study is a set of variants (team / reward / scenario) x seeds, trained and then evaluated under the
+study's protocol beside the baselines. `plan(name, quick)` lays the runs out as a core.experiments.pipeline
+plan (`StudyPlan`); `run(plan)` trains and evaluates them through the pipeline; `summarize` turns per-run
+results into per-variant statistics and the study's claims, which are data on each study (`Claim`).
 Values carry 95% confidence intervals: across seeds when there are at least 3
 (seed-to-seed spread is the larger noise), else across trials, which the
 claim's note says. Every claim's `verdict` is three-valued: `agrees` or
@@ -94,7 +93,7 @@ class StudyPlan(pipeline.Plan):
 
 
 FULL = {"episodes": 3000, "seeds": 5}
-BASELINES_SHOWN = ("stay", "random", "optimum")  # optimum: the potential
+BASELINES_SHOWN = ("stay", "random", "optimum", "planner")  # the potential knows the state; the planner, a belief
 QUICK = {"episodes": 800, "seeds": 2}
 U_LEVELS = {"none": 0.0, "low": 0.01, "medium": 0.1, "high": 1.0}  # none: past experience only
 FIG5B_THETAS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)

@@ -72,7 +72,8 @@ def score_brief(summary: dict) -> dict | None:
         return None
     return {"eval_id": summary.get("eval_id"), "score": summary["mean_score"], "ci95": summary.get("score_ci95"),
             "failure_rate": summary.get("failure_rate"), "completion_step_mean": summary.get("completion_step_mean"),
-            "trials": summary.get("eval_trials"), "potential_fraction": summary.get("potential_fraction")}
+            "trials": summary.get("eval_trials"), "potential_fraction": summary.get("potential_fraction"),
+            "planner_fraction": summary.get("planner_fraction")}
 
 
 def run_list_item(r: dict) -> dict:

@@ -89,3 +89,11 @@ def potential_line(p: dict) -> str:
                 "to it on the same trials")
     return (f"optimum: a heuristic ({p['search']} look-ahead on the true state, {p['note']}), {p['value']:.3f}; "
             "'of potential': the share of the way from random to it on the same trials")
+
+
+def planner_line(p: dict) -> str:
+    """One line under `htlab evaluate`'s table: what the planner row is (beside the optimum, which knows the state)."""
+    how = ("QMDP on the exact optimum's Q-values" if p["method"] == "exact" else
+           f"heuristic: {p['search']} look-ahead of {p['window']} steps from its own belief, {p['note']}")
+    return (f"planner: {p['knows']} ({how}; each agent alone). 'of planner': the share of the way from random "
+            "to it on the same trials")

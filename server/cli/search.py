@@ -1,7 +1,8 @@
 """`htlab search --config SPACE.json --out DIR`: a design search over team compositions in this process.
 
 The same pipeline as a search job on the server (core.experiments.search): stage one ranks every admissible
-composition by its potential, stage two trains the top ones and a few random others stacked with
+composition by its potential and scores it by its planner (each agent alone from its own belief; no
+training), stage two trains the top ones and a few random others stacked with
 successive halving over seeds and episodes. Prints the ranked table; writes summary.json and
 ranked.csv, scatter.csv, pareto.csv to --out. SPACE.json is the API's search body (kind optional):
 
@@ -56,12 +57,14 @@ def _read(args) -> dict:
 
 def table(res: dict, limit: int | None = None) -> str:
     rows = res["ranked"][:limit] if limit else res["ranked"]
-    head = f"{'rank':>4}  {'composition':<24}{'potential':>10}  {'method':<9}{'cost':>7}  {'trained':<8}{'rungs':>5}" \
-           f"{'score':>9}  {'95% CI (seeds)':<18}{'failure':>8}"
+    head = f"{'rank':>4}  {'composition':<24}{'potential':>10}  {'method':<9}{'planner':>8} {'p.rank':>6}" \
+           f"{'cost':>7}  {'trained':<8}{'rungs':>5}{'score':>9}  {'95% CI (seeds)':<18}{'failure':>8}"
     out = [head]
     for r in rows:
         ci = r["score_ci95"]
-        out.append(f"{r['rank']:>4}  {r['label']:<24}{r['potential']:>10.4f}  {r['method']:<9}{r['cost']:>7.1f}  "
+        pl = "-" if r.get("planner") is None else f"{r['planner']:.3f}"
+        out.append(f"{r['rank']:>4}  {r['label']:<24}{r['potential']:>10.4f}  {r['method']:<9}{pl:>8} "
+                   f"{r.get('planner_rank') or '-':>6}{r['cost']:>7.1f}  "
                    f"{r['selected'] or '':<8}{r['stage'] or '':>5}"
                    + (f"{r['score']:>9.3f}  " if r["score"] is not None else f"{'':>9}  ")
                    + (f"[{ci[0]:.3f}, {ci[1]:.3f}]".ljust(18) if ci else " " * 18)
@@ -81,11 +84,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"stage one: {space.count(space.enumerate_max)} admissible compositions (counted to "
           f"{space.enumerate_max}) of {space.team_size} agents; rungs {space.rung_budgets()} (seeds, episodes)",
           file=sys.stderr)
-    bar = _Bars("stage one: potential", "team", args.quiet)
+    bar = _Bars("stage one: potential, then planner", "step", args.quiet)
     rows, info = search.stage_one(space, on_progress=bar)
     bar.close()
     print(f"stage one: {info['ranked']} compositions ranked by potential ({info['mode']}, "
-          f"{', '.join(info['methods'])}) in {info['seconds']:.1f} s", file=sys.stderr)
+          f"{', '.join(info['methods'])}) and by planner ({info['planner_trials']} trials each, "
+          f"{', '.join(info['planner_methods'])}) in {info['seconds']:.1f} s", file=sys.stderr)
     selected = search.select(space, rows)
     bar = _Bars("stage two: rung", "ep", args.quiet)
     history = search.halving(space, [c for c, _ in selected], search.local_trainer(space, bar))
@@ -98,10 +102,16 @@ def run(args: argparse.Namespace) -> int:
         write_csv(args.out / f"{name}.csv", rows_of(res), cols)
     print(table(res))
     sc = res["scatter"]
-    rho = "n/a" if sc["spearman"] is None else f"{sc['spearman']:.3f} (p = {sc['p_value']:.3g})"
-    print(f"\nlearned score vs potential at the first rung ({sc['seeds']} seeds x {sc['episodes']} episodes): "
-          f"Spearman {rho} over {len(sc['points'])} compositions; Pareto front (score, failure, cost): ranks "
-          f"{', '.join(map(str, res['pareto']['front']))}")
+
+    def rho(r, p):
+        return "n/a" if r is None else f"{r:.3f} (p = {p:.3g})"
+
+    print(f"\nlearned score at the first rung ({sc['seeds']} seeds x {sc['episodes']} episodes) over "
+          f"{len(sc['points'])} compositions: Spearman against the potential {rho(sc['spearman'], sc['p_value'])}, "
+          f"against the planner {rho(sc.get('spearman_planner'), sc.get('p_value_planner'))}; potential against "
+          f"planner over all {info['ranked']}: "
+          f"{rho(info['spearman_potential_planner'], info['p_value_potential_planner'])}; Pareto front (score, "
+          f"failure, cost): ranks {', '.join(map(str, res['pareto']['front']))}")
     print(f"wrote {args.out / 'summary.json'} and ranked.csv, scatter.csv, pareto.csv ({res['seconds']:.0f} s)")
     return 0
 

@@ -125,16 +125,18 @@ def _f(x, digits: int = 3) -> str:
 
 def table(summary: dict) -> list[str]:
     head = f"{'point':<28} {'score':>8} {'95% CI (seeds)':>20} {'failure':>8} {'done at':>8} {'of potential':>13}" \
-           f" {'optimum':>8} {'random':>8}"
+           f" {'of planner':>11} {'optimum':>8} {'planner':>8} {'random':>8}"
     lines = [head]
     for pt in summary["points"]:
         s, ci = pt["score"], pt["score"]["ci95"]
         ci_text = f"[{_f(ci[0])}, {_f(ci[1])}]" if ci else "-"
         frac = pt["potential_fraction"]["mean"]
+        pfrac = (pt.get("planner_fraction") or {}).get("mean")
         base = pt.get("baselines", {})
         lines.append(f"{pt['label'][:28]:<28} {_f(s['mean']):>8} {ci_text:>20} "
                      f"{_f(pt['failure_rate']['mean'], 2):>8} {_f(pt['completion_step']['mean'], 1):>8} "
-                     f"{'-' if frac is None else f'{frac:.1%}':>13} {_f(base.get('optimum', {}).get('mean')):>8} "
+                     f"{'-' if frac is None else f'{frac:.1%}':>13} {'-' if pfrac is None else f'{pfrac:.1%}':>11} "
+                     f"{_f(base.get('optimum', {}).get('mean')):>8} {_f(base.get('planner', {}).get('mean')):>8} "
                      f"{_f(base.get('random', {}).get('mean')):>8}")
     return lines
 

@@ -1,5 +1,6 @@
 """`htlab train` and `htlab evaluate`: a run directory holds config.json, state.pt
-(the checkpoint), curve.csv and, after evaluation, evaluation.csv/.json.
+(the checkpoint), curve.csv and, after evaluation, evaluation.csv (one row per trial and policy: the team
+and every baseline, the planner among them) and evaluation.json.
 
 `htlab train --seeds N` trains N seeds of one config stacked in one Trainer through core.experiments.pipeline
 (seeds S..S+N-1 from --seed S or the config's), each saved as a run directory DIR/seed<s>/; with
@@ -160,7 +161,7 @@ def _report(plan: pipeline.Plan, results: dict[str, dict], dir_of: dict[str, Pat
     for label, r in results.items():
         summary = r.get("report") or report(r["trials"], first["baselines"])
         summary.update(protocol=protocol, code_version=code_version())
-        write_csv(dir_of[label] / "evaluation.csv", r["trials"].rows())
+        write_csv(dir_of[label] / "evaluation.csv", trial_rows(r["trials"], first["baselines"]), CSV_COLUMNS)
         (dir_of[label] / "evaluation.json").write_text(json.dumps(summary, indent=2))
         rows.append((f"team {label}" if len(results) > 1 else "team", summary["team"]))
     variant = pipeline.summarize(plan, results)["studies"][plan.name]["variants"][0]
@@ -172,23 +173,44 @@ def _report(plan: pipeline.Plan, results: dict[str, dict], dir_of: dict[str, Pat
     print(f"evaluation over {ec.trials} trials (seed {ec.seed}), every policy on the same trials"
           f"{'; summary.json' if len(results) > 1 else ''}")
     print_table(rows)
-    if base.get("potential"):
-        from .potential import potential_line
+    print_notes(base)
 
-        print(potential_line(base["potential"]))
+
+CSV_COLUMNS = ["policy", "trial", "score", "completion_step", "failed", "completion_score"]
+
+
+def trial_rows(team, baselines: dict) -> list[dict]:
+    """evaluation.csv: one row per trial and policy (the team, then the baselines by name), as the API's
+    /api/runs/{id}/evaluation.csv."""
+    order = [("team", team), *sorted(baselines.items())]
+    return [{"policy": name, **row} for name, res in order for row in res.rows()]
+
+
+def print_notes(summary: dict) -> None:
+    """The lines under the table saying what the optimum and the planner rows are."""
+    from .potential import planner_line, potential_line
+
+    if summary.get("potential"):
+        print(potential_line(summary["potential"]))
+    if summary.get("planner"):
+        print(planner_line(summary["planner"]))
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{x:.1%}"
 
 
 def print_table(rows: list[tuple[str, dict]]) -> None:
-    """Policy, mean score, std, 95% CI, failure rate, first completion step, share of the potential."""
+    """Policy, mean score, std, 95% CI, failure rate, first completion step, the share of the way from random
+    to the potential and to the planner."""
     width = max(10, *(len(name) for name, _ in rows))
     print(f"{'policy':<{width}} {'mean score':>11} {'std':>8} {'95% CI':>20} {'failure':>8} {'done at':>8}"
-          f" {'of potential':>13}")
+          f" {'of potential':>13} {'of planner':>11}")
     for name, s in rows:
         ci = f"[{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]"
         step = f"{s['completion_step_mean']:.1f}" if s["completion_step_mean"] is not None else "-"
-        frac = "-" if s.get("potential_fraction") is None else f"{s['potential_fraction']:.1%}"
         print(f"{name:<{width}} {s['mean']:>11.3f} {s['std']:>8.3f} {ci:>20} {s['failure_rate']:>8.1%} {step:>8}"
-              f" {frac:>13}")
+              f" {_pct(s.get('potential_fraction')):>13} {_pct(s.get('planner_fraction')):>11}")
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -206,15 +228,12 @@ def run_evaluate(args: argparse.Namespace) -> int:
     summary = report(res, base)
     summary["protocol"] = {k: v for k, v in vars(ec).items() if k != "baselines"}
     summary["code_version"] = code_version()
-    write_csv(d / "evaluation.csv", res.rows())
+    write_csv(d / "evaluation.csv", trial_rows(res, base), CSV_COLUMNS)
     (d / "evaluation.json").write_text(json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
     print(f"evaluation of {d} over {ec.trials} trials (evaluation.csv, evaluation.json)")
     print_table([("team", summary["team"]), *summary["baselines"].items()])
-    if summary.get("potential"):
-        from .potential import potential_line
-
-        print(potential_line(summary["potential"]))
+    print_notes(summary)
     return 0

@@ -124,6 +124,7 @@ def eval_run_summary(summary: dict) -> dict:
     return {"mean_score": t["mean"], "score_std": t["std"], "score_ci95": t["ci95"],
             "failure_rate": t["failure_rate"], "completion_step_mean": t["completion_step_mean"],
             "completion_score": t.get("completion_score"), "eval_trials": t["trials"],
+            "potential_fraction": t.get("potential_fraction"), "planner_fraction": t.get("planner_fraction"),
             "baseline_mean_score": {k: v["mean"] for k, v in summary["baselines"].items()}}
 
 

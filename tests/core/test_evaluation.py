@@ -67,13 +67,14 @@ def test_optimum_runs_beside_the_baselines_with_its_potential_and_fractions():
     p = presets.get_preset("fig4-nh0")
     cfg = EvalConfig(trials=400)
     base = evaluate_baselines(p.scenario, p.team, cfg)
-    assert list(base) == ["random", "stay", "worst", OPTIMUM]  # the default set, optimum last
+    assert list(base) == ["random", "stay", "worst", OPTIMUM, "planner"]  # the default set, planner last
     team = TrialResults(base["stay"].score + 0.5, base["stay"].completion_step, base["stay"].failed)
     r = report(team, base)
     pot = r["potential"]
     assert pot["method"] == "exact" and pot["states"] == 25**3 and pot["start"] == "random"
     assert round(pot["value"], 2) == 10.10 and pot["seconds"] > 0
     assert set(r["baselines"][OPTIMUM]) == set(r["baselines"]["stay"])  # same fields as the other baselines
+    assert set(r["baselines"]["planner"]) == set(r["baselines"]["stay"])
     assert r["baselines"]["random"]["potential_fraction"] == pytest.approx(0.0, abs=1e-12)
     assert r["baselines"][OPTIMUM]["potential_fraction"] == pytest.approx(1.0, abs=1e-12)
     o, rnd = base[OPTIMUM].score.mean(), base["random"].score.mean()

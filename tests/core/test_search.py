@@ -8,7 +8,8 @@ import itertools
 import numpy as np
 import pytest
 
-from core.evaluation.evaluate import EvalConfig, TrialResults
+from core import stats
+from core.evaluation.evaluate import EvalConfig, TrialResults, evaluate_baselines
 from core.experiments import search
 from core.experiments.search_space import SearchSpace, canonical
 from core.potential import exact as potential
@@ -80,6 +81,33 @@ def test_ranking_equals_sorting_by_core_potential():
     expect = sorted(ref, key=lambda c: (-ref[c], space.cost_of(c), c))
     assert [r["composition"] for r in rows] == expect
     assert {r["method"] for r in rows} == {"exact"}
+
+
+def test_stage_one_scores_every_composition_by_its_planner_too():
+    """Every row's planner score is the planner baseline's mean on `planner_trials` trials of the search's
+    protocol; planner_rank sorts the rows by it; the learned score's rho against each ranking is reported."""
+    space = SearchSpace.from_dict({"team_size": 2, "ranges": {"fire": [0, 3], "rescue": [0, 3]}, "horizon": 4,
+                                   "budget": {"mean": {"fire": 1.5, "rescue": 1.5}}, "planner_trials": 40,
+                                   "top": 3, "random": 0, "seeds": 1, "rungs": 1})
+    rows, info = search.stage_one(space)
+    ec = EvalConfig(trials=40, baselines=("planner",))
+    for r in rows:
+        want = evaluate_baselines(space.scenario, space.team(r["composition"]), ec)["planner"].score.mean()
+        assert r["planner"] == pytest.approx(want) and r["planner_method"] == "exact"
+    by_rank = sorted(rows, key=lambda r: r["planner_rank"])
+    assert sorted(r["planner_rank"] for r in rows) == list(range(1, len(rows) + 1))
+    assert all(a["planner"] >= b["planner"] for a, b in zip(by_rank, by_rank[1:], strict=False))
+    assert info["planner_trials"] == 40 and info["planner_methods"] == ["exact"]
+    assert -1 <= info["spearman_potential_planner"] <= 1
+    sel = search.select(space, rows)
+    hist = search.halving(space, [c for c, _ in sel], lambda r, s, e, comps: {
+        c: [_trials(float(k))] for k, c in enumerate(comps)})
+    res = search.results(space, rows, sel, hist, info)
+    assert res["ranked"][0]["planner"] == rows[0]["planner"] and res["ranked"][0]["planner_rank"]
+    sc = res["scatter"]
+    assert {"spearman_planner", "p_value_planner"} <= set(sc) and all("planner" in q for q in sc["points"])
+    want, _ = stats.rank_correlation([q["planner"] for q in sc["points"]], [q["score"] for q in sc["points"]])
+    assert sc["spearman_planner"] == pytest.approx(want)
 
 
 def _trials(score: float, n: int = 4) -> TrialResults:
@@ -199,8 +227,9 @@ def test_beyond_the_exact_budget_the_heuristic_is_labelled():
     space = SearchSpace.from_dict({"team_size": 8, "ranges": {"fire": [1, 2]}, "fixed": {"rescue": 2},
                                    "budget": {"mean": {"fire": 1.5}}, "horizon": 2, "potential_trials": 10})
     rows, info = search.stage_one(space)
-    assert len(rows) == 1 and info["methods"] == ["heuristic"]
+    assert len(rows) == 1 and info["methods"] == ["heuristic"] and info["planner_methods"] == ["heuristic"]
     assert rows[0]["method"] == "heuristic" and len(rows[0]["potential_ci95"]) == 2
+    assert rows[0]["planner_method"] == "heuristic" and rows[0]["planner_rank"] == 1
 
 
 def test_results_are_strict_json():

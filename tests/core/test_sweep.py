@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from core.evaluation.evaluate import OptimumResults, TrialResults, report
+from core.evaluation.evaluate import OptimumResults, PlannerResults, TrialResults, report
 from core.experiments import sweep
 from core.spec.specs import SpecError, to_dict
 
@@ -147,7 +147,9 @@ def fake_results(p: sweep.SweepPlan, trials: int = 40, episodes: int = 300) -> d
                                rng.random(trials))
         opt = OptimumResults(rng.normal(9, 1, trials), rng.integers(1, 20, trials), np.zeros(trials, bool),
                              potential={"value": 9.0, "method": "exact", "seconds": 0.1})
-        base = {"random": rand, "optimum": opt}
+        plan = PlannerResults(rng.normal(7, 1, trials), rng.integers(1, 20, trials), np.zeros(trials, bool),
+                              planner={"method": "exact", "knows": "its belief", "cpu_seconds": 0.2})
+        base = {"random": rand, "optimum": opt, "planner": plan}
         curve = [{"episode": e, "system_score": float(rng.normal(e / 100, 1)), "belief_reward": float(rng.random())}
                  for e in range(episodes)]
         out[it.label] = {"trials": learned, "baselines": base, "report": report(learned, base), "curve": curve}
@@ -188,7 +190,12 @@ def test_summary_against_a_plain_recomputation():
               for lab, t in zip(labels, tr, strict=True)]
         assert pt["potential_fraction"]["mean"] == pytest.approx(np.mean(fr))
         assert pt["baselines"]["optimum"]["mean"] == pytest.approx(res[labels[0]]["baselines"]["optimum"].score.mean())
-        assert pt["potential"] == {"value": 9.0, "method": "exact"}  # the solve's timing is left out
+        assert pt["potential"] == {"value": 9.0, "method": "exact", "knows": "knows the state"}  # no timing
+        fr = [(t.score.mean() - res[lab]["baselines"]["random"].score.mean())
+              / (res[lab]["baselines"]["planner"].score.mean() - res[lab]["baselines"]["random"].score.mean())
+              for lab, t in zip(labels, tr, strict=True)]
+        assert pt["planner_fraction"]["mean"] == pytest.approx(np.mean(fr))
+        assert pt["planner"] == {"method": "exact", "knows": "its belief"}
         # the curve band: each seed's trailing 20-episode mean, then mean and sample std across seeds
         band = pt["curve"]["system_score"]
         assert len(band["episode"]) <= sweep.CURVE_POINTS and band["episode"][0] == 0 and band["episode"][-1] == 299

@@ -22,7 +22,8 @@ def made(storage):
     with storage.db.write() as c:
         run_sql.update(c, ids[0], 1.0, status="succeeded", summary={
             "mean_score": 1.5, "score_ci95": [1.2, 1.8], "failure_rate": 0.25, "eval_trials": 40, "eval_id": 3,
-            "completion_step_mean": 7.5, "score_last20": 1.1, "potential_fraction": 0.6})
+            "completion_step_mean": 7.5, "score_last20": 1.1, "potential_fraction": 0.6,
+            "planner_fraction": 0.8})
         run_sql.update(c, ids[1], 1.0, status="succeeded")
     return ids
 
@@ -45,7 +46,8 @@ def test_list_items_keep_the_run_fields_and_add_the_brief(client, made):
         ("disaster-relief:3h:T10", "disaster-relief", "3 houses · T 10", 3, 10, True, "all")
     assert first["reward"] == "belief" and first["seed"] == 0
     assert first["evaluation"] == {"eval_id": 3, "score": 1.5, "ci95": [1.2, 1.8], "failure_rate": 0.25,
-                                   "completion_step_mean": 7.5, "trials": 40, "potential_fraction": 0.6}
+                                   "completion_step_mean": 7.5, "trials": 40, "potential_fraction": 0.6,
+                                   "planner_fraction": 0.8}
     assert res["items"][1]["evaluation"] is None
     assert res["items"][2]["scenario"]["rescue"] is False  # firefighting-classic has no rescue demand
 

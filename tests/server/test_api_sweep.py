@@ -38,7 +38,9 @@ def test_a_small_sweep_runs_to_the_end(client, done_sweep, tmp_path):
         ev = [client.get(f"/api/runs/{runs[lab]['run_id']}/evaluation").json() for lab in pt["runs"]]
         assert pt["seed_scores"] == [e["summary"]["team"]["mean"] for e in ev]
         assert pt["score"]["mean"] == pytest.approx(sum(pt["seed_scores"]) / 2)
-        assert set(pt["baselines"]) == {"random", "stay", "worst", "optimum"} and pt["potential"]["method"] == "exact"
+        assert set(pt["baselines"]) == {"random", "stay", "worst", "optimum", "planner"}
+        assert pt["potential"]["method"] == "exact" and pt["planner"]["method"] == "exact"
+        assert pt["planner_fraction"]["mean"] is not None
         assert pt["curve"]["system_score"]["episode"][-1] == 15 and pt["curve"]["system_score"]["n"][-1] == 2
     # every chart's CSV holds the summary's numbers
     for chart in sweep.CHARTS:

@@ -30,11 +30,16 @@ def test_train_then_evaluate(tmp_path, capsys):
     assert main(["evaluate", str(out), "--trials", "50", "--sudden-event", "5", "--deadline", "10"]) == 0
     printed = capsys.readouterr().out
     assert "team" in printed and "random" in printed and "stay" in printed
-    rows = read_csv(out / "evaluation.csv")
-    assert len(rows) == 50 and list(rows[0]) == ["trial", "score", "completion_step", "failed", "completion_score"]
+    assert "of planner" in printed and "planner: knows the model, decides from its own belief" in printed
+    rows = read_csv(out / "evaluation.csv")  # one row per trial and policy, as the API's download
+    assert list(rows[0]) == ["policy", "trial", "score", "completion_step", "failed", "completion_score"]
+    assert [r["policy"] for r in rows[::50]] == ["team", *sorted(ALL_BASELINES)] and len(rows) == 50 * 6
     summary = json.loads((out / "evaluation.json").read_text())
     assert summary["protocol"]["sudden_event"] == 5 and set(summary["baselines"]) == set(ALL_BASELINES)
-    assert summary["team"]["trials"] == 50
+    assert summary["team"]["trials"] == 50 and summary["planner"]["method"] == "exact"
+    planner = [float(r["score"]) for r in rows if r["policy"] == "planner"]
+    assert sum(planner) / 50 == pytest.approx(summary["baselines"]["planner"]["mean"])
+    assert summary["team"]["planner_fraction"] is not None
 
 
 def test_the_cli_writes_csv_with_the_one_writer(tmp_path):

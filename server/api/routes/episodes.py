@@ -2,7 +2,8 @@
 
 The trial is trial N of the run's evaluation protocol (its latest evaluation, or `eval_id`), so the
 same initial state and draws as that trial's row in the evaluation; every policy replays the same
-trial. `team` needs the run's checkpoint (its trained networks); the baselines and `optimum` do not.
+trial. `team` needs the run's checkpoint (its trained networks); the baselines, `optimum` (knows the state)
+and `planner` (knows the model, decides from each agent's own belief) do not.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query
 
 from core.evaluation.evaluate import EvalConfig
+from core.evaluation.replay import REPLAY_POLICIES
 from core.learning.learner import config_from_dict
 from core.spec.specs import SpecError
 
@@ -24,7 +26,7 @@ from ..schemas.episodes import EpisodePublic
 router = APIRouter(prefix="/runs", tags=["runs"])
 Id = Annotated[IntIn(1, MAX_ID), Path(description="run id")]
 ERRORS = {404: {"model": ErrorPublic}, 409: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
-PolicyName = Literal["team", "random", "stay", "worst", "optimum"]
+PolicyName = Literal[REPLAY_POLICIES]
 
 
 def _protocol(storage, run_id: int, eval_id: int | None) -> EvalConfig:

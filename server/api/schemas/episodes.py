@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from core.evaluation.replay import REPLAY_POLICIES
+
 
 class Message(BaseModel):
     sender: int = Field(alias="from", description="the teammate who sent it")
@@ -35,7 +37,9 @@ class EpisodeStep(BaseModel):
 
 class EpisodePublic(BaseModel):
     trial: int
-    policy: Literal["team", "random", "stay", "worst", "optimum"]
+    policy: Literal[REPLAY_POLICIES]
+    knows: str | None = Field(None, description="what the policy decides from: optimum \"knows the state\"; "
+                              "planner \"knows the model, decides from its own belief\"; null for the others")
     houses: int
     auxiliary: int
     demands: int

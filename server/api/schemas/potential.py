@@ -37,6 +37,8 @@ class ScoreSummary(BaseModel):
     failure_rate: Share
     potential_fraction: float | None = Field(
         description="(mean - random mean) / (optimum mean - random mean) on the same trials")
+    planner_fraction: float | None = Field(
+        None, description="(mean - random mean) / (planner mean - random mean) on the same trials (null: no planner)")
 
 
 class StartPublic(BaseModel):
@@ -57,6 +59,8 @@ class PotentialPublic(BaseModel):
         description="exact: the centralised fully observable optimum, an upper bound on every policy of "
                     "the team; heuristic: a look-ahead policy on the true state, no bound")
     value: float = Field(description="exact: the optimum's expected value from b0; heuristic: its mean score")
+    knows: str = Field("knows the state", description="what it decides from: the state (the planner, beside it, "
+                                                      "knows the model and decides from each agent's own belief)")
     states: int = Field(ge=1, description="joint states (L^D per house in the state, to the number of houses)")
     joint_actions: int = Field(ge=1)
     seconds: float = Field(ge=0.0, description="wall time; exact: to solve; heuristic: to simulate")

@@ -89,7 +89,11 @@ class ScoreBrief(BaseModel):
     failure_rate: float | None
     completion_step_mean: float | None
     trials: int | None
-    potential_fraction: float | None = None
+    potential_fraction: float | None = Field(None, description="(score - random) / (optimum - random) on the "
+                                             "same trials: the share of the way to the potential (knows the state)")
+    planner_fraction: float | None = Field(None, description="(score - random) / (planner - random) on the same "
+                                           "trials: the share of the way to the planner (knows the model, decides "
+                                           "from its own belief)")
 
 
 class RunListItem(RunPublic):
@@ -179,11 +183,15 @@ class EvaluationPublic(BaseModel):
     eval_id: int
     job_id: int | None
     protocol: dict[str, Any]
-    summary: dict[str, Any] = Field(description='{"team": stats, "baselines": {name: stats}}')
+    summary: dict[str, Any] = Field(description='{"team": stats, "baselines": {name: stats}, "potential": {...}, '
+                                    '"planner": {...}}: every stats has potential_fraction and planner_fraction; '
+                                    'baselines random, stay, worst, optimum (the potential: knows the state) and '
+                                    'planner (knows the model, decides from its own belief; `planner` says '
+                                    'its method, exact or heuristic); docs/api.md')
     code_version: str
     created_at: str
     trials: list[TrialRow]
-    baseline_trials: dict[str, list[TrialRow]]
+    baseline_trials: dict[str, list[TrialRow]] = Field(description="per baseline (planner among them): its trials")
 
 
 class CompareSeries(BaseModel):

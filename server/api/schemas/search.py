@@ -91,6 +91,7 @@ class SearchSpaceIn(Strict):
     enumerate_max: _opt("enumerate_max", "more admissible compositions than this are sampled") = None
     samples: _opt("samples", "compositions sampled (Optuna) in a larger space") = None
     potential_trials: _opt("potential_trials", "simulated trials of a heuristic potential") = None
+    planner_trials: _opt("planner_trials", "evaluation trials of stage one's planner score") = None
     seed: _opt("seed", "random candidates, sampler and training seeds") = None
 
     def space_dict(self) -> dict:
