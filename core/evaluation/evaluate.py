@@ -220,9 +220,12 @@ def evaluate_baselines(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig) 
     deadline = params.scenario.deadline or params.scenario.horizon
     keys = trial_keys(cfg, 1)
     out: dict[str, TrialResults] = {}
+    cached = potential.is_cached(params)
+    if PLANNER in cfg.baselines:  # the planner's tables are read from the solve itself: solve once, for both
+        planner_mod.tables_for(params)
     for b in cfg.baselines:
         if b == OPTIMUM:
-            out[b] = evaluate_optimum(team, cfg, params, keys, deadline)
+            out[b] = evaluate_optimum(team, cfg, params, keys, deadline, cached)
         elif b == PLANNER:
             out[b] = evaluate_planner(team, cfg, params, keys, deadline)
         else:
@@ -241,14 +244,14 @@ def _optimum_key(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams) -> tupl
 
 
 def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray,
-                     deadline: int) -> OptimumResults:
+                     deadline: int, cached: bool | None = None) -> OptimumResults:
     """The potential on the evaluation's trials: the exact policy if it fits, else the heuristic
     (core.potential.exact.optimum_policy; the exact solution is cached in-process per env, and the trials
     of the heuristic, the slow one, per capabilities and protocol)."""
     key = _optimum_key(team, cfg, params)
     if key in _OPTIMUM_RUNS:
         return _OPTIMUM_RUNS[key]
-    res = _evaluate_optimum(cfg, params, keys, deadline)
+    res = _evaluate_optimum(cfg, params, keys, deadline, cached)
     if res.potential["method"] == "heuristic":
         if len(_OPTIMUM_RUNS) >= _OPTIMUM_RUNS_MAX:
             _OPTIMUM_RUNS.pop(next(iter(_OPTIMUM_RUNS)))
@@ -256,13 +259,14 @@ def evaluate_optimum(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, key
     return res
 
 
-def _evaluate_optimum(cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray, deadline: int) -> OptimumResults:
+def _evaluate_optimum(cfg: EvalConfig, params: env.EnvParams, keys: np.ndarray, deadline: int,
+                      cached: bool | None = None) -> OptimumResults:
     from core.potential.heuristic import WINDOW
 
     sc, t0 = params.scenario, time.perf_counter()
     heavy = cfg.heavy or None
     start = "heavy" if (cfg.heavy or sc.initial == "heavy") else "random"
-    cached = potential.is_cached(params)
+    cached = potential.is_cached(params) if cached is None else cached  # solved before this evaluation
     policy = potential.optimum_policy(params)
     sol = policy.solution if isinstance(policy, potential.OptimalPolicy) else None
     counted = potential_stats.CountingPolicy(policy, sc.houses, params.tables.levels)

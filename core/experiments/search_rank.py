@@ -94,30 +94,37 @@ def planner_ranks(rows: list[dict]) -> list[int]:
 def stage_one(space: SearchSpace, on_progress: ProgressFn | None = None,
               check_stop: Callable[[], None] | None = None) -> tuple[list[dict], dict]:
     """Every admissible composition (or a sample) with its potential, planner score and cost, best potential
-    first (ties: lower cost, then the canonical order), each with its `planner_rank`. Progress counts both:
-    the potentials (2 per composition), then the planner scores. Returns (rows, info)."""
+    first (ties: lower cost, then the canonical order), each with its `planner_rank`. Progress (done, total)
+    counts the compositions done (a sampled space: its potentials while sampling are the first half, the
+    planner scores the second). Returns (rows, info)."""
     t0, c0 = time.perf_counter(), time.process_time()
     pot, plan = Potentials(space), Planners(space)
     count = space.count(space.enumerate_max)
     if count <= space.enumerate_max:
         comps, mode = list(space.enumerate()), "enumerated"
         values = {}
+        planner_cpu = 0.0
         for k, c in enumerate(comps):
             if check_stop:
                 check_stop()
+            c1 = time.process_time()
+            plan(c)  # first: the planner's tables come out of the solve, which the potential then reuses
+            planner_cpu += time.process_time() - c1
             values[c] = pot(c)
             if on_progress:
-                on_progress(k + 1, 2 * len(comps))
+                on_progress(k + 1, len(comps))
     else:
-        values, mode = sample(space, pot, on_progress, check_stop), "sampled"
+        half = (lambda k, n: on_progress(k, 2 * n)) if on_progress else None  # sampling: the first half
+        values, mode = sample(space, pot, half, check_stop), "sampled"
         comps = list(values)
-    c1 = time.process_time()
-    for k, c in enumerate(comps):  # the planner of every composition, on the same trials
-        if check_stop:
-            check_stop()
-        plan(c)
-        if on_progress:
-            on_progress(len(comps) + k + 1, 2 * len(comps))
+        c1 = time.process_time()
+        for k, c in enumerate(comps):  # then the planner of every sampled composition, on the same trials
+            if check_stop:
+                check_stop()
+            plan(c)
+            if on_progress:
+                on_progress(len(comps) + k + 1, 2 * len(comps))
+        planner_cpu = time.process_time() - c1
     rows = [{"composition": c, "potential": values[c]["value"], "method": values[c]["method"],
              "potential_ci95": values[c].get("ci95"), "planner": plan.memo[c]["value"],
              "planner_ci95": plan.memo[c]["ci95"], "planner_method": plan.memo[c]["method"],
@@ -130,7 +137,7 @@ def stage_one(space: SearchSpace, on_progress: ProgressFn | None = None,
     info = {"mode": mode, "admissible": count if mode == "enumerated" else None,
             "admissible_more_than": space.enumerate_max if mode == "sampled" else None,
             "ranked": len(rows), "solves": len(pot.memo), "seconds": time.perf_counter() - t0,
-            "cpu_seconds": time.process_time() - c0, "planner_cpu_seconds": time.process_time() - c1,
+            "cpu_seconds": time.process_time() - c0, "planner_cpu_seconds": planner_cpu,
             "planner_trials": space.planner_trials, "methods": sorted({r["method"] for r in rows}),
             "planner_methods": sorted({r["planner_method"] for r in rows}),
             "spearman_potential_planner": _num(rho), "p_value_potential_planner": _num(p)}

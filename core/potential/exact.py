@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -274,13 +275,18 @@ def one_thread():
         torch.set_num_threads(before)
 
 
-def solve(problem: Problem) -> Solution:
-    """Backward induction: V_t = max over joint actions, the policy an optimal joint action per (t, s)."""
+StepFn = Callable[[int, np.ndarray, np.ndarray], None]  # (t, Q [leaves, S] of every leaf, policy[t])
+
+
+def solve(problem: Problem, on_step: StepFn | None = None) -> Solution:
+    """Backward induction: V_t = max over joint actions, the policy an optimal joint action per (t, s).
+    `on_step`, if given, sees every leaf's Q_t after step t (core.potential.planner reads its tables from
+    them in the same pass; [leaves, S] float64 held per step)."""
     with one_thread():
-        return _solve(problem)
+        return _solve(problem, on_step)
 
 
-def _solve(problem: Problem) -> Solution:
+def _solve(problem: Problem, on_step: StepFn | None = None) -> Solution:
     t0, c0 = time.perf_counter(), time.process_time()
     S, H = problem.states, problem.scenario.horizon
     _, rep, _ = problem.leaves
@@ -289,6 +295,7 @@ def _solve(problem: Problem) -> Solution:
     policy = np.empty((H, S), dtype=np.int16)
     values = np.zeros((H + 1, S))
     V = values[H]
+    kept = None if on_step is None else np.empty((len(rep), S))
     for t in reversed(range(H)):
         W = problem.target(V, t)
         best = np.full(S, -np.inf)
@@ -299,8 +306,12 @@ def _solve(problem: Problem) -> Solution:
             Qp = Q - penalty[leaf]
             chosen[Qp > best_p] = leaf
             np.maximum(best_p, Qp, out=best_p)
+            if kept is not None:
+                kept[leaf] = Q
         V = values[t] = best
         policy[t] = rep[chosen]
+        if on_step is not None:
+            on_step(t, kept, policy[t])
     return Solution(problem, V, policy, time.perf_counter() - t0, time.process_time() - c0, values)
 
 
@@ -315,21 +326,26 @@ class OptimalPolicy:
         return pb.joint[self.solution.policy[t, pb.index(state.levels)].astype(np.int64)]
 
 
-def solved(params: env.EnvParams) -> Solution | None:
+def solved(params: env.EnvParams, on_step: StepFn | None = None) -> Solution | None:
     """The exact solution of the env `params` simulates (row 0), cached in-process; None beyond the
-    budget. The solution does not depend on the start, so random and heavy share it."""
+    budget. The solution does not depend on the start, so random and heavy share it. `on_step` is passed to
+    `solve` when it is solved now (not when cached)."""
     key = _key(params)
     if key not in _SOLVED:
-        one = replace(params, **{f: getattr(params, f)[:1] for f in ("caps", "sensing", "comm", "u", "b_th", "w")})
-        pb = Problem(one)
+        pb = Problem(first_row(params))
         if not pb.fits():
             return None
-        sol = solve(pb)
+        sol = solve(pb, on_step)
         while _SOLVED and (len(_SOLVED) >= _SOLVED_MAX or sum(_nbytes(x) for x in _SOLVED.values())
                            + _nbytes(sol) > _SOLVED_BYTES):
             _SOLVED.pop(next(iter(_SOLVED)))
         _SOLVED[key] = sol
     return _SOLVED[key]
+
+
+def first_row(params: env.EnvParams) -> env.EnvParams:
+    """The params of row 0's team alone (one row)."""
+    return replace(params, **{f: getattr(params, f)[:1] for f in ("caps", "sensing", "comm", "u", "b_th", "w")})
 
 
 _SOLVED: dict[tuple, Solution] = {}  # h x S int16 policy, (h + 1) x S float64 values: 4 MB at 3 houses, 120 at 4

@@ -24,7 +24,9 @@ every belief a delta on the true state the planner plays the optimum exactly.
 
 Tables (`DeviationTables`). The step-t slice [n, p, S]: one backup of W_{t+1} = R + γ V_{t+1}
 (Solution.values) gives every leaf's Q over all S states (Problem.backup), and entry (i, a, s) is the
-leaf of joint action (a, π*_{-i}(s)) at s. Memory 8 h n p S bytes (float64): 34 MiB for 3 houses x 3
+leaf of joint action (a, π*_{-i}(s)) at s. A team not solved yet gets its tables in the solver's own
+pass (`tables_for`: exact.solve's on_step hands over every leaf's Q each step), else from one more
+backward pass over its values. Memory 8 h n p S bytes (float64): 34 MiB for 3 houses x 3
 agents at h = 30 (S = 15 625), 45 MiB for 3 x 4, but 1.05 GiB for 4 houses x 3 agents (S = 390 625).
 The whole table is kept when it fits TABLE_BYTES (256 MiB); beyond, each step's slice is recomputed
 from values[t+1] when the rollout reaches it (one backup per step, 1/h of the solver's work; 36 MiB for
@@ -38,9 +40,9 @@ one batched matrix product per step over agents ([p L^m1, L^m2] x [L^m2, rows]),
 axes' outer product elementwise. The same sums as m successive per-axis contractions, but the
 intermediate is p L^m1 numbers per row instead of p S / L, so it stays in cache (a per-axis first
 contraction writes and reads back p S / L numbers per row and agent: memory-bound). Rows are chunked
-so the intermediates stay under CHUNK_BYTES. Teams are stacked by a `run` index per row (a loop over
-teams; within a team, agents and rows are batched). torch on one thread: float64 throughout, and the
-same sums whatever else is in the batch.
+so the intermediates stay under CHUNK_BYTES. Stacked teams (`Stacked`, rows team-major as
+core.model.env.make_params lays them out) each read their own tables; within a team, agents and rows
+are batched. torch on one thread: float64 throughout, and the same sums whatever else is in the batch.
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ import numpy as np
 import torch
 
 from core.model import env
-from core.potential.exact import Problem, Solution, one_thread, solved
+from core.potential import exact
+from core.potential.exact import Problem, Solution, one_thread
 from core.potential.planner_heuristic import PREFER, BeliefLookahead
 
 PLANNER = "planner"
@@ -61,33 +64,54 @@ TABLE_BYTES = 256 * 2**20  # a whole [h, n, p, S] table is kept when it fits; el
 CHUNK_BYTES = 32 * 2**20  # the contraction's intermediates per chunk of rows
 
 
+def _need(problem: Problem, policy_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(need [n, p, S] the leaf of joint action (a, π*_{-i}(s)) for every entry, best [S, n] π*_t)."""
+    n, p = problem.params.n, problem.scenario.houses
+    _, _, leaf_of = problem.leaves
+    best = problem.joint[policy_t.astype(np.int64)]  # [S, n] the optimal joint action
+    weight = p ** np.arange(n - 1, -1, -1)  # joint action index: agent 0 most significant (itertools.product)
+    own = best @ weight  # [S]
+    dev = own[None, None, :] + (np.arange(p)[None, :, None] - best.T[:, None, :]) * weight[:, None, None]
+    return leaf_of[dev], best
+
+
+def _own(best: np.ndarray, p: int) -> np.ndarray:
+    """[n, p, S] bool: house a is agent i's part of the optimum at s."""
+    return best.T[:, None, :] == np.arange(p)[None, :, None]
+
+
+def gather(problem: Problem, Q: np.ndarray, policy_t: np.ndarray, bonus: float) -> np.ndarray:
+    """[n, p, S] from every leaf's Q [leaves, S] at step t (and π*_t): entry (i, a, s) = Q of the leaf of
+    (a, π*_{-i}(s)) at s, plus `bonus` on the optimum's own house."""
+    need, best = _need(problem, policy_t)
+    out = Q[need, np.arange(problem.states)]
+    out += bonus * _own(best, problem.scenario.houses)
+    return out
+
+
 def deviations(problem: Problem, solution: Solution, t: int, bonus: float | None = None) -> np.ndarray:
     """[n, p, S] Q*_t(s, (a, π*_{-i}(s))) + bonus x [a = π*_i(s)] for every state (bonus default
     `prefer(solution)`): one backup of W_{t+1}, each entry read from the leaf of its joint action."""
     S, n, p = problem.states, problem.params.n, problem.scenario.houses
-    _, rep, leaf_of = problem.leaves
-    best = problem.joint[solution.policy[t].astype(np.int64)]  # [S, n] the optimal joint action
-    weight = p ** np.arange(n - 1, -1, -1)  # joint action index: agent 0 most significant (itertools.product)
-    own = best @ weight  # [S]
-    dev = own[None, None, :] + (np.arange(p)[None, :, None] - best.T[:, None, :]) * weight[:, None, None]
-    need = leaf_of[dev]  # [n, p, S] the leaf each entry reads
-    states = np.arange(S)
+    _, rep, _ = problem.leaves
+    b = prefer(solution) if bonus is None else bonus
+    backup = problem.backup(problem.target(solution.values[t + 1], t))
     if 8 * len(rep) * S <= CHUNK_BYTES:  # every leaf's Q at once, then one gather
         Q = np.empty((len(rep), S))
-        for leaf, q in problem.backup(problem.target(solution.values[t + 1], t)):
+        for leaf, q in backup:
             Q[leaf] = q
-        out = Q[need, states]
-    else:  # 4 houses: each leaf's entries as one run of a (radix) sort by leaf
-        flat = need.reshape(-1).astype(np.int16 if len(rep) < 2**15 else np.int64)
-        order = np.argsort(flat, kind="stable")
-        bounds = np.searchsorted(flat[order], np.arange(len(rep) + 1))
-        out = np.empty(n * p * S)
-        for leaf, q in problem.backup(problem.target(solution.values[t + 1], t)):
-            pos = order[bounds[leaf]: bounds[leaf + 1]]
-            out[pos] = q[pos % S]
-        out = out.reshape(n, p, S)
-    b = prefer(solution) if bonus is None else bonus
-    out += b * (best.T[:, None, :] == np.arange(p)[None, :, None])
+        return gather(problem, Q, solution.policy[t], b)
+    # 4 houses: each leaf's entries as one run of a (radix) sort by leaf
+    need, best = _need(problem, solution.policy[t])
+    flat = need.reshape(-1).astype(np.int16 if len(rep) < 2**15 else np.int64)
+    order = np.argsort(flat, kind="stable")
+    bounds = np.searchsorted(flat[order], np.arange(len(rep) + 1))
+    out = np.empty(n * p * S)
+    for leaf, q in backup:
+        pos = order[bounds[leaf]: bounds[leaf + 1]]
+        out[pos] = q[pos % S]
+    out = out.reshape(n, p, S)
+    out += b * _own(best, p)
     return out
 
 
@@ -214,20 +238,38 @@ _TABLES_BYTES = 256 * 2**20
 
 def tables_for(params: env.EnvParams) -> DeviationTables | None:
     """The planner's tables of the team of row 0 of `params` (cached beside its solution), None beyond the
-    exact budget."""
-    sol = solved(params)
-    if sol is None:
-        return None
-    key = sol.problem.params.scenario, sol.problem.params.caps[0].tobytes(), sol.problem.params.aux_active, \
-        sol.problem.params.sudden_event
-    hit = _TABLES.get(key)
-    if hit is not None and hit.solution is sol:
-        return hit
-    tab = DeviationTables.build(sol)
+    exact budget. When the team is not solved yet and its tables are kept whole, they are read from the
+    solver's own backups as it solves (core.potential.exact.solve's on_step): one pass instead of two."""
+    key = _key(params)
+    if key in _TABLES:  # the tables hold their solution: still valid if the solver's cache let it go
+        return _TABLES[key]
+    pb = Problem(exact.first_row(params))
+    fuse = (not exact.is_cached(params) and pb.fits() and table_bytes(pb) <= TABLE_BYTES
+            and 8 * len(pb.leaves[1]) * pb.states <= CHUNK_BYTES)
+    if fuse:
+        whole = np.empty((pb.scenario.horizon, pb.params.n, pb.scenario.houses, pb.states))
+
+        def on_step(t: int, Q: np.ndarray, policy_t: np.ndarray) -> None:
+            whole[t] = gather(pb, Q, policy_t, 0.0)  # the bonus needs max |V*|: added once solved
+
+        sol = exact.solved(params, on_step)
+        bonus = prefer(sol)
+        for t in range(pb.scenario.horizon):
+            whole[t] += bonus * _own(pb.joint[sol.policy[t].astype(np.int64)], pb.scenario.houses)
+        tab = DeviationTables(sol, whole, bonus)
+    else:
+        sol = exact.solved(params)
+        if sol is None:
+            return None
+        tab = DeviationTables.build(sol)
     while _TABLES and sum(x.nbytes for x in _TABLES.values()) + tab.nbytes > _TABLES_BYTES:
         _TABLES.pop(next(iter(_TABLES)))
     _TABLES[key] = tab
     return tab
+
+
+def _key(params: env.EnvParams) -> tuple:
+    return params.scenario, params.caps[0].tobytes(), params.aux_active, params.sudden_event
 
 
 def team_rows(params: env.EnvParams, k: int, N: int) -> env.EnvParams:

@@ -28,10 +28,11 @@ expectations ([rows, q, V] for the V distinct joint capabilities, tau of them fo
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-from core.model import env
+from core.model import env, kernels
 from core.model.tables import FIRE
-from core.potential.exact import MAX_JOINT, heuristic_problem
+from core.potential.exact import MAX_JOINT, heuristic_problem, one_thread
 from core.potential.heuristic import EPS, SWEEPS, LookaheadPolicy
 
 PREFER = 1e-9  # the planners' tie bonus on the plan's (the optimum's) own house, relative to the values' scale
@@ -59,9 +60,9 @@ class BeliefLookahead:
             self.kvals, kidx = np.unique(self.k.reshape(-1, self.look.D), axis=0, return_inverse=True)
             self.kidx = kidx.reshape(len(self.k), self.q)
             joint = self.look.problem.joint  # [A, n]
-            # with_a[i, a] = the joint actions sending agent i to house a
-            self.with_a = np.stack([np.stack([np.flatnonzero(joint[:, i] == a) for a in range(p)])
-                                    for i in range(n)])  # [n, p, A / p]
+            # can[i, a, l]: some joint action of leaf l sends agent i to house a
+            self.can = np.zeros((n, p, len(self.k)), dtype=bool)
+            self.can[np.arange(n)[None, :], joint, self.leaf_rank[:, None]] = True
 
     def __call__(self, state: env.EnvState) -> np.ndarray:
         return self.values(state.belief, state.t)
@@ -84,26 +85,31 @@ class BeliefLookahead:
 
     def _expected(self, pi: np.ndarray, pnb: np.ndarray, kv: np.ndarray, t: int):
         """E_h of the heuristic's tables for joint capabilities kv [V, D] at every state house:
-        (add [R, q, V], prod [R, q, V, tau] or None)."""
+        (add [R, q, V], prod [R, q, V, tau] or None); matrix products over the house's M levels."""
         add, prod = self.look._stats(t)
         c0 = self.look._chain(kv, np.zeros(len(kv), dtype=np.int64))  # [V] the chain with nb = 0; nb = 1 is c0 + 1
-        w1 = pnb[:, :, None]
-        ea = np.einsum("rqm,vm->rqv", pi, add[c0]) * (1 - w1) + np.einsum("rqm,vm->rqv", pi, add[c0 + 1]) * w1
-        if prod is None:
-            return ea, None
-        w1 = w1[..., None]
-        ep = (np.einsum("rqm,vtm->rqvt", pi, prod[c0]) * (1 - w1)
-              + np.einsum("rqm,vtm->rqvt", pi, prod[c0 + 1]) * w1)
-        return ea, ep
+        R, q, M = pi.shape
+        V = len(kv)
+        w1 = pnb.reshape(R * q, 1)
+        with one_thread():  # small products: numpy's threaded BLAS spins on a busy machine (0.3 GFLOP/s measured)
+            flat = torch.from_numpy(np.ascontiguousarray(pi).reshape(R * q, M))
+
+            def mean(table):  # [V, X, M] -> [R q, V X]: each row's expectation of each (capability, ...) entry
+                return (flat @ torch.from_numpy(table.reshape(-1, M)).T).numpy()
+
+            ea = mean(add[c0]) * (1 - w1) + mean(add[c0 + 1]) * w1
+            if prod is None:
+                return ea.reshape(R, q, V), None
+            ep = mean(prod[c0]) * (1 - w1) + mean(prod[c0 + 1]) * w1
+        return ea.reshape(R, q, V), ep.reshape(R, q, V, prod.shape[1])
 
     # ------------------------------------------------------------------ values
     def values(self, belief: np.ndarray, t: int) -> np.ndarray:
         B, n, p = belief.shape[:3]
         out = np.empty((B * n, p))
         tau = self.look.window
-        if self.small:
-            per = 8 * (len(self.k) * (tau + 2) + 2 * self.look.problem.joint.shape[0]
-                       + self.q * len(self.kvals) * 2 * (tau + 1))
+        if self.small:  # the leaf values (and the numpy path's [leaves, tau] products and [p, leaves] mask)
+            per = 8 * (len(self.k) * (tau + 2 + p) + self.q * len(self.kvals) * 2 * (tau + 1))
         else:
             per = 8 * (4 * n * p + self.q * 2 ** n * 2 * (tau + 1))
         chunk = max(1, ROWS_BYTES // per // n) * n  # whole trials
@@ -119,18 +125,12 @@ class BeliefLookahead:
     def _exhaustive(self, pi, pnb, agent, t) -> np.ndarray:
         """[R, p]: every leaf scored under the row's belief; house a's value the best leaf sending agent i there."""
         ea, ep = self._expected(pi, pnb, self.kvals, t)
-        R, q = pi.shape[:2]
-        v = ea[:, np.arange(q), self.kidx].sum(-1) + self.look._const(t)  # [R, leaves]
-        if ep is not None:
-            pr = ep[:, 0, self.kidx[:, 0]]  # [R, leaves, tau]
-            for h in range(1, q):
-                pr = pr * ep[:, h, self.kidx[:, h]]
-            v += pr.sum(-1)
+        R = len(pi)
+        fast = kernels.enabled()
+        v = (_leaf_values if fast else leaf_values_numpy)(ea, ep, self.kidx, self.look._const(t))  # [R, leaves]
         best = (v >= v.max(1, keepdims=True) - EPS).argmax(1)  # the preferred best leaf (leaves sorted so)
         plan = self.look.problem.joint[self.rep[best]]  # [R, n]
-        per_joint = v[:, self.leaf_rank]  # [R, A]
-        vals = np.take_along_axis(per_joint[:, None, :], self.with_a[agent].reshape(R, 1, -1), 2)
-        vals = vals.reshape(R, -1, self.with_a.shape[-1]).max(-1)  # [R, p]
+        vals = (_house_max if fast else house_max_numpy)(v, agent, self.can)  # [R, p]
         return vals + _bonus(vals, plan[np.arange(R), agent])
 
     def _score(self, ea, ep, kidx: np.ndarray, t) -> np.ndarray:
@@ -181,6 +181,85 @@ class BeliefLookahead:
             trial[np.arange(R), agent] = c
             vals[:, c] = self._score(ea, ep, k_of(trial), t)
         return vals + _bonus(vals, a[np.arange(R), agent])
+
+
+def leaf_values_numpy(ea: np.ndarray, ep: np.ndarray | None, kidx: np.ndarray, const: float) -> np.ndarray:
+    """[R, leaves]: the look-ahead value of every leaf (its capabilities kidx [leaves, q] into the rows'
+    per-house tables ea [R, q, V], ep [R, q, V, tau]), as core.potential.heuristic scores a state's leaves."""
+    q = kidx.shape[1]
+    v = ea[:, np.arange(q), kidx].sum(-1) + const
+    if ep is not None:
+        pr = ep[:, 0, kidx[:, 0]]  # [R, leaves, tau]
+        for h in range(1, q):
+            pr = pr * ep[:, h, kidx[:, h]]
+        v += pr.sum(-1)
+    return v
+
+
+def house_max_numpy(v: np.ndarray, agent: np.ndarray, can: np.ndarray) -> np.ndarray:
+    """[R, p]: per row, the best leaf value among the leaves that can send the row's agent to each house."""
+    return np.where(can[agent], v[:, None, :], -np.inf).max(-1)
+
+
+def _leaf_values_py(ea, ep, kidx, const, has_ep):  # compiled by numba: leaf_values_numpy in one pass per row
+    R, q = ea.shape[0], kidx.shape[1]
+    Lf, tau = kidx.shape[0], ep.shape[3]
+    v = np.empty((R, Lf))
+    pr = np.empty(tau)
+    for r in range(R):
+        for lf in range(Lf):
+            s = 0.0
+            for h in range(q):
+                s += ea[r, h, kidx[lf, h]]
+            s += const
+            if has_ep:
+                for k in range(tau):
+                    pr[k] = ep[r, 0, kidx[lf, 0], k]
+                for h in range(1, q):
+                    for k in range(tau):
+                        pr[k] *= ep[r, h, kidx[lf, h], k]
+                c = 0.0
+                for k in range(tau):
+                    c += pr[k]
+                s += c
+            v[r, lf] = s
+    return v
+
+
+def _house_max_py(v, agent, can):  # compiled by numba: house_max_numpy without the [R, p, leaves] temporary
+    R, Lf = v.shape
+    p = can.shape[1]
+    out = np.full((R, p), -np.inf)
+    for r in range(R):
+        i = agent[r]
+        for a in range(p):
+            best = -np.inf
+            for lf in range(Lf):
+                if can[i, a, lf] and v[r, lf] > best:
+                    best = v[r, lf]
+            out[r, a] = best
+    return out
+
+
+_JIT: dict = {}
+
+
+def _jitted(name: str):
+    if name not in _JIT:
+        import numba
+
+        _JIT[name] = numba.njit(cache=True, nogil=True, error_model="numpy")(globals()[name])
+    return _JIT[name]
+
+
+def _leaf_values(ea, ep, kidx, const):
+    has = ep is not None
+    ep = ep if has else np.zeros((1, 1, 1, 1))
+    return _jitted("_leaf_values_py")(ea, np.ascontiguousarray(ep), kidx, float(const), has)
+
+
+def _house_max(v, agent, can):
+    return _jitted("_house_max_py")(v, agent.astype(np.int64), can)
 
 
 def _bonus(vals: np.ndarray, own: np.ndarray) -> np.ndarray:

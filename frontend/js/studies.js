@@ -45,7 +45,10 @@ export function baselinesTable(name, study) {
   const withOnly = vs.some((v) => v.completion_score !== undefined && v.completion_score !== null);
   const cell = (s) => [mean(s), withOnly && s && s.completion_score !== undefined && s.completion_score !== null
     ? h("div", { class: "small muted", dataset: { only: "" } }, `${num(s.completion_score, 3)} completion-only`) : null];
-  return h("div", { class: "table-wrap baselines" }, h("h3", { class: "table-title" }, "Each variant beside its baselines",
+  // focusable: a table wider than the card scrolls, and a scrollable region must take the keyboard
+  return h("div", { class: "table-wrap baselines", tabindex: "0", role: "region",
+    "aria-label": `${study.figure}: each variant beside its baselines` },
+  h("h3", { class: "table-title" }, "Each variant beside its baselines",
     withFraction ? h("span", { class: "faint small", style: { fontWeight: 400 } }, ` · of potential: ${FRACTION_HELP}`) : null,
     withOnly ? h("span", { class: "faint small", style: { fontWeight: 400 } },
       " · each score with partial credit, and below it the completion-only score (reward only with every demand at 0)") : null),

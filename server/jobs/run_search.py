@@ -86,8 +86,8 @@ def run(ctx: JobContext, units=run_units) -> dict:
     farmed out as Ray tasks by the ray executor; stage one and the decisions are the same code."""
     space = SearchSpace.from_dict(ctx.job["plan"]["space"])
 
-    def on_potential(k: int, n: int) -> None:  # stage one: the potentials (first half), then the planner scores
-        ctx.progress(STAGE_ONE_SHARE * k / max(1, n), phase="potential" if 2 * k <= n else "planner")
+    def on_potential(k: int, n: int) -> None:
+        ctx.progress(STAGE_ONE_SHARE * k / max(1, n), phase="potential")
 
     rows, info = search.stage_one(space, on_potential, ctx.check_stop)
     selected = search.select(space, rows)

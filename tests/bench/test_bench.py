@@ -30,10 +30,11 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     result = json.loads(out)  # exactly one JSON document: json.loads rejects anything after it
     assert isinstance(result, dict)
     assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "planner", "stacking", "scaling"}
-    pl = result["planner"]  # cold: the solve, the tables and the rollout of fresh process, then warm
+    pl = result["planner"]  # cold in a fresh process (the solve with its tables, the rollout), then warm
     assert pl["trials"] == 16 and pl["same_again"] and pl["states"] == 25**3
-    assert all(positive(pl[k]) for k in ("solve_cpu_s", "tables_cpu_s", "rollout_cpu_s", "warm_cpu_s", "wall_s"))
-    assert pl["cpu_s"] == pytest.approx(pl["solve_cpu_s"] + pl["tables_cpu_s"] + pl["rollout_cpu_s"])
+    assert all(positive(pl[k]) for k in ("solve_tables_cpu_s", "rollout_cpu_s", "warm_cpu_s", "solve_cpu_s",
+                                         "tables_cpu_s", "wall_s"))
+    assert pl["cpu_s"] == pytest.approx(pl["solve_tables_cpu_s"] + pl["rollout_cpu_s"])
     for size in result["potential"].values():  # the exact optimum's time and memory by scenario size
         assert positive(size["seconds"]) and size["peak_mib"] >= 0 and size["states"] >= 1
     for section, keys in SHAPE.items():

@@ -152,6 +152,28 @@ def test_properties_on_any_small_problem(sc, team, data):
     np.testing.assert_array_equal(acts, pb.joint[sol.policy[t, states].astype(np.int64)])
 
 
+def test_tables_read_from_the_solve_equal_a_second_pass():
+    """A team not solved yet gets its tables from the solver's own backups (exact.solve's on_step); they equal
+    the tables of one more backward pass over the solution's values, and the solution is the solver's."""
+    from core.potential import exact
+
+    cfg = presets.get_preset("fig4-nh2")
+    params = E.eval_params(cfg.scenario, [cfg.team], E.EvalConfig(trials=4).validate(cfg.scenario))
+    exact._SOLVED.clear()
+    P._TABLES.clear()
+    fused = P.tables_for(params)
+    assert exact.is_cached(params) and fused.kept and P.tables_for(params) is fused
+    sol = solve(problem_for(cfg.scenario, cfg.team))
+    np.testing.assert_array_equal(fused.solution.policy, sol.policy)
+    np.testing.assert_array_equal(fused.whole, P.DeviationTables.build(sol).whole)
+    exact._SOLVED.clear()  # the first evaluation after the solve still reports the potential as not cached
+    P._TABLES.clear()
+    E._OPTIMUM_RUNS.clear()
+    E._PLANNER_RUNS.clear()
+    base = E.evaluate_baselines(cfg.scenario, cfg.team, E.EvalConfig(trials=4))
+    assert base["optimum"].potential["cached"] is False
+
+
 def test_both_ways_of_gathering_the_tables_agree(monkeypatch):
     cfg = presets.get_preset("fig4-nh2")
     pb = problem_for(cfg.scenario, cfg.team)

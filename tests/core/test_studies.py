@@ -19,7 +19,7 @@ def test_tiny_study_end_to_end(name):
         assert sum(v["histogram"]["counts"]) == 16
         assert len(v["curve"]["system_score"]["mean"]) == 8
         assert v["ci95"][0] <= v["mean"] <= v["ci95"][1]
-        assert set(v["baselines"]) == {"stay", "random", "optimum"}
+        assert set(v["baselines"]) == {"stay", "random", "optimum", "planner"}
         # the potential beside every variant; no learned team or baseline beats it beyond noise
         assert v["potential"]["method"] in ("exact", "heuristic")
         opt = v["baselines"]["optimum"]

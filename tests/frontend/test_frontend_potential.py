@@ -36,11 +36,14 @@ def as_heuristic(summary: dict):
 
 
 def as_old(summary: dict):
-    """A summary from before the potential: no optimum, no potential, no fractions."""
+    """A summary from before the potential (and the planner): no optimum, no planner, no fractions."""
     summary.pop("potential", None)
+    summary.pop("planner", None)
     summary["baselines"].pop("optimum", None)
+    summary["baselines"].pop("planner", None)
     for s in [summary["team"], *summary["baselines"].values()]:
         s.pop("potential_fraction", None)
+        s.pop("planner_fraction", None)
 
 
 def test_run_page_shows_the_optimum_and_each_share_of_the_potential(page, server, trained):
@@ -50,7 +53,7 @@ def test_run_page_shows_the_optimum_and_each_share_of_the_potential(page, server
     page.goto(f"{page.base}/#/run/{rid}")
     page.wait_for_selector("#eval-hist .main-svg")
     rows = page.locator("#eval-summary tbody tr")
-    expect(rows).to_have_count(5)
+    expect(rows).to_have_count(1 + len(ev["baselines"]))  # the team, random, stay, worst, optimum, planner
     expect(rows.nth(1)).to_have_attribute("data-policy", "optimum")  # first of the baselines
     expect(page.locator("#eval-summary thead")).to_contain_text("Of potential")
     for policy, s in [("team", ev["team"]), *ev["baselines"].items()]:
@@ -68,8 +71,8 @@ def test_run_page_labels_a_heuristic_potential(page, trained):
 
 
 def test_run_page_draws_an_old_summary_without_the_potential(page, trained):
-    altered(page, EVALUATION, lambda b: (as_old(b["summary"]),
-                                                         b["baseline_trials"].pop("optimum", None)))
+    altered(page, EVALUATION, lambda b: (as_old(b["summary"]), b["baseline_trials"].pop("optimum", None),
+                                         b["baseline_trials"].pop("planner", None)))
     page.goto(f"{page.base}/#/run/{trained[2]}")
     page.wait_for_selector("#eval-hist .main-svg")
     expect(page.locator("#eval-summary tbody tr")).to_have_count(4)

@@ -17,8 +17,11 @@ def _same(a, b) -> None:
 
 def _beside_every_variant(variants: list[dict]) -> None:
     for v in variants:
-        assert set(v["baselines"]) == {"random", "stay", "worst", "optimum"}, v["label"]
+        assert set(v["baselines"]) == {"random", "stay", "worst", "optimum", "planner"}, v["label"]
         assert v["potential"]["method"] in ("exact", "heuristic") and "seconds" not in v["potential"]
+        assert v["planner"]["method"] in ("exact", "heuristic") and "cpu_seconds" not in v["planner"]
+        lo, hi = v["baselines"]["random"]["mean"], v["baselines"]["planner"]["mean"]
+        assert abs(v["planner_fraction"] - (v["mean"] - lo) / (hi - lo)) < 1e-9
         assert v["potential"]["value"] > v["baselines"]["random"]["mean"]
         lo, hi = v["baselines"]["random"]["mean"], v["baselines"]["optimum"]["mean"]
         assert abs(v["potential_fraction"] - (v["mean"] - lo) / (hi - lo)) < 1e-9
