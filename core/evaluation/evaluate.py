@@ -298,7 +298,7 @@ def evaluate_planner(team: TeamSpec, cfg: EvalConfig, params: env.EnvParams, key
                      deadline: int) -> PlannerResults:
     """The planner on the evaluation's trials (core.potential.planner; cached in-process per team and protocol:
     unlike the optimum it depends on every field of the team, its beliefs and decisions too)."""
-    key = (params.scenario, team, cfg, params.aux_active, params.sudden_event)
+    key = (params.scenario, team, replace(cfg, baselines=()), params.aux_active, params.sudden_event)
     if key in _PLANNER_RUNS:
         return _PLANNER_RUNS[key]
     t0, c0 = time.perf_counter(), time.process_time()

@@ -59,6 +59,7 @@ class BeliefLookahead:
             self.leaf_rank = rank[leaf_of]  # [A] each joint action's leaf in the sorted order
             self.kvals, kidx = np.unique(self.k.reshape(-1, self.look.D), axis=0, return_inverse=True)
             self.kidx = kidx.reshape(len(self.k), self.q)
+            self.lex = lexicographic(self.kidx)
             joint = self.look.problem.joint  # [A, n]
             # can[i, a, l]: some joint action of leaf l sends agent i to house a
             self.can = np.zeros((n, p, len(self.k)), dtype=bool)
@@ -127,7 +128,8 @@ class BeliefLookahead:
         ea, ep = self._expected(pi, pnb, self.kvals, t)
         R = len(pi)
         fast = kernels.enabled()
-        v = (_leaf_values if fast else leaf_values_numpy)(ea, ep, self.kidx, self.look._const(t))  # [R, leaves]
+        const = self.look._const(t)
+        v = _leaf_values(ea, ep, self.lex, const) if fast else leaf_values_numpy(ea, ep, self.kidx, const)
         best = (v >= v.max(1, keepdims=True) - EPS).argmax(1)  # the preferred best leaf (leaves sorted so)
         plan = self.look.problem.joint[self.rep[best]]  # [R, n]
         vals = (_house_max if fast else house_max_numpy)(v, agent, self.can)  # [R, p]
@@ -201,28 +203,31 @@ def house_max_numpy(v: np.ndarray, agent: np.ndarray, can: np.ndarray) -> np.nda
     return np.where(can[agent], v[:, None, :], -np.inf).max(-1)
 
 
-def _leaf_values_py(ea, ep, kidx, const, has_ep):  # compiled by numba: leaf_values_numpy in one pass per row
+def _leaf_values_py(ea, ep, kidx, first, slot, const, has_ep):  # compiled by numba: leaf_values_numpy
+    """The same sums, the leaves in lexicographic order of kidx so each shares its prefix of houses with the
+    one before (a trie walked in order): leaf l recomputes its running sum and product from house first[l] on
+    (1121 house products instead of 2640 for Fig. 5's 330 leaves) and is written to column slot[l]."""
     R, q = ea.shape[0], kidx.shape[1]
     Lf, tau = kidx.shape[0], ep.shape[3]
     v = np.empty((R, Lf))
-    pr = np.empty(tau)
+    add = np.empty(q)
+    pr = np.empty((q, tau))
     for r in range(R):
         for lf in range(Lf):
-            s = 0.0
-            for h in range(q):
-                s += ea[r, h, kidx[lf, h]]
-            s += const
-            if has_ep:
-                for k in range(tau):
-                    pr[k] = ep[r, 0, kidx[lf, 0], k]
-                for h in range(1, q):
+            for h in range(first[lf], q):
+                x = ea[r, h, kidx[lf, h]]
+                add[h] = x if h == 0 else add[h - 1] + x
+                if has_ep:
                     for k in range(tau):
-                        pr[k] *= ep[r, h, kidx[lf, h], k]
+                        y = ep[r, h, kidx[lf, h], k]
+                        pr[h, k] = y if h == 0 else pr[h - 1, k] * y
+            s = add[q - 1] + const
+            if has_ep:
                 c = 0.0
                 for k in range(tau):
-                    c += pr[k]
+                    c += pr[q - 1, k]
                 s += c
-            v[r, lf] = s
+            v[r, slot[lf]] = s
     return v
 
 
@@ -252,10 +257,23 @@ def _jitted(name: str):
     return _JIT[name]
 
 
-def _leaf_values(ea, ep, kidx, const):
+def _leaf_values(ea, ep, lex, const):
+    """leaf_values_numpy by the kernel; lex = (kidx in lexicographic order, first differing house, column)."""
     has = ep is not None
     ep = ep if has else np.zeros((1, 1, 1, 1))
-    return _jitted("_leaf_values_py")(ea, np.ascontiguousarray(ep), kidx, float(const), has)
+    return _jitted("_leaf_values_py")(ea, np.ascontiguousarray(ep), *lex, float(const), has)
+
+
+def lexicographic(kidx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kidx sorted lexicographically, each row's first house differing from the row before (0 for the
+    first), each sorted row's original index): the trie order _leaf_values_py walks."""
+    order = np.lexsort(kidx.T[::-1])
+    k = np.ascontiguousarray(kidx[order])
+    first = np.zeros(len(k), dtype=np.int64)
+    if len(k) > 1:
+        diff = k[1:] != k[:-1]
+        first[1:] = np.where(diff.any(1), diff.argmax(1), k.shape[1] - 1)  # a repeat: recompute the last house
+    return k, first, order.astype(np.int64)
 
 
 def _house_max(v, agent, can):

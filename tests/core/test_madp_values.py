@@ -21,8 +21,10 @@ OPTIMAL = {2: -4.383496, 3: -5.736969, 4: -6.578834, 5: -7.069874}
 def test_no_baseline_beats_the_published_optimum(horizon):
     p = presets.get_preset("firefighting-classic")
     sc = dataclasses.replace(p.scenario, horizon=horizon).validate()
-    # BASELINES: the decentralised ones; the full-information optimum may beat a Dec-POMDP optimum
-    for name, res in evaluate_baselines(sc, p.team, EvalConfig(trials=20000, baselines=BASELINES)).items():
+    # the decentralised ones, the planner among them (each agent from its own belief); the full-information
+    # optimum may beat a Dec-POMDP optimum
+    decentralised = (*BASELINES, "planner")
+    for name, res in evaluate_baselines(sc, p.team, EvalConfig(trials=20000, baselines=decentralised)).items():
         s = res.summary()
         assert s["ci95"][0] <= OPTIMAL[horizon], (name, s["mean"], OPTIMAL[horizon])
     stay = evaluate_baselines(sc, p.team, EvalConfig(trials=20000, baselines=("stay",)))["stay"].summary()

@@ -314,3 +314,23 @@ def test_the_live_estimate_is_the_potential_and_the_planner_on_the_same_trials()
     four = dataclasses.replace(cfg.scenario, houses=4).validate()
     assert not live(four, cfg.team)  # 4 houses: tens of seconds, a job
     assert live(dataclasses.replace(cfg.scenario, houses=2).validate(), cfg.team)
+
+
+@pytest.mark.parametrize("shape", [(7, 3, 4, 5, 20), (40, 8, 5, 10, 330), (3, 1, 2, 1, 2)])
+def test_the_leaf_kernel_equals_the_numpy_reference(shape):
+    """The heuristic variant's compiled leaf values (a trie walked in lexicographic order) equal the numpy
+    code's, with and without the completion part; the house maximum too."""
+    from core.potential import planner_heuristic as H
+
+    R, q, V, tau, Lf = shape
+    rng = np.random.default_rng(R)
+    ea, ep = rng.random((R, q, V)), rng.random((R, q, V, tau))
+    kidx = np.unique(rng.integers(0, V, (Lf, q)), axis=0)
+    rng.shuffle(kidx)
+    for e in (ep, None):
+        np.testing.assert_allclose(H._leaf_values(ea, e, H.lexicographic(kidx), 0.3),
+                                   H.leaf_values_numpy(ea, e, kidx, 0.3), rtol=0, atol=1e-12)
+    v = rng.random((R, len(kidx)))
+    can = rng.random((2, 4, len(kidx))) < 0.4
+    agent = rng.integers(0, 2, R)
+    np.testing.assert_array_equal(H._house_max(v, agent, can), H.house_max_numpy(v, agent, can))
