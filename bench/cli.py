@@ -9,6 +9,8 @@ import argparse
 import json
 import sys
 
+from .planner import lines as planner_lines
+
 SIZES = ("full", "quick", "tiny")
 
 
@@ -102,6 +104,8 @@ def _core_table(r: dict) -> list[str]:
         "potential (exact optimum), wall / CPU seconds:",
         *(f"  {k}  {v['seconds']:.2f} / {v['cpu_seconds']:.2f} s  ({v['states']:,} states, "
           f"{v['peak_mib']:.0f} MiB)" for k, v in r["potential"].items()),
+        "",
+        *planner_lines(r["planner"]),
     ]
     return rows
 

@@ -7,8 +7,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from bench import curves, suite
+from bench import planner as planner_bench
 
-CORE = ("rollout", "training", "sweep", "potential", "curves")  # the default: one process, a few minutes
+CORE = ("rollout", "training", "sweep", "potential", "planner", "curves")  # the default: one process, a few minutes
 SERVER = ("load", "fig4a")  # each starts its own htlab serve and takes minutes: opt-in
 SECTIONS = CORE + SERVER
 
@@ -32,6 +33,9 @@ def run(size: str = "full", progress: Callable[[str], None] | None = None, threa
     if "potential" in only:
         say("potential")
         out["potential"] = suite.potential(sz)
+    if "planner" in only:
+        say("planner")
+        out["planner"] = planner_bench.run(sz.eval_trials)
     if "curves" in only:
         say("stacking curve and scaling table")
         out.update(curves.run(size))

@@ -141,13 +141,14 @@ def _solve(space: dict, comps: list) -> list[dict]:
     from core.experiments import search
     from core.experiments.search_space import SearchSpace
 
-    pot = search.Potentials(SearchSpace.from_dict(space))
-    return [pot(tuple(tuple(a) for a in c)) for c in comps]
+    score = search.Scorer(SearchSpace.from_dict(space))
+    return [score(tuple(tuple(a) for a in c)) for c in comps]
 
 
 def run_potentials(space, comps: list, workers: int, progress=None) -> list[dict]:
-    """`htlab search --workers N`'s stage one: the potential of each composition (core.experiments.search
-    Potentials, as in one process), solved in pieces on `workers` spawned processes. `progress(done, total)`."""
+    """`htlab search --workers N`'s stage one: the potential and planner of each composition
+    (core.experiments.search.Scorer, as in one process), computed in pieces on `workers` spawned processes.
+    `progress(done, total)`."""
     chunks = [comps[sl] for sl in pipeline.stacks(len(comps), -(-len(comps) // (SOLVES_PER_WORKER * workers)))]
     out: list[list[dict] | None] = [None] * len(chunks)
     ctx = mp.get_context("spawn")

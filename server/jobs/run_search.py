@@ -1,6 +1,6 @@
 """A `search` job: a design search over team compositions (core.experiments.search).
 
-Stage one (every admissible composition's potential) runs here, or wherever the executor's `potentials`
+Stage one (every admissible composition's potential and planner) runs here, or wherever the executor's `potentials`
 puts it (as pieces on the local workers, as Ray tasks), reporting progress. Stage two's
 successive-halving rungs are planned one at a time, since a rung's candidates are the best of the
 one before: each rung's runs are added to the job (ctx.add_runs), set as the plan's units, and
@@ -83,10 +83,10 @@ class Rungs:
 
 
 def solve_piece(ctx) -> list[dict]:
-    """A stage-one piece (server/jobs/piece_context.py): the potential of each of its compositions, in order,
-    its count posted after each solve."""
+    """A stage-one piece (server/jobs/piece_context.py): the potential and planner of each of its compositions
+    (search.Scorer), in order, its count posted after each."""
     spec = ctx.spec["potentials"]
-    pot = search.Potentials(SearchSpace.from_dict(spec["space"]))
+    pot = search.Scorer(SearchSpace.from_dict(spec["space"]))
     out = []
     for k, comp in enumerate(spec["comps"]):
         ctx.check_stop()
@@ -98,7 +98,7 @@ def solve_piece(ctx) -> list[dict]:
 
 def run(ctx: JobContext, units=run_units, potentials=None) -> dict:
     """`units(ctx) -> {run_id: eval_id}` trains and evaluates the plan's units, and `potentials(space, comps,
-    on_progress, check_stop) -> [potential of each]` solves stage one: in this process by default, as
+    on_progress, check_stop) -> [{"potential", "planner"} of each]` computes stage one: in this process by default, as
     pieces on every local worker (server/executors/farm.py) or as Ray tasks (server/executors/ray/driver.py);
     the decisions are the same code."""
     space = SearchSpace.from_dict(ctx.job["plan"]["space"])

@@ -7,6 +7,7 @@ import json
 import math
 import os
 
+import pytest
 import torch
 from plotly.offline import get_plotlyjs
 
@@ -30,7 +31,12 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     out = capsys.readouterr().out
     result = json.loads(out)  # exactly one JSON document: json.loads rejects anything after it
     assert isinstance(result, dict)
-    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "stacking", "scaling"}
+    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "planner", "stacking", "scaling"}
+    pl = result["planner"]  # cold in a fresh process (the solve with its tables, the rollout), then warm
+    assert pl["trials"] == 16 and pl["same_again"] and pl["states"] == 25**3
+    assert all(positive(pl[k]) for k in ("solve_tables_cpu_s", "rollout_cpu_s", "warm_cpu_s", "solve_cpu_s",
+                                         "tables_cpu_s", "wall_s"))
+    assert pl["cpu_s"] == pytest.approx(pl["solve_tables_cpu_s"] + pl["rollout_cpu_s"])
     for size in result["potential"].values():  # the exact optimum's time and memory by scenario size
         h, n = size["houses"], size["agents"]
         assert positive(size["seconds"]) and isinstance(size["peak_mib"], float) and math.isfinite(size["peak_mib"])
@@ -76,5 +82,5 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     # The human-readable table is made from the same object and names threads and machine.
     text = table(result)
     assert f"threads: torch {m['torch_threads']}" in text and f"{m['cpu_count']} CPUs" in text
-    for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential"):
+    for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential", "planner"):
         assert word in text

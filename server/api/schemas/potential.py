@@ -60,6 +60,14 @@ class ScoreSummary(BaseModel):
     failure_rate: Share
     potential_fraction: float | None = Field(
         description="(mean - random mean) / (optimum mean - random mean) on the same trials")
+    planner_fraction: float | None = Field(
+        None, description="(mean - random mean) / (planner mean - random mean) on the same trials (null: no planner)")
+
+
+class PlannerSummary(ScoreSummary):
+    method: Literal["exact", "heuristic"] = Field(
+        description="exact: QMDP on the optimum's Q-values; heuristic: the look-ahead from each agent's belief")
+    knows: str = Field(description="what it decides from: the model, and each agent's own belief, never the state")
 
 
 class StartPublic(BaseModel):
@@ -80,6 +88,8 @@ class PotentialPublic(BaseModel):
         description="exact: the centralised fully observable optimum, an upper bound on every policy of "
                     "the team; heuristic: a look-ahead policy on the true state, no bound")
     value: float = Field(description="exact: the optimum's expected value from b0; heuristic: its mean score")
+    knows: str = Field("knows the state", description="what it decides from: the state (the planner, beside it, "
+                                                      "knows the model and decides from each agent's own belief)")
     states: int = Field(ge=1, description="joint states (L^D per house in the state, to the number of houses)")
     joint_actions: int = Field(ge=1)
     seconds: float = Field(ge=0.0, description="wall time; exact: to solve; heuristic: to simulate")
@@ -99,4 +109,6 @@ class PotentialPublic(BaseModel):
     search: str | None = Field(None, description="heuristic only: exhaustive or coordinate ascent")
     note: str | None = None
     simulated: ScoreSummary = Field(description="the optimum (or heuristic) on the trials")
+    planner: PlannerSummary = Field(description="the planner on the same trials: every agent alone, from its "
+                                                "own belief, by QMDP on the optimum's Q-values")
     random: ScoreSummary = Field(description="random on the same trials")

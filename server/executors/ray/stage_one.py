@@ -1,9 +1,9 @@
-"""A search's stage one on Ray: the compositions' potentials solved as Ray tasks, not in the driver (issue
-23), a few tasks per CPU of the cluster (solves differ in cost: more tasks than CPUs balance them).
+"""A search's stage one on Ray: the compositions' potentials and planners computed as Ray tasks, not in the
+driver (issue 23), a few tasks per CPU of the cluster (solves differ in cost: more tasks than CPUs balance them).
 
 `solve(driver, space, comps, on_progress, check_stop)` is what `server.jobs.run_search.run` calls for its
-`potentials`: it returns the potential of each composition, in order, as `core.experiments.search` computes
-it in one process (the same code in the task: `Potentials`). While the tasks run the driver keeps the job's
+`potentials`: it returns the potential and planner of each composition, in order, as `core.experiments.search`
+computes them in one process (the same code in the task: `Scorer`). While the tasks run the driver keeps the job's
 heartbeat, and a cancel or a shutdown cancels them (`ray.cancel`) and stops the job as for its shares; a
 task whose worker or node is lost is submitted again (up to the executor's task_retries), one whose code
 raises fails the job with that error.
@@ -31,7 +31,8 @@ TASKS_PER_CPU = 4
 
 
 def solve_chunk(space: dict, comps: list) -> list[dict]:
-    """One task: the potential of each composition (core.experiments.search.Potentials), on one thread."""
+    """One task: the potential and planner of each composition (core.experiments.search.Scorer), on one
+    thread."""
     import torch
 
     from core.experiments import search
@@ -39,8 +40,8 @@ def solve_chunk(space: dict, comps: list) -> list[dict]:
 
     torch.set_num_threads(1)
     nicer_than_the_server()
-    pot = search.Potentials(SearchSpace.from_dict(space))
-    return [pot(tuple(tuple(a) for a in c)) for c in comps]
+    score = search.Scorer(SearchSpace.from_dict(space))
+    return [score(tuple(tuple(a) for a in c)) for c in comps]
 
 
 _task = ray.remote(num_cpus=1, max_retries=0)(solve_chunk)
