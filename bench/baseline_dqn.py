@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.learning.qnet import StackedMLP
 from core.model.pettingzoo_env import HTParallelEnv
 from core.spec.specs import ScenarioSpec, TeamSpec

@@ -21,7 +21,9 @@ from pathlib import Path
 
 import torch
 
-from core.learning.learner import TrainConfig, Trainer
+from core.learning.config import TrainConfig
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 from core.spec import presets
 
 from . import suite
@@ -56,7 +58,7 @@ def stack_child(teams: int, rounds: int, envs: int = 8) -> dict:
     configs = [TrainConfig(suite.SCENARIO, suite.SWEEP_TEAMS[k % len(suite.SWEEP_TEAMS)],
                            episodes=envs * (rounds + 2), seed=k, learner=lp).validate() for k in range(teams)]
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    tr = Trainer(configs)
+    tr = make_trainer(configs)
     times = _round_times(tr, 2, rounds)  # round 1 fills the memory, round 2 warms the update's kernels
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # KiB on Linux
     tensors = [tr.buf, *tr.online.parameters(),
@@ -97,7 +99,7 @@ def scaling(houses: tuple[int, ...], agents: tuple[int, ...], batch: int, reps: 
             rollout = suite.rollout_batched(batch, reps, scenario=sc, team=team)
             lp = _learner(8)
             cfg = TrainConfig(sc, team, episodes=8 * (rounds + 2), learner=lp).validate()
-            rt = statistics.median(_round_times(Trainer([cfg]), 2, rounds))
+            rt = statistics.median(_round_times(make_trainer([cfg]), 2, rounds))
             cells.append({"houses": p, "agents": n, "rollout": rollout, "training": 8 * sc.horizon / rt,
                           "training_round_s": rt})
     return {"houses": list(houses), "agents": list(agents), "batch": batch, "cells": cells}

@@ -31,7 +31,9 @@ import numpy as np
 import torch
 
 from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
-from core.learning.learner import LearnerParams, TrainConfig, Trainer
+from core.learning.config import LearnerParams, TrainConfig
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 from core.model import env, rng
 from core.model.pettingzoo_env import HTParallelEnv
 from core.model.reference import ReferenceEnv
@@ -221,7 +223,7 @@ def throughput_batched(sz: Sizes) -> float:
     h = SCENARIO.horizon
     rounds_warm = -(-sz.learning_starts // (lp.num_envs * h)) + 1
     cfg = TrainConfig(SCENARIO, TEAM, episodes=lp.num_envs * (rounds_warm + sz.throughput_rounds), learner=lp)
-    tr = Trainer([cfg.validate()])
+    tr = make_trainer([cfg.validate()])
     for _ in range(rounds_warm):
         tr.run_round()
     t0 = time.perf_counter()
@@ -280,7 +282,7 @@ def time_to_score(sz: Sizes) -> dict:
     lp = learner_params(sz, sz.race_envs)
     budget = max(lp.num_envs, int(episodes * sz.race_max_factor))
     cfg = TrainConfig(sc, team, episodes=budget, seed=0, reward=pre.reward, learner=lp).validate()
-    tr = Trainer([cfg])
+    tr = make_trainer([cfg])
     check_every = max(1, every // h // lp.num_envs)  # about as many episodes apart as the baseline's checks
     spent, reached, batched_score = 0.0, None, None
     while not tr.finished:
@@ -329,7 +331,7 @@ def sweep(sz: Sizes) -> dict:
                for k, t in enumerate(SWEEP_TEAMS)]
 
     def train(cs):
-        tr = Trainer(cs)
+        tr = make_trainer(cs)
         while not tr.finished:
             tr.run_round()
         return tr

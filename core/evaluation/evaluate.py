@@ -273,7 +273,7 @@ def _first(s: dict) -> dict:
 
 def evaluate_nets(net, teams: list[TeamSpec], scenario: ScenarioSpec, cfg: EvalConfig) -> list[TrialResults]:
     """Evaluate K stacked teams (net has K*n groups) on the same N trials, in one batched call."""
-    from core.learning.learner import q_values  # learner imports evaluation's callers, not the other way round
+    from core.learning.inputs import q_values  # learner imports evaluation's callers, not the other way round
 
     cfg = cfg.validate(scenario)
     K, n = len(teams), teams[0].n

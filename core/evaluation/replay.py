@@ -46,7 +46,7 @@ def setup(scenario: ScenarioSpec, team: TeamSpec, cfg: EvalConfig, trial: int, p
     if policy == "team":
         if net is None:
             raise SpecError("policy", "'team' needs the run's trained networks")
-        from core.learning.learner import q_values
+        from core.learning.inputs import q_values
 
         theta = np.array([[np.nan if a.theta is None else a.theta for a in team.agents]])
         pol = learned_policy(lambda b: q_values(net, b, 1, team.n), theta)

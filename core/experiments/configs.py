@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from core.learning.learner import LearnerParams, TrainConfig, config_from_dict
+from core.learning.config import LearnerParams, TrainConfig, config_from_dict
 from core.spec.presets import get_preset
 from core.spec.specs import SpecError, to_dict
 

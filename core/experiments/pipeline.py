@@ -30,7 +30,9 @@ import numpy as np
 
 from core.evaluation.evaluate import OPTIMUM, EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
 from core.evaluation.evaluate import summarize as trial_summary
-from core.learning.learner import LearnerParams, TrainConfig, Trainer, stack_key
+from core.learning.config import LearnerParams, TrainConfig, stack_key
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 from core.spec.specs import ScenarioSpec, TeamSpec
 
 # a baseline's fields in a summary; completion_score: the same score with system_w = 0 (completion only)
@@ -172,7 +174,7 @@ def start(configs: list[TrainConfig], hooks: Hooks | None = None) -> tuple[Train
     """The group's Trainer, resumed by `hooks.resume` when it can (then with the episode its checkpoints
     were saved at), else fresh (None)."""
     trainer = hooks.resume(configs) if hooks and hooks.resume else None
-    return (Trainer(configs), None) if trainer is None else (trainer, trainer.episodes_done)
+    return (make_trainer(configs), None) if trainer is None else (trainer, trainer.episodes_done)
 
 
 def train(trainer: Trainer, hooks: Hooks | None = None, saved_at: int | None = None) -> Trainer:

@@ -31,7 +31,7 @@ from core.evaluation.evaluate import EvalConfig
 from core.experiments import pipeline, sweep_stats
 from core.experiments.configs import build_config
 from core.experiments.sweep_stats import CHARTS, CURVE_POINTS, chart_rows, curve_band, summarize, value_text  # noqa: F401
-from core.learning.learner import TrainConfig
+from core.learning.config import TrainConfig
 from core.spec.bounds import Bound, SpecError, _int
 from core.spec.specs import (
     AGENT_BOUNDS,

@@ -11,8 +11,11 @@ from pathlib import Path
 
 import torch
 
-from core.learning.learner import TrainConfig, Trainer, config_from_dict, make_net
+from core.learning.config import TrainConfig, config_from_dict
+from core.learning.inputs import make_net
+from core.learning.learner import make_trainer
 from core.learning.qnet import StackedMLP
+from core.learning.trainer import Trainer
 
 CONFIG, STATE = "config.json", "state.pt"
 
@@ -51,7 +54,7 @@ def resume(directories: list[str | os.PathLike], configs: list[TrainConfig] | No
     """A Trainer over the runs in `directories`, continued from their saved state.
     `configs` may extend the episode budget; otherwise the saved configs are used."""
     configs = configs or [read_config(d)[0] for d in directories]
-    trainer = Trainer(configs)
+    trainer = make_trainer(configs)
     for k, d in enumerate(directories):
         trainer.load_run_state(k, load_state(d))
     return trainer

@@ -1,6 +1,13 @@
 """The learner's configuration: `LearnerParams` (every option documented and validated, the
-field name in each error), `TrainConfig` (one run: scenario, team, episodes, seed, reward) and the
-epsilon schedule. docs/model.md, "Learner", gives the defaults and the measurements behind them."""
+field name in each error), the named learners (`LEARNERS`: one per algorithm, `DEFAULT_LEARNER` the
+one a config gets when it names none), `TrainConfig` (one run: scenario, team, episodes, seed,
+reward, learner) and the epsilon schedule. docs/model.md, "Learner", gives the defaults and the
+measurements behind them.
+
+`LearnerParams()` is the paper's Algorithm 1 with the defaults of docs/model.md's table; a config
+that names no learner gets `LEARNERS[DEFAULT_LEARNER]`, and a learner given as a dict starts from
+the named learner of its `algorithm` (the default's when it names none), so `{"algorithm": "paper"}`
+is the paper's learner exactly and `{"lr": 1e-3}` the default learner with another step size."""
 
 from __future__ import annotations
 
@@ -27,7 +34,8 @@ REWARDS = ("belief", "system", "completion")  # completion: the system reward wi
 TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's Q_target(b', argmax Q_online)
 LOSSES = ("mse", "huber")
 HORIZONS = ("infinite", "finite")
-MIXERS = ("none", "vdn")
+# One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
+ALGORITHMS = ("paper", "vdn", "guided")
 
 
 @dataclass(frozen=True)
@@ -51,9 +59,16 @@ class LearnerParams:
     horizon: str = "infinite"
     target: str = "max"  # "max" (Eq. 5) or "double" (Double DQN)
     loss: str = "mse"  # "mse" (Eq. 5) or "huber" (smooth L1, beta 1)
-    # "none": independent learners (Algorithm 1, the paper's). "vdn": centralised training, the loss
-    # on the sum of the run's agents' Q against the mean of their rewards (VDN); execution unchanged.
-    mixer: str = "none"
+    # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
+    # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
+    # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
+    # (core/learning/guided.py). Execution is decentralised in all three: each agent on its own network.
+    algorithm: str = "paper"
+    # guided only: the guidance loss's weight, guide_weight at the start, then linearly to guide_end
+    # over the first guide_fraction of the episodes, guide_end after.
+    guide_weight: float = 1.0
+    guide_end: float = 0.0
+    guide_fraction: float = 0.5
 
     def validate(self, prefix: str = "learner") -> LearnerParams:
         hidden = self.hidden
@@ -77,7 +92,10 @@ class LearnerParams:
             horizon=_choice(f"{prefix}.horizon", self.horizon, HORIZONS),
             target=_choice(f"{prefix}.target", self.target, TARGETS),
             loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
-            mixer=_choice(f"{prefix}.mixer", self.mixer, MIXERS),
+            algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
+            guide_weight=_float(f"{prefix}.guide_weight", self.guide_weight, 0.0, 1000.0),
+            guide_end=_float(f"{prefix}.guide_end", self.guide_end, 0.0, 1000.0),
+            guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
         ).check(prefix)
 
     def _inputs(self, prefix: str) -> tuple[str, ...]:
@@ -102,6 +120,36 @@ class LearnerParams:
         return scenario.houses * scenario.demands * scenario.levels + sum(extra[x] for x in self.inputs)
 
 
+# The named learners. "paper" is Algorithm 1 as docs/model.md's table gives it; "guided" is the
+# default (docs/model.md, "A learner that reaches the planner").
+LEARNERS: dict[str, LearnerParams] = {
+    "paper": LearnerParams(),
+    "vdn": LearnerParams(algorithm="vdn"),
+    "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
+}
+DEFAULT_LEARNER = "guided"
+
+
+def default_learner() -> LearnerParams:
+    return LEARNERS[DEFAULT_LEARNER]
+
+
+def learner_from_dict(data: Any, prefix: str = "learner") -> LearnerParams:
+    """A learner from a name or a dict (fields over the named learner of its algorithm)."""
+    if isinstance(data, str):
+        data = {"algorithm": data}
+    if not isinstance(data, dict):
+        raise SpecError(prefix, f"must be a learner's name ({', '.join(ALGORITHMS)}) or an object of its fields")
+    data = dict(data)
+    if "mixer" in data and "algorithm" not in data:  # configs stored before the learners had names
+        mixer = data.pop("mixer")
+        if mixer not in ("none", "vdn"):
+            raise SpecError(f"{prefix}.mixer", f"replaced by {prefix}.algorithm (one of {', '.join(ALGORITHMS)})")
+        data["algorithm"] = "vdn" if mixer == "vdn" else "paper"
+    name = _choice(f"{prefix}.algorithm", data.get("algorithm", DEFAULT_LEARNER), ALGORITHMS)
+    return _from_dict(LearnerParams, {**to_dict(LEARNERS[name]), **data}, prefix).validate(prefix)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     scenario: ScenarioSpec
@@ -109,15 +157,15 @@ class TrainConfig:
     episodes: int = 500
     seed: int = 0
     reward: str = "belief"  # training reward: each agent's belief reward, or the system reward
-    learner: LearnerParams = field(default_factory=LearnerParams)
+    learner: LearnerParams = field(default_factory=default_learner)
     preset: str = ""
 
     def validate(self, prefix: str = "config") -> TrainConfig:
         sc = self.scenario if isinstance(self.scenario, ScenarioSpec) else scenario_from_dict(
             self.scenario, f"{prefix}.scenario")
         tm = self.team if isinstance(self.team, TeamSpec) else team_from_dict(self.team, f"{prefix}.team")
-        lp = self.learner if isinstance(self.learner, LearnerParams) else _from_dict(
-            LearnerParams, self.learner, f"{prefix}.learner")
+        lp = self.learner if isinstance(self.learner, LearnerParams) else learner_from_dict(
+            self.learner, f"{prefix}.learner")
         if self.reward not in REWARDS:
             raise SpecError(f"{prefix}.reward", f"must be one of {', '.join(REWARDS)}, got {self.reward!r}")
         return TrainConfig(

@@ -1,11 +1,21 @@
-"""What a Q-network reads: the agent's own belief and, optionally, inputs it knows itself (the houses its
-teammates' message headers put them at, a clock). Never another agent's belief, network or memory."""
+"""What a Q-network reads and how a team's networks are queried: the agent's own belief and, optionally,
+inputs it knows itself (the houses its teammates' message headers put them at, a clock), grouped by
+network ([G = K*n, E, F]); `q_values` gives every agent's Q on its own inputs. Never another agent's
+belief, network or memory."""
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
+import numpy as np
+import torch
+
+from core.learning.qnet import StackedMLP
 from core.model import env
+
+if TYPE_CHECKING:  # config imports this module (for INPUTS)
+    from core.learning.config import LearnerParams
+    from core.spec.specs import ScenarioSpec
 
 INPUTS = ("heard", "clock")  # optional network inputs besides the belief, in this order
 
@@ -49,3 +59,60 @@ def observation_vector(x: np.ndarray | env.EnvState, inputs: tuple[str, ...] = (
     if "clock" in inputs and horizon is None:
         raise ValueError("inputs: the clock needs the horizon")
     return np.concatenate([flat, extra_inputs(x, houses or belief.shape[2], inputs, horizon or 1)], axis=-1)
+
+
+# Layout: the env batch is run-major [B = K*E, n, ...]; the networks are [G = K*n, E, ...].
+def to_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
+    E = x.shape[0] // K
+    return x.reshape((K, E, n) + x.shape[2:]).swapaxes(1, 2).reshape((K * n, E) + x.shape[2:])
+
+
+def from_groups(x: np.ndarray, K: int, n: int) -> np.ndarray:
+    E = x.shape[1]
+    return x.reshape((K, n, E) + x.shape[2:]).swapaxes(1, 2).reshape((K * E, n) + x.shape[2:])
+
+
+def grouped_inputs(belief: np.ndarray, K: int, n: int, extra: np.ndarray | None = None) -> torch.Tensor:
+    """[G = K*n, E, F] float32 network inputs: every agent's own belief (then its extra inputs,
+    [B, n, F'], if any), grouped by network, in one copy (layout change and float32 together)."""
+    B = belief.shape[0]
+    E = B // K
+    flat = belief.reshape(B, n, -1)
+    if extra is not None:
+        flat = np.concatenate([flat, extra], axis=-1)
+    x = flat.reshape(K, E, n, -1).transpose(0, 2, 1, 3)
+    out = np.empty(x.shape, dtype=np.float32)
+    np.copyto(out, x, casting="same_kind")
+    return torch.from_numpy(out.reshape(K * n, E, -1))
+
+
+def make_net(lp: LearnerParams, scenario: ScenarioSpec, n: int, groups: int,
+             generators: list[torch.Generator] | None = None) -> StackedMLP:
+    """Q-networks for `groups` agents; they remember which inputs they read (state_inputs)."""
+    net = StackedMLP(groups, [lp.input_dim(scenario, n), *lp.hidden, scenario.houses], generators)
+    net.inputs, net.horizon = lp.inputs, scenario.horizon
+    return net
+
+
+def state_inputs(state: env.EnvState, K: int, n: int, inputs: tuple[str, ...], horizon: int) -> torch.Tensor:
+    """The grouped inputs of every agent in `state`: its belief and the optional inputs it knows."""
+    houses = state.belief.shape[2]
+    extra = extra_inputs(state, houses, inputs, horizon) if inputs else None
+    return grouped_inputs(state.belief, K, n, extra)
+
+
+def q_values(net: StackedMLP, x: np.ndarray | env.EnvState, K: int, n: int,
+             inputs: torch.Tensor | None = None) -> np.ndarray:
+    """[B, n, p] Q-values of every agent's own network on its own inputs. `x` is the belief
+    [B, n, p, D, L], or the EnvState (needed when the network reads more than the belief)."""
+    if inputs is None:
+        extra = getattr(net, "inputs", ())
+        if isinstance(x, env.EnvState):
+            inputs = state_inputs(x, K, n, extra, getattr(net, "horizon", 1))
+        elif extra:
+            raise ValueError(f"q_values: this network also reads {list(extra)}: pass the EnvState, not the belief")
+        else:
+            inputs = grouped_inputs(x, K, n)
+    with torch.no_grad():
+        q = net(inputs)
+    return from_groups(q.numpy(), K, n)

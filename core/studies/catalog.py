@@ -22,7 +22,7 @@ import numpy as np
 
 from core.evaluation.evaluate import EvalConfig
 from core.experiments import pipeline
-from core.learning.learner import LearnerParams, TrainConfig
+from core.learning.config import LearnerParams, TrainConfig
 from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from core.spec.specs import ScenarioSpec, TeamSpec
 from core.stats import rank_correlation, rolling, t_interval  # (the claims' `stats` argument is a dict)

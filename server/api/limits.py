@@ -4,7 +4,7 @@ or allocate more than it has. Violations raise `SpecError` naming the field to c
 from __future__ import annotations
 
 from core.evaluation.evaluate import EvalConfig
-from core.learning.learner import TrainConfig
+from core.learning.config import TrainConfig
 from core.spec.specs import ScenarioSpec, SpecError
 
 MAX_ENV_STEPS_PER_RUN = 5_000_000  # episodes x horizon

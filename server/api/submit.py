@@ -14,7 +14,7 @@ from core.evaluation.evaluate import EvalConfig
 from core.experiments import pipeline
 from core.experiments.configs import build_config
 from core.learning import checkpoint
-from core.learning.learner import TrainConfig, config_from_dict
+from core.learning.config import TrainConfig, config_from_dict
 from core.spec.specs import SpecError
 from storage import Storage
 

@@ -18,7 +18,7 @@ from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_ne
 from core.experiments import pipeline
 from core.experiments.configs import build_config
 from core.learning import checkpoint
-from core.learning.learner import curve_table
+from core.learning.curves import curve_table
 from core.spec.specs import SpecError
 
 from ..csvout import write_csv

@@ -10,7 +10,7 @@ summarises the same data and shows the same baselines (and potential) that
 from __future__ import annotations
 
 from core.experiments import pipeline
-from core.learning.learner import config_from_dict
+from core.learning.config import config_from_dict
 
 from .context import JobContext
 from .units import eval_from_dict, run_units, trial_results

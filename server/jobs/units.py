@@ -19,7 +19,8 @@ import numpy as np
 from core.evaluation.evaluate import EvalConfig, TrialResults
 from core.experiments import pipeline
 from core.learning import checkpoint
-from core.learning.learner import TrainConfig, Trainer, config_from_dict
+from core.learning.config import TrainConfig, config_from_dict
+from core.learning.trainer import Trainer
 
 from ..versioning import code_version
 from .context import JobContext

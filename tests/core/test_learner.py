@@ -9,7 +9,10 @@ import torch
 from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
 from core.learning import checkpoint
 from core.learning import inputs as agent_inputs
-from core.learning.learner import LearnerParams, TrainConfig, Trainer, curve_table, epsilon_at
+from core.learning.config import LearnerParams, TrainConfig, epsilon_at
+from core.learning.curves import curve_table
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 from core.model import env, rng
 from core.spec import presets
 from core.spec.specs import SpecError
@@ -26,7 +29,7 @@ def small_config(seed=0, team=None, episodes=16, reward="belief", horizon=8):
 
 
 def train(configs):
-    tr = Trainer(configs)
+    tr = make_trainer(configs)
     while not tr.finished:
         tr.run_round()
     return tr
@@ -63,7 +66,7 @@ def test_same_seed_same_curve_and_evaluation():
 def test_resume_from_checkpoint_continues_exactly(tmp_path):
     cfg = small_config(5, episodes=32)
     straight = train([cfg])
-    part = Trainer([cfg])
+    part = make_trainer([cfg])
     for _ in range(3):
         part.run_round()
     checkpoint.save(part, 0, tmp_path / "run")
@@ -124,7 +127,7 @@ def test_stacking_rejects_mismatched_runs():
     a = small_config(0)
     b = dataclasses.replace(a, episodes=32).validate()
     with pytest.raises(ValueError, match="stacked"):
-        Trainer([a, b])
+        make_trainer([a, b])
 
 
 @pytest.mark.parametrize("field,value", [("episodes", 0), ("reward", "money"), ("seed", -1)])
@@ -139,7 +142,7 @@ def test_bad_train_config_names_the_field(field, value):
 OPTIONS = {
     "inputs+finite": dict(inputs=("heard", "clock"), horizon="finite"),
     "double+huber": dict(target="double", loss="huber"),
-    "vdn": dict(mixer="vdn", inputs=("heard",)),
+    "vdn": dict(algorithm="vdn", inputs=("heard",)),
 }
 
 
@@ -166,7 +169,7 @@ def test_options_stacked_match_alone(name):
 def test_options_resume_exactly_and_evaluate(tmp_path, name):
     cfg = option_config(5, OPTIONS[name], episodes=32)
     straight = train([cfg])
-    part = Trainer([cfg])
+    part = make_trainer([cfg])
     for _ in range(3):
         part.run_round()
     checkpoint.save(part, 0, tmp_path / "run")
@@ -176,7 +179,7 @@ def test_options_resume_exactly_and_evaluate(tmp_path, name):
     assert resumed.curves[0] == straight.curves[0]
     for pr, ps in zip(resumed.online.parameters(), straight.online.parameters(), strict=True):
         torch.testing.assert_close(pr, ps, rtol=0, atol=0)
-    for br, bs in ((resumed.buf_obs, straight.buf_obs), (resumed.buf_cont, straight.buf_cont)):
+    for br, bs in ((resumed.memory.obs, straight.memory.obs), (resumed.memory.cont, straight.memory.cont)):
         torch.testing.assert_close(br, bs, rtol=0, atol=0)
     _, net = checkpoint.load_team(tmp_path / "run")  # the saved network knows its inputs
     assert net.inputs == cfg.learner.inputs
@@ -211,12 +214,12 @@ def test_finite_horizon_never_bootstraps_from_the_last_step():
     cfg = option_config(8, OPTIONS["inputs+finite"], episodes=8)
     tr = train([cfg])
     h = cfg.scenario.horizon
-    obs, cont = tr.buf_obs[:, :tr.buf_size], tr.buf_cont[:, :tr.buf_size]
+    obs, cont = tr.memory.obs[:, :tr.memory.size], tr.memory.cont[:, :tr.memory.size]
     step = obs[..., -h:].argmax(-1)  # the clock of the state the transition left from
     assert ((step == h - 1) == (cont == 0)).all() and (cont == 0).any()
     assert tr.gamma == cfg.scenario.discount  # finite: the scenario's discount, uncapped
     default = train([small_config(8, episodes=8)])
-    assert (default.buf_cont[:, :default.buf_size] == 1).all()
+    assert (default.memory.cont[:, :default.memory.size] == 1).all()
 
 
 def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
@@ -227,15 +230,15 @@ def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
         for i in range(n):
             g = k * n + i
             for s, j in enumerate(idx[g]):
-                q = tr.online(tr.buf_obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+                q = tr.online(tr.memory.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
                 with torch.no_grad():
-                    qn = tr.target(tr.buf_next[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
-                    a_next = (tr.online(tr.buf_next[None, None, g, j].expand(tr.G, 1, -1))[g, 0].argmax()
+                    qn = tr.target(tr.memory.nxt[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+                    a_next = (tr.online(tr.memory.nxt[None, None, g, j].expand(tr.G, 1, -1))[g, 0].argmax()
                               if lp.target == "double" else qn.argmax())
-                    v = tr.buf_cont[g, j] * qn[a_next]
-                terms.setdefault(s, []).append((q[tr.buf_act[g, j]], tr.buf_rew[g, j], v))
+                    v = tr.memory.cont[g, j] * qn[a_next]
+                terms.setdefault(s, []).append((q[tr.memory.act[g, j]], tr.memory.rew[g, j], v))
         bs = len(terms)
-        if lp.mixer == "vdn":
+        if lp.algorithm == "vdn":
             pairs = [(sum(t[0] for t in ts), sum(t[1] for t in ts) / n + tr.gamma * sum(t[2] for t in ts))
                      for ts in terms.values()]
         else:
@@ -246,15 +249,15 @@ def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
     return total
 
 
-@pytest.mark.parametrize("opts", [{}, {"mixer": "vdn"}, {"target": "double", "loss": "huber"},
-                                  {"mixer": "vdn", "inputs": ("clock",), "horizon": "finite"}])
+@pytest.mark.parametrize("opts", [{}, {"algorithm": "vdn"}, {"target": "double", "loss": "huber"},
+                                  {"algorithm": "vdn", "inputs": ("clock",), "horizon": "finite"}])
 def test_update_gradient_equals_loop_reference(opts):
     configs = [option_config(s, opts, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
     tr = train(configs)  # fills the memories; update() is then replayed with Adam's step switched off
-    u = rng.uniform(rng.derive(np.repeat(tr.net_keys[::tr.n], tr.n) if tr.lp.mixer == "vdn" else tr.net_keys,
+    u = rng.uniform(rng.derive(np.repeat(tr.net_keys[::tr.n], tr.n) if tr.lp.algorithm == "vdn" else tr.net_keys,
                                tr.updates), 0, (tr.lp.batch_size,))
-    idx = np.minimum((u * tr.buf_size).astype(np.int64), tr.buf_size - 1)
-    if tr.lp.mixer == "vdn":
+    idx = np.minimum((u * tr.memory.size).astype(np.int64), tr.memory.size - 1)
+    if tr.lp.algorithm == "vdn":
         assert (idx.reshape(tr.K, tr.n, -1) == idx.reshape(tr.K, tr.n, -1)[:, :1]).all()  # joint samples
     tr.opt.step = lambda: None
     tr.update()
@@ -268,7 +271,7 @@ def test_update_gradient_equals_loop_reference(opts):
 @pytest.mark.parametrize("field,value,name", [
     ("inputs", ("bogus",), "learner.inputs[0]"), ("inputs", "heard", "learner.inputs"),
     ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
-    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("mixer", "qmix", "learner.mixer")])
+    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm")])
 def test_bad_learner_option_names_the_field(field, value, name):
     with pytest.raises(SpecError) as e:
         dataclasses.replace(SMALL, **{field: value}).validate()
@@ -278,7 +281,7 @@ def test_bad_learner_option_names_the_field(field, value, name):
 def test_inputs_are_canonical_and_a_belief_alone_is_refused():
     lp = dataclasses.replace(SMALL, inputs=["clock", "heard", "clock"]).validate()
     assert lp.inputs == ("heard", "clock")
-    tr = Trainer([option_config(0, {"inputs": ("heard",)}, episodes=4)])
+    tr = make_trainer([option_config(0, {"inputs": ("heard",)}, episodes=4)])
     state = env.reset(tr.episode_keys(0), tr.params)
     with pytest.raises(ValueError, match="EnvState"):
         tr.q_values(state.belief)

@@ -11,7 +11,8 @@ import pytest
 
 from core.evaluation.evaluate import EvalConfig, TrialResults
 from core.experiments import pipeline
-from core.learning.learner import LearnerParams, TrainConfig, Trainer
+from core.learning.config import LearnerParams, TrainConfig
+from core.learning.learner import make_trainer
 from core.spec.presets import DISASTER_RELIEF, get_preset
 from core.studies import catalog as studies
 
@@ -95,7 +96,7 @@ def test_train_hooks_progress_checkpoints_and_stops():
     seen, saved = [], []
     hooks = pipeline.Hooks(on_round=lambda tr, rows: seen.append((tr.episodes_done, len(rows[0]))),
                            checkpoint=lambda tr: saved.append(tr.episodes_done), checkpoint_every=16)
-    pipeline.train(Trainer([c]), hooks)
+    pipeline.train(make_trainer([c]), hooks)
     assert seen == [(8, 8), (16, 8), (24, 8), (32, 8), (40, 8)]
     assert saved == [16, 32, 40]  # every 16 episodes, and the end
     for exc, expect in ((Stop, [16]), (Keep, [16, 24])):
@@ -108,11 +109,11 @@ def test_train_hooks_progress_checkpoints_and_stops():
             rounds.append(1)
 
         with pytest.raises(exc):
-            pipeline.train(Trainer([c]), replace(hooks, check_stop=check))
+            pipeline.train(make_trainer([c]), replace(hooks, check_stop=check))
         assert saved == expect  # a keeping stop checkpoints the rounds since the last checkpoint
     # resumed from a checkpoint at 16: nothing saved again unless trained further
     saved.clear()
-    done = Trainer([c])
+    done = make_trainer([c])
     pipeline.train(done)
     pipeline.train(done, hooks, saved_at=40)
     assert saved == []
@@ -120,17 +121,17 @@ def test_train_hooks_progress_checkpoints_and_stops():
 
 def test_a_resumed_trainer_continues_exactly():
     c = cfg(episodes=32, seed=4)
-    ref = pipeline.train(Trainer([c]))
+    ref = pipeline.train(make_trainer([c]))
     states = []
 
     def shutdown(tr, rows):
         raise Keep  # e.g. a worker told to stop while it reports a round
 
     with pytest.raises(Keep):
-        pipeline.train(Trainer([c]), pipeline.Hooks(checkpoint=lambda tr: states.append(tr.run_state(0)),
+        pipeline.train(make_trainer([c]), pipeline.Hooks(checkpoint=lambda tr: states.append(tr.run_state(0)),
                                                     on_round=shutdown))
     assert len(states) == 1 and states[0]["counters"]["rounds_done"] == 1
-    again = Trainer([c])
+    again = make_trainer([c])
     again.load_run_state(0, states[0])
     pipeline.train(again, saved_at=8)
     assert again.curves[0] == ref.curves[0]
@@ -138,7 +139,7 @@ def test_a_resumed_trainer_continues_exactly():
         assert np.array_equal(a.detach().numpy(), b.detach().numpy())
 
     def from_checkpoint(configs):
-        t = Trainer(configs)
+        t = make_trainer(configs)
         t.load_run_state(0, states[0])
         return t
 
@@ -149,7 +150,7 @@ def test_a_resumed_trainer_continues_exactly():
 
 def test_evaluate_runs_the_baselines_where_asked_and_reports_each_run():
     cs = [cfg(seed=s, episodes=8) for s in range(3)]
-    tr = pipeline.train(Trainer(cs))
+    tr = pipeline.train(make_trainer(cs))
     guarded, heard = [], []
 
     @contextlib.contextmanager

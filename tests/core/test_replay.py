@@ -89,13 +89,14 @@ def test_ansi_frame_lists_every_house_and_agent():
 def test_team_policy_with_a_network_that_reads_more_than_its_belief():
     """A learner reading heard headers and the clock is evaluated and replayed on the whole EnvState."""
     from core.evaluation.evaluate import evaluate_nets
-    from core.learning.learner import LearnerParams, TrainConfig, Trainer
+    from core.learning.config import LearnerParams, TrainConfig
+    from core.learning.learner import make_trainer
 
     p = get_preset("fig4-nh0")
     lp = LearnerParams(hidden=(8,), learning_starts=16, batch_size=8, buffer_size=256, num_envs=2,
                        inputs=("heard", "clock"), horizon="finite")
     cfg = TrainConfig(scenario=p.scenario, team=p.team, learner=lp, episodes=4, seed=1).validate()
-    trainer = Trainer([cfg])
+    trainer = make_trainer([cfg])
     while trainer.episodes_done < cfg.episodes:
         trainer.run_round()
     batched = evaluate_nets(trainer.online, [p.team], p.scenario, CFG)[0]

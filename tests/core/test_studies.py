@@ -168,16 +168,17 @@ def test_fig6_full_trains_on_completion_and_fig78_have_u0():
 
 def test_completion_reward_is_the_system_reward_with_system_w_0():
     # two stacked runs on the same episodes and random actions: one on the system reward, one on "completion"
-    from core.learning.learner import LearnerParams, TrainConfig, Trainer
+    from core.learning.config import LearnerParams, TrainConfig
+    from core.learning.learner import make_trainer
     from core.spec.presets import DISASTER_RELIEF, uniform_team
 
     lp = LearnerParams(eps_start=1.0, eps_end=1.0, num_envs=64, learning_starts=10**6)
     cfgs = [TrainConfig(DISASTER_RELIEF, uniform_team(3), episodes=64, seed=0, reward=r, learner=lp).validate()
             for r in ("system", "completion")]
-    tr = Trainer(cfgs)
+    tr = make_trainer(cfgs)
     tr.run_round()
     n = tr.n
-    sys_r, comp_r = tr.buf_rew[:n, :tr.buf_size].numpy(), tr.buf_rew[n:2 * n, :tr.buf_size].numpy()
+    sys_r, comp_r = tr.memory.rew[:n, :tr.memory.size].numpy(), tr.memory.rew[n:2 * n, :tr.memory.size].numpy()
     assert ((sys_r > 0) & (sys_r < 1)).any() and (sys_r >= 1).any()  # both partial credit and completions occur
     np.testing.assert_array_equal(comp_r, (sys_r >= 1).astype(np.float32))
 

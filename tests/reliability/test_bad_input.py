@@ -20,7 +20,7 @@ from server_helpers import drain, train_body
 
 from core.evaluation.evaluate import EvalConfig
 from core.experiments.configs import build_config
-from core.learning.learner import config_from_dict
+from core.learning.config import config_from_dict
 from core.spec.presets import PRESETS, SCENARIOS
 from core.spec.specs import SpecError, agent_from_dict, scenario_from_dict, team_from_dict
 from server.api.app import create_app

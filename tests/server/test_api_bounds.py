@@ -11,7 +11,7 @@ import pytest
 from pydantic import ValidationError
 
 from core.evaluation.evaluate import EvalConfig
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.spec.bounds import Bound, SpecError, _choice, _float, _int, trace_bounds
 from core.spec.specs import (
     BOUNDS,

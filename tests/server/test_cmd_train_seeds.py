@@ -13,13 +13,13 @@ TINY = ["--preset", "fig4-nh1", "--episodes", "16", "--horizon", "10"]
 
 def test_seeds_are_stacked_in_one_trainer_and_train_as_each_alone(tmp_path, monkeypatch):
     made = []
-    real = pipeline.Trainer
+    real = pipeline.make_trainer
 
     def spy(configs):
         made.append([c.seed for c in configs])
         return real(configs)
 
-    monkeypatch.setattr(pipeline, "Trainer", spy)
+    monkeypatch.setattr(pipeline, "make_trainer", spy)
     out = tmp_path / "seeds"
     assert main(["train", *TINY, "--seed", "3", "--seeds", "2", "--out", str(out)]) == 0
     assert made == [[3, 4]]  # one Trainer, both seeds

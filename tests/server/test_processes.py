@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from server_helpers import same_results
 
 from core.experiments import pipeline
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.spec.specs import SpecError
 from core.studies import catalog as studies
 from server.cli import main

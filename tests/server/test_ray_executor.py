@@ -67,7 +67,7 @@ def test_study_and_train_jobs_on_ray_match_local(ray_instance, tmp_path, client,
 
 
 def test_run_plan_on_ray_equals_studies_run(ray_instance):
-    from core.learning.learner import LearnerParams
+    from core.learning.config import LearnerParams
     from core.studies import catalog as studies
     from server.executors.ray_study import run_plan_on_ray
 
@@ -246,14 +246,15 @@ def test_a_run_is_the_same_bit_for_bit_stacked_or_alone():
     in a bigger stack, so an optimizer kernel whose rounding depends on the offset breaks it.)"""
     import torch
 
-    from core.learning.learner import LearnerParams, Trainer
+    from core.learning.config import LearnerParams
+    from core.learning.learner import make_trainer
     from core.studies import catalog as studies
 
     lp = LearnerParams(hidden=(16,), learning_starts=64, batch_size=16, buffer_size=2000)
     configs = studies.plan("fig6", True, episodes=48, seeds=2, learner=lp).groups[0].configs[:4]
 
     def trained(cfgs):
-        t = Trainer(cfgs)
+        t = make_trainer(cfgs)
         while not t.finished:
             t.run_round()
         return t

@@ -2,7 +2,7 @@
 
 from core.experiments.configs import build_config
 from core.learning import checkpoint
-from core.learning.learner import Trainer
+from core.learning.learner import make_trainer
 from server.api.schemas.jobs import TrainPresetJobCreate
 from server.api.submit import submit
 from server.settings import Settings
@@ -13,7 +13,7 @@ def test_new_run_ids_start_without_leftover_checkpoints(tmp_path):
     db = tmp_path / "h.sqlite"
     settings = Settings(db_path=db)
     stale = settings.run_dir(1)
-    tr = Trainer([build_config("fig4-nh1", episodes=8, horizon=5)])
+    tr = make_trainer([build_config("fig4-nh1", episodes=8, horizon=5)])
     tr.run_round()
     checkpoint.save(tr, 0, stale)
     assert checkpoint.has_checkpoint(stale)

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query
 
 from core.evaluation.evaluate import EvalConfig
-from core.learning.learner import config_from_dict
+from core.learning.config import config_from_dict
 from core.spec.specs import SpecError
 
 from ...jobs.units import eval_from_dict

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.spec.presets import PRESETS, SCENARIOS
 from core.spec.specs import to_dict
 

@@ -13,7 +13,7 @@ import dataclasses
 
 from core.evaluation.evaluate import EvalConfig
 from core.experiments import sweep
-from core.learning.learner import REWARDS, LearnerParams, TrainConfig
+from core.learning.config import REWARDS, LearnerParams, TrainConfig
 from core.spec.bounds import Bound, trace_bounds
 from core.spec.specs import BOUNDS as SPEC_BOUNDS
 from core.spec.specs import HORIZON_MAX, AgentSpec, ScenarioSpec, TeamSpec

@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, create_model
 
 from core.evaluation.evaluate import EvalConfig
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.spec.bounds import Bound
 from core.spec.presets import PRESETS
 from core.spec.specs import AgentSpec, CommParams, ObservationParams, ScenarioSpec, TeamSpec, TransitionParams

@@ -1,0 +1,166 @@
+"""The learners by name (core.learning.learner): the named learners and their dict forms, old configs,
+and the guided learner (core/learning/guided.py) held to the properties every learner has (stacked ==
+alone, exact resume) and to a loop reference of its loss and of the targets it stores."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from core.learning import checkpoint
+from core.learning.config import (
+    DEFAULT_LEARNER,
+    LEARNERS,
+    LearnerParams,
+    TrainConfig,
+    config_from_dict,
+    learner_from_dict,
+)
+from core.learning.guided import GuidedDQN
+from core.learning.learner import TRAINERS, make_trainer
+from core.model import env
+from core.potential.exact import problem_for, solve
+from core.potential.qstar import deviation_q
+from core.spec import presets
+from core.spec.specs import AgentSpec, SpecError, TeamSpec, to_dict
+
+SMALL = dict(hidden=(32,), batch_size=32, buffer_size=2000, learning_starts=64, num_envs=4, target_every=50)
+GUIDED = LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite", guide_weight=2.0,
+                       guide_end=0.5, guide_fraction=0.5, **SMALL)
+
+
+def cfg(seed=0, team=None, episodes=16, reward="belief", lp=GUIDED, horizon=6, houses=3):
+    sc = dataclasses.replace(presets.DISASTER_RELIEF, horizon=horizon, houses=houses).validate()
+    return TrainConfig(sc, team or presets.fig4_team(1), episodes=episodes, seed=seed, reward=reward,
+                       learner=lp).validate()
+
+
+def train(configs):
+    tr = make_trainer(configs)
+    while not tr.finished:
+        tr.run_round()
+    return tr
+
+
+def test_named_learners_and_their_dict_forms():
+    assert learner_from_dict("paper") == LearnerParams() == LEARNERS["paper"]
+    assert learner_from_dict({"algorithm": "paper"}) == LearnerParams()
+    assert learner_from_dict({}) == LEARNERS[DEFAULT_LEARNER]
+    assert learner_from_dict({"lr": 1e-3}) == dataclasses.replace(LEARNERS[DEFAULT_LEARNER], lr=1e-3)
+    assert TrainConfig(presets.DISASTER_RELIEF, presets.fig4_team(1)).learner == LEARNERS[DEFAULT_LEARNER]
+    assert set(TRAINERS) == set(LEARNERS)
+    for name, lp in LEARNERS.items():
+        assert lp.validate() == lp and lp.algorithm == name
+        assert type(make_trainer([cfg(lp=dataclasses.replace(lp, **SMALL), episodes=4)])) is TRAINERS[name]
+
+
+def test_configs_stored_before_learners_had_names_keep_their_learner():
+    old = to_dict(cfg(lp=LearnerParams(**SMALL)))
+    for mixer, algorithm in (("none", "paper"), ("vdn", "vdn")):
+        lp = {k: v for k, v in old["learner"].items() if not k.startswith("guide") and k != "algorithm"}
+        back = config_from_dict({**old, "learner": {**lp, "mixer": mixer}})
+        assert back.learner.algorithm == algorithm and back.learner.hidden == (32,)
+    with pytest.raises(SpecError) as e:
+        learner_from_dict({"mixer": "qmix"})
+    assert e.value.field == "learner.mixer"
+
+
+@pytest.mark.parametrize("bad,field", [({"algorithm": "qmix"}, "learner.algorithm"), (3, "learner"),
+                                       ({"guide_weight": -1.0}, "learner.guide_weight"),
+                                       ({"guide_fraction": 2.0}, "learner.guide_fraction")])
+def test_a_bad_learner_names_the_field(bad, field):
+    with pytest.raises(SpecError) as e:
+        learner_from_dict(bad).validate()
+    assert e.value.field == field
+
+
+def test_guided_stacked_matches_alone():
+    configs = [cfg(0, presets.fig4_team(1)), cfg(1, presets.fig4_team(2, noisy=True)),
+               cfg(2, presets.fig4_team(0), reward="system")]
+    stacked = train(configs)
+    for k, c in enumerate(configs):
+        alone = train([c])
+        assert stacked.curves[k] == alone.curves[0]
+        n = c.team.n
+        for ps, pa in zip(stacked.online.parameters(), alone.online.parameters(), strict=True):
+            torch.testing.assert_close(ps[k * n:(k + 1) * n], pa, rtol=1e-5, atol=1e-6)
+
+
+def test_guided_resumes_exactly(tmp_path):
+    c = cfg(5, episodes=32)
+    straight = train([c])
+    part = make_trainer([c])
+    for _ in range(3):
+        part.run_round()
+    checkpoint.save(part, 0, tmp_path / "run")
+    resumed = checkpoint.resume([tmp_path / "run"])
+    assert isinstance(resumed, GuidedDQN)
+    while not resumed.finished:
+        resumed.run_round()
+    assert resumed.curves[0] == straight.curves[0]
+    for pr, ps in zip(resumed.online.parameters(), straight.online.parameters(), strict=True):
+        torch.testing.assert_close(pr, ps, rtol=0, atol=0)
+    torch.testing.assert_close(resumed.memory.extra, straight.memory.extra, rtol=0, atol=0)
+
+
+def test_the_targets_beside_each_transition_are_the_potentials_at_the_true_state():
+    c = cfg(3, episodes=4, horizon=5)
+    tr = make_trainer([c])
+    sol = solve(problem_for(c.scenario, c.team, evaluation=False))
+    state = env.reset(tr.episode_keys(0), tr.params)
+    levels = [state.levels]
+    tr.run_round()  # the same episodes: replay their true levels step by step with the actions stored
+    E, n, h = tr.E, tr.n, c.scenario.horizon
+    acts = tr.memory.act[:, :E * h].reshape(n, h, E).permute(2, 0, 1).numpy()  # [E, n, h] (networks are agents)
+    for t in range(h):
+        state, _ = env.step(state, acts[:, :, t], tr.params)
+        levels.append(state.levels)
+    extra = tr.memory.extra[:, :E * h].reshape(n, h, E, -1)  # [agent, t, episode, house]
+    for t in range(h):
+        want = deviation_q(sol, t, levels[t])  # [E, n, p]
+        np.testing.assert_allclose(extra[:, t].permute(1, 0, 2).numpy(), want, rtol=1e-6, atol=1e-5)
+
+
+def test_guided_loss_equals_a_loop_reference():
+    configs = [cfg(s, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
+    tr = train(configs)
+    idx = tr.memory.indices(tr.sample_keys, tr.updates, tr.lp.batch_size)
+    lam = tr.weight()
+    assert lam == pytest.approx(0.5)  # past guide_fraction: guide_end
+    tr.opt.step = lambda: None
+    tr.update()
+    got = [p.grad.clone() for p in tr.online.parameters()]
+    tr.online.zero_grad(set_to_none=True)
+    total = torch.zeros(())
+    m = tr.memory
+    for g in range(tr.G):
+        for j in idx[g]:
+            q = tr.online(m.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+            with torch.no_grad():
+                v = m.cont[g, j] * tr.target(m.nxt[None, None, g, j].expand(tr.G, 1, -1))[g, 0].max()
+            td = (q[m.act[g, j]] - (m.rew[g, j] + tr.gamma * v)) ** 2
+            guide = ((q - m.extra[g, j]) ** 2).mean()
+            total = total + (td + lam * guide) / len(idx[g])
+    total.backward()
+    for a, p in zip(got, tr.online.parameters(), strict=True):
+        torch.testing.assert_close(a, p.grad, rtol=1e-4, atol=1e-6)
+
+
+def test_the_guidance_weight_follows_its_schedule():
+    tr = make_trainer([cfg(episodes=40)])
+    seen = []
+    while not tr.finished:
+        seen.append((tr.progress, tr.weight()))
+        tr.run_round()
+    for frac, lam in seen:
+        want = 2.0 + min(1.0, frac / 0.5) * (0.5 - 2.0)
+        assert lam == pytest.approx(want)
+
+
+def test_beyond_the_exact_budget_a_run_trains_on_td_alone():
+    big = TeamSpec(tuple(AgentSpec(fire=f, rescue=r) for f, r in ((1, 2), (2, 1), (3, 3), (1, 1)))).validate()
+    c = cfg(0, team=big, houses=5, episodes=24)  # 25^5 states: beyond the solver
+    tr = train([c])
+    assert tr.guidance() == [{"guided": False, "reason": "beyond the exact potential's budget: TD only"}]
+    assert (tr.memory.extra == 0).all() and tr.updates > 0
