@@ -128,7 +128,17 @@ def claim_rows(claims: list[dict]) -> list[tuple[str, str, str, str, str]]:
     """(id, statement, verdict, point estimates agree, note); a results.json from before the three-valued
     verdict shows its yes/no as the verdict."""
     return [(c["id"], c["statement"], c.get("verdict") or ("agrees" if c["agrees"] else "contradicts"),
-             "yes" if c["agrees"] else "no", c["note"]) for c in claims]
+             "yes" if c["agrees"] else "no", c["note"] + seed_subsets(c)) for c in claims]
+
+
+def seed_subsets(c: dict) -> str:
+    """Whether the verdict holds with each seed left out in turn (core.studies.claims.leave_one_seed_out)."""
+    if c.get("stable") is None:
+        return ""
+    if c["stable"]:
+        return " Holds with any one seed left out."
+    moved = [f"without seed {s}: {v}" for s, v in c["without_seed"].items() if v != c.get("verdict")]
+    return " At the edge: " + "; ".join(moved) + "."
 
 
 def run_lines(meta: dict) -> list[str]:
@@ -188,8 +198,8 @@ def markdown(results: dict) -> str:
     meta = results["meta"]
     lines = [
         "# htlab reproduction report", "",
-        f"Mode: {'quick' if meta['quick'] else 'full'}; code {meta['code_version']}; "
-        f"{meta['elapsed_s']:.0f} s on {meta['machine']}.", "",
+        f"Mode: {'quick' if meta['quick'] else 'full'}; learner {meta.get('learner', 'paper')}; "
+        f"code {meta['code_version']}; {meta['elapsed_s']:.0f} s on {meta['machine']}.", "",
         *run_lines(meta),
         "## Claims", "", "| id | paper's claim | verdict | estimates | our measurement |", "|---|---|---|---|---|",
     ]
@@ -279,7 +289,8 @@ text-align:left}}.ok{{color:#1a7f37;font-weight:600}}.no{{color:#b42318;font-wei
 .mid{{color:#8a5a00;font-weight:600}}</style>
 <script>{get_plotlyjs()}</script></head><body>
 <h1>htlab reproduction report</h1>
-<p>Mode: {'quick' if meta['quick'] else 'full'}; code {html.escape(meta['code_version'])};
+<p>Mode: {'quick' if meta['quick'] else 'full'}; learner {html.escape(meta.get('learner', 'paper'))};
+code {html.escape(meta['code_version'])};
 {meta['elapsed_s']:.0f} s on {html.escape(meta['machine'])}.</p>
 {''.join(parts)}
 </body></html>"""

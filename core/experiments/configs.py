@@ -20,7 +20,10 @@ def build_config(
     horizon: int | None = None,
     reward: str | None = None,
     num_envs: int | None = None,
+    learner: str | None = None,
 ) -> TrainConfig:
+    """`learner` names a learner (core.learning.config.LEARNERS): its algorithm and its settings for every
+    learner field the config does not set."""
     if preset is None and config is None:
         raise SpecError("preset", "give a preset name or a config")
     if preset is not None:
@@ -40,6 +43,11 @@ def build_config(
         data = base
     else:
         data = dict(config)
+    if learner is not None:
+        given = data.get("learner") or {}
+        if not isinstance(given, dict):
+            raise SpecError("learner", "must be an object of learner fields")
+        data["learner"] = {**given, "algorithm": learner}
     cfg = config_from_dict(data)
     changes: dict[str, Any] = {}
     if episodes is not None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from core.evaluation.evaluate import OPTIMUM, EvalConfig, TrialResults, evaluate_baselines, evaluate_nets, report
 from core.evaluation.evaluate import summarize as trial_summary
-from core.learning.config import LearnerParams, TrainConfig, stack_key
+from core.learning.config import LearnerParams, TrainConfig, default_learner, stack_key
 from core.learning.learner import make_trainer
 from core.learning.trainer import Trainer
 from core.spec.specs import ScenarioSpec, TeamSpec
@@ -147,7 +147,7 @@ def grid(teams: Mapping[str, TeamSpec], scenarios: Mapping[str, ScenarioSpec], s
          name: str = "grid", **kw) -> Plan:
     """Teams x scenarios x seeds. A variant is `team` (or `team@scenario` with several scenarios); a run
     `<variant>/s<seed>`."""
-    lp = learner or LearnerParams()
+    lp = learner or default_learner()
     configs, labels, variants = [], [], []
     for sname, sc in scenarios.items():
         for tname, team in teams.items():

@@ -19,7 +19,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
-from core.learning.config import REWARDS, LearnerParams
+from core.learning.config import REWARDS, LearnerParams, default_learner, learner_from_dict
 from core.spec.bounds import Bound, SpecError, _choice
 from core.spec.presets import DISASTER_RELIEF, get_preset
 from core.spec.specs import (
@@ -30,7 +30,6 @@ from core.spec.specs import (
     AgentSpec,
     ScenarioSpec,
     TeamSpec,
-    _from_dict,
     scenario_from_dict,
 )
 
@@ -84,7 +83,7 @@ class SearchSpace:
     decision: dict = field(default_factory=lambda: dict(DECISION_DEFAULTS))
     scenario: ScenarioSpec = DISASTER_RELIEF
     reward: str = "belief"
-    learner: LearnerParams = field(default_factory=LearnerParams)
+    learner: LearnerParams = field(default_factory=default_learner)
     top: int = 4
     random: int = 2
     seeds: int = 3
@@ -120,9 +119,7 @@ class SearchSpace:
         if "horizon" in d:
             scenario = replace(scenario, horizon=SCENARIO_BOUNDS["horizon"].check("horizon", d["horizon"])).validate()
         reward = B["reward"].check("reward", d.get("reward", reward))
-        learner = LearnerParams()
-        if "learner" in d:
-            learner = _from_dict(LearnerParams, d["learner"], "learner").validate("learner")
+        learner = learner_from_dict(d["learner"]) if "learner" in d else default_learner()
         space = cls(n, ranges, mean, cost, total, _decision(d.get("decision"), n), scenario, reward, learner,
                     preset=preset, **kw)
         if space.count(1) == 0:

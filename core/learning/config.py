@@ -36,6 +36,7 @@ LOSSES = ("mse", "huber")
 HORIZONS = ("infinite", "finite")
 # One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
 ALGORITHMS = ("paper", "vdn", "guided")
+GUIDE_TARGETS = ("state", "belief")
 
 
 @dataclass(frozen=True)
@@ -64,11 +65,15 @@ class LearnerParams:
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
     # (core/learning/guided.py). Execution is decentralised in all three: each agent on its own network.
     algorithm: str = "paper"
-    # guided only: the guidance loss's weight, guide_weight at the start, then linearly to guide_end
-    # over the first guide_fraction of the episodes, guide_end after.
-    guide_weight: float = 1.0
-    guide_end: float = 0.0
-    guide_fraction: float = 0.5
+    # guided only: the first guide_fraction of the episodes train on the guidance loss alone; the rest on
+    # the TD loss of the training reward, plus guide_anchor times the guidance loss.
+    guide_fraction: float = 0.8
+    guide_anchor: float = 0.0
+    # guided only: the target of each agent's Q. "state": the potential's values at the TRUE state (the
+    # regression learns their mean given what the agent knows); "belief": their mean over guide_samples
+    # states drawn from the agent's own belief (the planner's values, estimated; core/learning/guided.py).
+    guide_target: str = "state"
+    guide_samples: int = 16
 
     def validate(self, prefix: str = "learner") -> LearnerParams:
         hidden = self.hidden
@@ -93,9 +98,10 @@ class LearnerParams:
             target=_choice(f"{prefix}.target", self.target, TARGETS),
             loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
             algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
-            guide_weight=_float(f"{prefix}.guide_weight", self.guide_weight, 0.0, 1000.0),
-            guide_end=_float(f"{prefix}.guide_end", self.guide_end, 0.0, 1000.0),
             guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
+            guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),
+            guide_target=_choice(f"{prefix}.guide_target", self.guide_target, GUIDE_TARGETS),
+            guide_samples=_int(f"{prefix}.guide_samples", self.guide_samples, 1, 1024),
         ).check(prefix)
 
     def _inputs(self, prefix: str) -> tuple[str, ...]:
@@ -127,7 +133,7 @@ LEARNERS: dict[str, LearnerParams] = {
     "vdn": LearnerParams(algorithm="vdn"),
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
 }
-DEFAULT_LEARNER = "guided"
+DEFAULT_LEARNER = "paper"  # until issue 22's criterion picks (docs/model.md)
 
 
 def default_learner() -> LearnerParams:

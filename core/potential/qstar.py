@@ -34,42 +34,59 @@ class QStar:
 
     solutions: tuple[Solution, ...]
 
-    def __post_init__(self):
-        dims = {s.problem.dims for s in self.solutions}
-        if len(dims) != 1 or any(s.values is None or s.policy is None for s in self.solutions):
-            raise ValueError("QStar: solutions of one state space, each with its values and policy")
-
     @property
     def problem(self):
         return self.solutions[0].problem
 
+    def __post_init__(self):
+        dims = {s.problem.dims for s in self.solutions}
+        if len(dims) != 1 or any(s.values is None or s.policy is None for s in self.solutions):
+            raise ValueError("QStar: solutions of one state space, each with its values and policy")
+        object.__setattr__(self, "_W", {})  # W_{t+1} per step, made once
+
+    def targets(self, t: int) -> np.ndarray:
+        """[K, S] W_{t+1} = R + γ V_{t+1} (after step t+1's sudden event, if any) of every team."""
+        if t not in self._W:
+            self._W[t] = np.stack([s.problem.target(s.values[t + 1], t) for s in self.solutions])
+        return self._W[t]
+
     def deviation(self, t: int, levels: np.ndarray, run: np.ndarray) -> np.ndarray:
         """[B, n, p] Q*_t(s, (a, π*_{-i}(s))) at the true levels [B, p, D] of rows whose team is
         solutions[run[b]]; t is the step about to be taken (0 .. h-1)."""
+        n = self.problem.params.n
+        B = len(levels)
+        return self._values(t, levels, run, np.broadcast_to(np.arange(n), (B, n)))
+
+    def agent_deviation(self, t: int, levels: np.ndarray, run: np.ndarray, agent: np.ndarray) -> np.ndarray:
+        """[B, p] the same for one agent per row (agent[b]): deviation(...)[b, agent[b]]."""
+        return self._values(t, levels, run, np.asarray(agent, dtype=np.int64)[:, None])[:, 0]
+
+    def _values(self, t: int, levels: np.ndarray, run: np.ndarray, who: np.ndarray) -> np.ndarray:
+        """[B, I, p] for the agents who[b, :] of each row."""
         pb = self.problem
         q, D, L, M, S = pb.dims
         levels = np.asarray(levels, dtype=np.int64)
         run = np.asarray(run, dtype=np.int64)
         B, p = levels.shape[:2]
-        n = pb.params.n
+        n, I = pb.params.n, who.shape[1]
         state = pb.index(levels)
         pol = np.stack([s.policy[t] for s in self.solutions])  # [K, S]
         best = pb.joint[pol[run, state].astype(np.int64)]  # [B, n] the optimal joint action
-        # every deviation: agent i to house a, the others as in the optimum -> [B, i, a, n]
-        acts = np.broadcast_to(best[:, None, None, :], (B, n, p, n)).copy()
-        acts[:, np.arange(n), :, np.arange(n)] = np.arange(p)  # acts[b, i, a, i] = a
+        # every deviation: agent who[b, i] to house a, the others as in the optimum -> [B, I, a, n]
+        acts = np.broadcast_to(best[:, None, None, :], (B, I, p, n)).copy()
+        rows, cols = np.arange(B)[:, None], np.arange(I)[None, :]
+        acts[rows, cols, :, who] = np.arange(p)  # acts[b, i, a, who[b, i]] = a
         caps = np.stack([s.problem.params.caps[0] for s in self.solutions])[run]  # [B, n, D]
         onehot = acts[..., None] == np.arange(p)  # [B, i, a, agent, house]
         k = np.einsum("biajh,bjd->biahd", onehot, caps)[:, :, :, :q]  # joint capability per state house
         k = np.minimum(k, pb.params.tables.kmax).astype(np.int64)
-        W = np.stack([s.problem.target(s.values[t + 1], t) for s in self.solutions])  # [K, S]
         idx, prob = self._support(levels, k)  # [B, i, a, q, m] next level of each house and its chance
         nxt = np.zeros(idx.shape[:3] + (1,), dtype=np.int64)
         pr = np.ones(idx.shape[:3] + (1,))
         for h in range(q):  # next states as the product of the houses' supports, row-major like index()
-            nxt = (nxt[..., :, None] * M + idx[:, :, :, h, None, :]).reshape(B, n, p, -1)
-            pr = (pr[..., :, None] * prob[:, :, :, h, None, :]).reshape(B, n, p, -1)
-        flat = W.reshape(-1)[run[:, None, None, None] * S + nxt]
+            nxt = (nxt[..., :, None] * M + idx[:, :, :, h, None, :]).reshape(B, I, p, -1)
+            pr = (pr[..., :, None] * prob[:, :, :, h, None, :]).reshape(B, I, p, -1)
+        flat = self.targets(t).reshape(-1)[run[:, None, None, None] * S + nxt]
         return (pr * flat).sum(-1)
 
     def _support(self, levels: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,9 +25,20 @@ from core.experiments import pipeline
 from core.learning.config import LearnerParams, TrainConfig
 from core.spec.presets import DISASTER_RELIEF, DISASTER_RELIEF_AUX, NOISY_THETA, fig4_team, uniform_team
 from core.spec.specs import ScenarioSpec, TeamSpec
-from core.stats import rank_correlation, rolling, t_interval  # (the claims' `stats` argument is a dict)
+from core.stats import rank_correlation
 from core.studies import variants as study_variants
-from core.studies.claims import curve_band, histogram, onset_episode, seed_ci, variant_stats  # noqa: F401
+from core.studies.claims import (  # noqa: F401  (onsets and their constants are read from here too)
+    ONSET_EXPLORE,
+    ONSET_WINDOW,
+    curve_band,
+    histogram,
+    leave_one_seed_out,
+    onset_episode,
+    onset_threshold,
+    onsets,
+    seed_ci,
+    variant_stats,
+)
 from core.studies.reference import study_reference
 
 
@@ -159,32 +170,6 @@ def best_is(target: str) -> Check:
     return check
 
 
-ONSET_WINDOW = 20  # episodes of the rolling mean
-ONSET_EXPLORE = 20  # the first episodes (epsilon ~ 1: the random policy) give the random level
-
-
-def onset_threshold(curves: dict[str, list[list[dict]]], key: str = "belief_reward") -> tuple[float, float, float]:
-    """(threshold, random level, best level). Random level: the highest team's seed-mean `key` over its first
-    ONSET_EXPLORE episodes (exploration, epsilon ~ 1); best level: the highest seed-mean rolling `key` of any
-    team. The threshold is halfway between: clearly above what the random policy gets."""
-    rand = max(float(np.mean([np.mean([r[key] for r in c[:ONSET_EXPLORE]]) for c in cs])) for cs in curves.values())
-    best = max(float(np.max(np.mean([rolling([r[key] for r in c], ONSET_WINDOW)[0] for c in cs], axis=0)))
-               for cs in curves.values())
-    return rand + 0.5 * max(best - rand, 0.0), rand, best
-
-
-def onsets(curves: dict[str, list[list[dict]]], threshold: float, key: str = "belief_reward") -> dict[str, dict]:
-    """Per team: each seed's onset episode (never reached: the curve's length, censored), their mean and
-    95% t-interval across seeds (None below 3 seeds)."""
-    out = {}
-    for k, cs in curves.items():
-        per = [onset_episode(c, threshold, key, ONSET_WINDOW) for c in cs]
-        per = [len(c) if o is None else o for o, c in zip(per, cs, strict=True)]
-        ci = t_interval(per)
-        out[k] = {"mean": float(np.mean(per)), "ci95": [ci.lo, ci.hi] if len(per) >= 3 else None, "per_seed": per}
-    return out
-
-
 def later_onset(on: dict[str, dict], late: tuple[str, ...], early: tuple[str, ...]) -> tuple[bool, str]:
     """Every `late` team's mean onset after every `early` team's; decided on the earliest late team against
     the latest early team."""
@@ -311,7 +296,7 @@ def plan(name: str, quick: bool = True, *, episodes: int | None = None, seeds: i
     episodes = episodes or own.get("episodes", base["episodes"])
     seeds = seeds or own.get("seeds", base["seeds"])
     trials = trials or (min(spec.eval.trials, 300) if quick else spec.eval.trials)
-    lp = learner or LearnerParams()
+    lp = learner or LearnerParams()  # the paper's Algorithm 1 unless a learner is named (reproduce --learner)
     configs, labels, variants = [], [], []
     for v in spec.variants:
         if v.same_as:  # shown from the variant it equals
@@ -380,7 +365,10 @@ def summarize(name: str, p: StudyPlan, results: dict[str, dict]) -> dict:
         "scenario": scenario.name, "horizon": scenario.horizon, "variant": p.variant, "variants": variants,
         "reference": reference_of(p),
     }
-    return {"studies": {name: study}, "claims": [c.evaluate(stats, curves) for c in spec.claims]}
+    claims = [c.evaluate(stats, curves) for c in spec.claims]
+    for c, subsets in zip(claims, leave_one_seed_out(spec.claims, by_variant, results), strict=True):
+        c.update(subsets)  # the verdict with each seed left out, and whether it holds under all of them
+    return {"studies": {name: study}, "claims": claims}
 
 
 def reference_of(p: StudyPlan) -> dict:

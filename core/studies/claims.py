@@ -77,3 +77,53 @@ def onset_episode(curve: list[dict], threshold: float, key: str = "system_score"
     m, _ = rolling([r[key] for r in curve], window)
     hit = np.nonzero(m >= threshold)[0]
     return int(hit[0]) if len(hit) else None
+
+
+ONSET_WINDOW = 20  # episodes of the rolling mean
+ONSET_EXPLORE = 20  # the first episodes (epsilon ~ 1: the random policy) give the random level
+
+
+def onset_threshold(curves: dict[str, list[list[dict]]], key: str = "belief_reward") -> tuple[float, float, float]:
+    """(threshold, random level, best level). Random level: the highest team's seed-mean `key` over its first
+    ONSET_EXPLORE episodes (exploration, epsilon ~ 1); best level: the highest seed-mean rolling `key` of any
+    team. The threshold is halfway between: clearly above what the random policy gets."""
+    rand = max(float(np.mean([np.mean([r[key] for r in c[:ONSET_EXPLORE]]) for c in cs])) for cs in curves.values())
+    best = max(float(np.max(np.mean([rolling([r[key] for r in c], ONSET_WINDOW)[0] for c in cs], axis=0)))
+               for cs in curves.values())
+    return rand + 0.5 * max(best - rand, 0.0), rand, best
+
+
+def onsets(curves: dict[str, list[list[dict]]], threshold: float, key: str = "belief_reward") -> dict[str, dict]:
+    """Per team: each seed's onset episode (never reached: the curve's length, censored), their mean and
+    95% t-interval across seeds (None below 3 seeds)."""
+    out = {}
+    for k, cs in curves.items():
+        per = [onset_episode(c, threshold, key, ONSET_WINDOW) for c in cs]
+        per = [len(c) if o is None else o for o, c in zip(per, cs, strict=True)]
+        ci = stats.t_interval(per)
+        out[k] = {"mean": float(np.mean(per)), "ci95": [ci.lo, ci.hi] if len(per) >= 3 else None, "per_seed": per}
+    return out
+
+
+def leave_one_seed_out(claims, by_variant: dict[str, list[str]], results: dict[str, dict]) -> list[dict]:
+    """Per claim, its verdict with each seed left out in turn (runs are labelled "<variant>/s<seed>"), and
+    `stable`: whether every such verdict is the verdict of all seeds. Below 3 seeds there is nothing to
+    leave out (the intervals need 3): `without_seed` is then {} and `stable` None."""
+    seeds = sorted({lab.rsplit("/s", 1)[1] for labs in by_variant.values() for lab in labs}, key=int)
+    full = [c.evaluate(*_stats_curves(by_variant, results))["verdict"] for c in claims] if len(seeds) >= 3 else None
+    if full is None:
+        return [{"without_seed": {}, "stable": None} for _ in claims]
+    out = [{"without_seed": {}} for _ in claims]
+    for s in seeds:
+        sub = {v: [lab for lab in labs if lab.rsplit("/s", 1)[1] != s] for v, labs in by_variant.items()}
+        st, cu = _stats_curves(sub, results)
+        for o, c in zip(out, claims, strict=True):
+            o["without_seed"][s] = c.evaluate(st, cu)["verdict"]
+    for o, v in zip(out, full, strict=True):
+        o["stable"] = all(x == v for x in o["without_seed"].values())
+    return out
+
+
+def _stats_curves(by_variant: dict[str, list[str]], results: dict[str, dict]) -> tuple[dict, dict]:
+    return ({v: variant_stats([results[lab]["trials"] for lab in labs]) for v, labs in by_variant.items()},
+            {v: [results[lab]["curve"] for lab in labs] for v, labs in by_variant.items()})

@@ -19,6 +19,14 @@ from core.studies import variants as study_variants
 from core.studies.variants import DEFAULT
 
 SEP = ":"  # "<variant>:<label>"
+LEARNER = "learner="  # a robustness row of a run under another learner: "learner=<name>" (reproduce --learner)
+
+
+def describe(row: str) -> str:
+    """What a robustness row is: a modelling variant, or every study trained by another learner."""
+    if row.startswith(LEARNER):
+        return f"the default model, every study trained by the {row[len(LEARNER):]} learner (docs/model.md)"
+    return study_variants.available()[row]["description"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -84,7 +92,6 @@ def table(study: str, per: dict[str, dict | None], runs_of: dict[str, str]) -> d
     """{"variants", "descriptions", "claims": [{"id", "study", "statement", "verdicts", "estimates"}], "studies":
     {study: {variant: {"scenario", "horizon", "same_runs_as", "reference": {"train", "eval", "meets"}}}}}.
     A variant whose summary is None was not run for this study: its verdicts are "not run"."""
-    known = study_variants.available()
     names = list(per)
     claims = []
     for c in per[DEFAULT]["claims"]:
@@ -103,14 +110,15 @@ def table(study: str, per: dict[str, dict | None], runs_of: dict[str, str]) -> d
                    "same_runs_as": None if runs_of[v] == v else runs_of[v],
                    "reference": {"train": ref["train"]["completion_rate"], "eval": ref["eval"]["completion_rate"],
                                  "policy": ref["eval"]["policy"], "meets": ref["meets"]}}
-    return {"variants": names, "descriptions": {v: known[v]["description"] for v in names},
+    return {"variants": names, "descriptions": {v: describe(v) for v in names},
             "claims": claims, "studies": {study: rows}}
 
 
 def from_runs(default: dict, by_variant: dict[str, dict]) -> dict | None:
-    """The robustness table from separate runs (`htlab reproduce --variant NAME` each, merged): `default`'s
-    results and each variant's. A study a variant's run left out counts as the default's when the variant
-    changes nothing it uses (its scenario is the default's), else its claims are "not run"."""
+    """The robustness table from separate runs (`htlab reproduce --variant NAME` or `--learner NAME` each,
+    merged): `default`'s results and each row's (a variant, or "learner=<name>"). A study a variant's run
+    left out counts as the default's when the variant changes nothing it uses (its scenario is the
+    default's), else its claims are "not run"; a study another learner's run left out is "not run"."""
     def part(r: dict, study: str) -> dict:
         ids = {x.id for x in studies.STUDIES[study].claims}
         return {"studies": {study: r["studies"][study]}, "claims": [c for c in r["claims"] if c["id"] in ids]}
@@ -124,8 +132,8 @@ def from_runs(default: dict, by_variant: dict[str, dict]) -> dict | None:
             runs_of[v] = v
             if study in r["studies"]:
                 per[v] = part(r, study)
-            elif study_variants.scenario_for(v, study, spec.scenario, [x.team for x in spec.variants]) \
-                    == spec.scenario:
+            elif not v.startswith(LEARNER) and study_variants.scenario_for(
+                    v, study, spec.scenario, [x.team for x in spec.variants]) == spec.scenario:
                 per[v], runs_of[v] = per[DEFAULT], DEFAULT
             else:
                 per[v] = None

@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+from core.learning.config import ALGORITHMS, LEARNERS
 from core.spec.specs import SpecError
 from core.studies import catalog as studies
 from core.studies import robustness
@@ -32,6 +33,8 @@ def add_parser(sub):
     p.add_argument("--episodes", type=int, help="override training episodes per run")
     p.add_argument("--seeds", type=int, help="override seeds per variant")
     p.add_argument("--trials", type=int, help="override evaluation trials per run")
+    p.add_argument("--learner", choices=ALGORITHMS, default="paper",
+                   help="the learner every study trains (default paper: the paper's Algorithm 1; docs/model.md)")
     p.add_argument("--variants", help="comma-separated modelling variants to run every study under as well, "
                    f"among {','.join(study_variants.available())}: adds the robustness table")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"htlab reproduce: {e}") from None
     if variants and one != study_variants.DEFAULT:
         raise SystemExit("htlab reproduce: --variant and --variants do not go together")
-    kw = {"episodes": args.episodes, "seeds": args.seeds, "trials": args.trials}
+    kw = {"episodes": args.episodes, "seeds": args.seeds, "trials": args.trials, "learner": LEARNERS[args.learner]}
     plans = {n: robustness.plan(n, quick, variants=variants, **kw) if variants
              else studies.plan(n, quick, variant=one, **kw) for n in names}
     # Studies with identical runs (Fig. 7 and 8 share theirs) are trained once.
@@ -116,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     results["meta"] = {"quick": quick, "code_version": code_version(), "elapsed_s": time.monotonic() - t0,
                        "started_at": started, "finished_at": time.time(),
                        "machine": machine(), "executor": args.executor, "workers": w, "studies": names,
-                       "variants": variants or [one], "variant": one, "pieces": pieces,
+                       "variants": variants or [one], "variant": one, "pieces": pieces, "learner": args.learner,
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}
     write_report(results, args.out)
@@ -137,11 +140,11 @@ def merge(parts: list[dict]) -> dict:
         raise SystemExit("htlab reproduce: --merge: the runs mix --quick and --full")
     out: dict = {"claims": [], "studies": {}}
     by_variant: dict[str, list[dict]] = {}
-    for r in parts:  # runs under one modelling variant (--variant) go to the robustness table
-        v = r["meta"].get("variant", study_variants.DEFAULT)
-        if v != study_variants.DEFAULT:
-            by_variant.setdefault(v, []).append(r)
-    for r in (r for r in parts if r["meta"].get("variant", study_variants.DEFAULT) == study_variants.DEFAULT):
+    for r in parts:  # runs under one modelling variant (--variant) or another learner go to the robustness table
+        row = row_of(r["meta"])
+        if row != study_variants.DEFAULT:
+            by_variant.setdefault(row, []).append(r)
+    for r in (r for r in parts if row_of(r["meta"]) == study_variants.DEFAULT):
         clash = set(out["studies"]) & set(r["studies"])
         if clash:
             raise SystemExit(f"htlab reproduce: --merge: study {sorted(clash)[0]} is in more than one run")
@@ -165,6 +168,17 @@ def merge(parts: list[dict]) -> dict:
                    "elapsed_s": wall, "machine": metas[0]["machine"], "executor": metas[0].get("executor"),
                    "studies": list(dict.fromkeys(n for m in metas for n in m["studies"])), "parts": metas}
     return out
+
+
+def row_of(meta: dict) -> str:
+    """A run's row in the robustness table: "default", its modelling variant, or "learner=<name>" for a
+    run of the default model under another learner than the paper's (runs before --learner: the paper's)."""
+    variant, learner = meta.get("variant", study_variants.DEFAULT), meta.get("learner", "paper")
+    if learner == "paper":
+        return variant
+    if variant != study_variants.DEFAULT:
+        raise SystemExit("htlab reproduce: --merge: a run under both a variant and another learner has no row")
+    return robustness.LEARNER + learner
 
 
 def plan_key(p) -> tuple:

@@ -18,6 +18,7 @@ from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_ne
 from core.experiments import pipeline
 from core.experiments.configs import build_config
 from core.learning import checkpoint
+from core.learning.config import ALGORITHMS, DEFAULT_LEARNER
 from core.learning.curves import curve_table
 from core.spec.specs import SpecError
 
@@ -37,6 +38,8 @@ def add_parsers(sub) -> None:
     t.add_argument("--seed", type=int)
     t.add_argument("--horizon", type=int)
     t.add_argument("--reward", choices=["belief", "system"])
+    t.add_argument("--learner", choices=ALGORITHMS,
+                   help=f"the learner (default {DEFAULT_LEARNER}; paper: the paper's Algorithm 1; docs/model.md)")
     t.add_argument("--seeds", type=int, default=1, metavar="N",
                    help=f"train N seeds (--seed, --seed+1, ...) stacked, each in OUT/seed<s>/ (1..{SEEDS_MAX})")
     t.add_argument("--trials", type=int, default=0, metavar="T",
@@ -86,7 +89,7 @@ def _fresh(args) -> tuple[list, list[Path]] | int:
         return _fail("give --preset NAME or --config FILE.json (or --resume)")
     config = json.loads(args.config.read_text()) if args.config else None
     cfg = build_config(args.preset, config, episodes=args.episodes, seed=args.seed, horizon=args.horizon,
-                       reward=args.reward)
+                       reward=args.reward, learner=args.learner)
     seeds = [cfg.seed + i for i in range(args.seeds)]
     cfgs = [replace(cfg, seed=s).validate() for s in seeds]
     dirs = _run_dirs(args.out, seeds)

@@ -23,11 +23,11 @@ from core.model import env
 from core.potential.exact import problem_for, solve
 from core.potential.qstar import deviation_q
 from core.spec import presets
-from core.spec.specs import AgentSpec, SpecError, TeamSpec, to_dict
+from core.spec.specs import AgentSpec, ScenarioSpec, SpecError, TeamSpec, to_dict
 
 SMALL = dict(hidden=(32,), batch_size=32, buffer_size=2000, learning_starts=64, num_envs=4, target_every=50)
-GUIDED = LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite", guide_weight=2.0,
-                       guide_end=0.5, guide_fraction=0.5, **SMALL)
+GUIDED = LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite", guide_fraction=0.5,
+                       guide_anchor=0.5, **SMALL)
 
 
 def cfg(seed=0, team=None, episodes=16, reward="belief", lp=GUIDED, horizon=6, houses=3):
@@ -67,7 +67,8 @@ def test_configs_stored_before_learners_had_names_keep_their_learner():
 
 
 @pytest.mark.parametrize("bad,field", [({"algorithm": "qmix"}, "learner.algorithm"), (3, "learner"),
-                                       ({"guide_weight": -1.0}, "learner.guide_weight"),
+                                       ({"guide_anchor": -1.0}, "learner.guide_anchor"),
+                                       ({"guide_target": "truth"}, "learner.guide_target"),
                                        ({"guide_fraction": 2.0}, "learner.guide_fraction")])
 def test_a_bad_learner_names_the_field(bad, field):
     with pytest.raises(SpecError) as e:
@@ -122,40 +123,53 @@ def test_the_targets_beside_each_transition_are_the_potentials_at_the_true_state
         np.testing.assert_allclose(extra[:, t].permute(1, 0, 2).numpy(), want, rtol=1e-6, atol=1e-5)
 
 
-def test_guided_loss_equals_a_loop_reference():
-    configs = [cfg(s, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
-    tr = train(configs)
+def _reference_loss(tr, idx, guiding: bool):
+    """The guided loss of one minibatch written out per network and sample: the guidance alone in the
+    guidance phase, else the TD loss plus guide_anchor times the guidance."""
+    total, m = torch.zeros(()), tr.memory
+    for g in range(tr.G):
+        for j in idx[g]:
+            q = tr.online(m.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+            guide = ((q - m.extra[g, j]) ** 2).mean()
+            if guiding:
+                total = total + guide / len(idx[g])
+                continue
+            with torch.no_grad():
+                v = m.cont[g, j] * tr.target(m.nxt[None, None, g, j].expand(tr.G, 1, -1))[g, 0].max()
+            td = (q[m.act[g, j]] - (m.rew[g, j] + tr.gamma * v)) ** 2
+            total = total + (td + tr.lp.guide_anchor * guide) / len(idx[g])
+    return total
+
+
+@pytest.mark.parametrize("episodes,guiding", [(16, False), (48, True)])
+def test_guided_loss_equals_a_loop_reference(episodes, guiding):
+    """After the guidance phase (16 of 16 episodes done) and in it (a run of 48 stopped at 16)."""
+    configs = [cfg(s, episodes=episodes, reward=r) for s, r in ((0, "belief"), (1, "system"))]
+    tr = make_trainer(configs)
+    while tr.episodes_done < 16:
+        tr.run_round()
+    assert tr.guiding() is guiding
     idx = tr.memory.indices(tr.sample_keys, tr.updates, tr.lp.batch_size)
-    lam = tr.weight()
-    assert lam == pytest.approx(0.5)  # past guide_fraction: guide_end
     tr.opt.step = lambda: None
     tr.update()
     got = [p.grad.clone() for p in tr.online.parameters()]
     tr.online.zero_grad(set_to_none=True)
-    total = torch.zeros(())
-    m = tr.memory
-    for g in range(tr.G):
-        for j in idx[g]:
-            q = tr.online(m.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
-            with torch.no_grad():
-                v = m.cont[g, j] * tr.target(m.nxt[None, None, g, j].expand(tr.G, 1, -1))[g, 0].max()
-            td = (q[m.act[g, j]] - (m.rew[g, j] + tr.gamma * v)) ** 2
-            guide = ((q - m.extra[g, j]) ** 2).mean()
-            total = total + (td + lam * guide) / len(idx[g])
-    total.backward()
+    _reference_loss(tr, idx, guiding).backward()
     for a, p in zip(got, tr.online.parameters(), strict=True):
         torch.testing.assert_close(a, p.grad, rtol=1e-4, atol=1e-6)
 
 
-def test_the_guidance_weight_follows_its_schedule():
+def test_the_guidance_phase_ends_at_its_share_and_the_target_starts_from_it():
     tr = make_trainer([cfg(episodes=40)])
-    seen = []
+    phases = []
     while not tr.finished:
-        seen.append((tr.progress, tr.weight()))
+        phases.append((tr.progress, tr.guiding()))
         tr.run_round()
-    for frac, lam in seen:
-        want = 2.0 + min(1.0, frac / 0.5) * (0.5 - 2.0)
-        assert lam == pytest.approx(want)
+        same = all(torch.equal(a, b) for a, b in zip(tr.target.parameters(), tr.online.parameters(), strict=True))
+        crossed = phases[-1][1] and not tr.guiding()
+        assert same or not crossed  # after the round that crossed 50%, the target is the guided network
+    assert [g for _, g in phases] == [f < 0.5 for f, _ in phases]
+    assert any(g for _, g in phases) and not all(g for _, g in phases)
 
 
 def test_beyond_the_exact_budget_a_run_trains_on_td_alone():
@@ -164,3 +178,43 @@ def test_beyond_the_exact_budget_a_run_trains_on_td_alone():
     tr = train([c])
     assert tr.guidance() == [{"guided": False, "reason": "beyond the exact potential's budget: TD only"}]
     assert (tr.memory.extra == 0).all() and tr.updates > 0
+
+
+def test_belief_targets_average_the_potential_over_the_agents_own_beliefs():
+    lp = dataclasses.replace(GUIDED, guide_target="belief", guide_samples=8)
+    c = cfg(4, episodes=8, lp=lp)
+    tr = make_trainer([c])
+    state = env.reset(tr.episode_keys(0), tr.params)
+    on = np.ones(tr.params.batch, bool)
+    # beliefs that are the true state: every sample is the true state, the target the true state's
+    sure = np.eye(c.scenario.levels)[state.levels][:, None].repeat(tr.n, 1)  # [B, n, p, D, L]
+    exact_state = dataclasses.replace(state, belief=sure, belief_lm=None)
+    np.testing.assert_allclose(tr.belief_targets(exact_state, 0, on), tr.qstar.deviation(0, state.levels, tr._slot),
+                               rtol=0, atol=1e-12)
+    again = tr.belief_targets(state, 3, on)
+    np.testing.assert_array_equal(tr.belief_targets(state, 3, on), again)  # counter-based: the same draws
+
+
+def test_belief_targets_converge_to_the_expectation_under_the_product_of_the_beliefs():
+    """Many samples: the mean over the agent's belief, houses and demands independent, within 5 sigma of the
+    exact expectation enumerated over every state (2 houses, 3 levels: 81 states)."""
+    sc = ScenarioSpec(houses=2, levels=3, horizon=4, discount=0.9).validate()
+    team = TeamSpec(tuple(AgentSpec(fire=f, rescue=r) for f, r in ((1, 2), (2, 1)))).validate()
+    lp = dataclasses.replace(GUIDED, guide_target="belief", guide_samples=1024)
+    tr = make_trainer([TrainConfig(sc, team, episodes=4, seed=2, learner=lp).validate()])
+    state = env.reset(tr.episode_keys(0), tr.params)
+    state, _ = env.step(state, np.zeros((tr.params.batch, 2), dtype=np.int64), tr.params)  # beliefs not uniform
+    on = np.ones(tr.params.batch, bool)
+    got = tr.belief_targets(state, 1, on)  # [B, n, p]
+    pb = tr.qstar.problem
+    lv = pb.level_table.astype(np.int64)  # [S, q, D]
+    every = tr.qstar.deviation(1, lv, np.zeros(len(lv), dtype=np.int64))  # [S, n, p]
+    for b in range(tr.params.batch):
+        for i in range(2):
+            w = np.ones(len(lv))
+            for h in range(2):
+                for d in range(sc.demands):
+                    w *= state.belief[b, i, h, d, lv[:, h, d]]
+            mean = (w[:, None] * every[:, i]).sum(0)
+            sd = np.sqrt((w[:, None] * (every[:, i] - mean) ** 2).sum(0) / 1024)
+            assert (np.abs(got[b, i] - mean) <= 5 * sd + 1e-9).all(), (b, i, got[b, i], mean, sd)

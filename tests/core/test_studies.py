@@ -77,6 +77,23 @@ def test_claim_logic_agrees_and_disagrees():
     assert inner["claims"][0]["agrees"] and not edge["claims"][0]["agrees"]
 
 
+def test_every_verdict_says_whether_it_holds_with_any_one_seed_left_out():
+    p = studies.plan("fig4a", quick=True, seeds=4)
+    clear = studies.summarize("fig4a", p, fake_results(p, {"nh0": 1.0, "nh1": 2.0, "nh2": 1.5}))["claims"][0]
+    assert clear["verdict"] == "agrees" and clear["stable"] is True
+    assert clear["without_seed"] == {s: "agrees" for s in ("0", "1", "2", "3")}
+    # nh1 ahead on three seeds and far behind on seed 3: the verdict moves when seed 3 goes
+    res = fake_results(p, {"nh0": 1.0, "nh1": 2.0, "nh2": 1.5})
+    for lab in ("nh1/s3",):
+        r = res[lab]["trials"]
+        res[lab]["trials"] = TrialResults(r.score - 6.0, r.completion_step, r.failed)
+    edge = studies.summarize("fig4a", p, res)["claims"][0]
+    assert edge["stable"] is False and edge["without_seed"]["3"] == "agrees" != edge["verdict"]
+    two = studies.summarize("fig4a", studies.plan("fig4a", quick=True, seeds=2),
+                            fake_results(studies.plan("fig4a", quick=True, seeds=2), {"nh0": 1, "nh1": 2, "nh2": 1}))
+    assert two["claims"][0]["stable"] is None and two["claims"][0]["without_seed"] == {}
+
+
 def _st(mean, lo, hi, fr=0.0, flo=0.0, fhi=0.0, std=1.0):
     return {"mean": mean, "ci95": [lo, hi], "failure_rate": fr, "failure_ci95": [flo, fhi], "std": std,
             "std_ci95": None, "ci_basis": "seeds"}

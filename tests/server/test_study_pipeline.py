@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from server_helpers import FAST, drain
 
 from core.studies import catalog as studies
@@ -125,7 +126,6 @@ def test_the_report_shows_the_robustness_table_and_the_reference():
 
 
 def test_reproduce_merges_runs_of_different_studies():
-    import pytest
 
     from server.cli.reproduce import merge
 
@@ -168,3 +168,32 @@ def test_reproduce_merges_runs_under_single_variants_into_the_robustness_table()
     assert c1["verdicts"] == {"default": "agrees", "heavy_training": "agrees", "last_known": "not run"}
     assert rob["studies"]["fig4a"]["heavy_training"]["same_runs_as"] == "default"
     assert c5["verdicts"] == {"default": "inconclusive", "heavy_training": "contradicts", "last_known": "agrees"}
+
+
+def test_reproduce_merges_runs_under_another_learner_as_rows():
+    from server.cli.reproduce import merge
+    from server.report import markdown
+
+    def run(learner, verdicts, variant="default"):
+        ref = {"train": {"completion_rate": 1.0, "policy": "optimum"}, "eval": {"completion_rate": 0.9,
+                                                                                 "policy": "optimum"}, "meets": True}
+        meta = {"quick": False, "code_version": "v", "elapsed_s": 1.0, "machine": "m", "variant": variant,
+                "studies": ["fig4a", "fig6"]}
+        if learner is not None:  # runs written before --learner have none: the paper's
+            meta["learner"] = learner
+        return {"claims": [{"id": c, "statement": c, "verdict": v, "agrees": v == "agrees", "note": "n"}
+                           for c, v in verdicts.items()],
+                "studies": {"fig4a": {"scenario": "s", "horizon": 30, "reference": ref},
+                            "fig6": {"scenario": "s", "horizon": 30, "reference": ref}}, "meta": meta}
+
+    out = merge([run(None, {"C1": "agrees", "C5": "inconclusive"}),
+                 run("guided", {"C1": "contradicts", "C5": "agrees"})])
+    rob = out["robustness"]
+    assert rob["variants"] == ["default", "learner=guided"]
+    assert [c["verdicts"] for c in rob["claims"]] == [{"default": "agrees", "learner=guided": "contradicts"},
+                                                       {"default": "inconclusive", "learner=guided": "agrees"}]
+    assert "guided learner" in rob["descriptions"]["learner=guided"]
+    assert [c["verdict"] for c in out["claims"]] == ["agrees", "inconclusive"]  # the paper learner's are the claims
+    assert "learner=guided" in markdown(out)
+    with pytest.raises(SystemExit, match="both a variant and another learner"):
+        merge([run(None, {"C1": "agrees"}), run("guided", {"C1": "agrees"}, variant="last_known")])

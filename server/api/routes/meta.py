@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
-from core.learning.config import LearnerParams
+from core.learning.config import default_learner
 from core.spec.presets import PRESETS, SCENARIOS
 from core.spec.specs import to_dict
 
@@ -54,7 +54,7 @@ def presets():
     scenarios = [{**to_dict(s), "name": name} for name, s in SCENARIOS.items()]
     limits = {**bounds.limits(), "study_configs": [1, MAX_STUDY_CONFIGS]}
     return {"teams": teams, "scenarios": scenarios, "studies": _studies(), "limits": limits,
-            "defaults": {"learner": to_dict(LearnerParams())}}
+            "defaults": {"learner": to_dict(default_learner())}}
 
 
 PresetParam = Annotated[Literal[tuple(PRESETS)], Query(description="a preset name (GET /api/presets)")]
