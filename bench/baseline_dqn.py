@@ -10,7 +10,7 @@ a hard target copy every `target_every` updates.
 It is meant to be honest, not a straw man: the replay memory is preallocated numpy
 (no Python lists of tuples), action selection runs under `torch.no_grad()`, tensors
 are made with `torch.from_numpy` (no copies), and the hyperparameters are the batched
-learner's own (core.learning.learner.LearnerParams), so both do the same work per update.
+learner's own (core.learning.config.LearnerParams), so both do the same work per update.
 What it does not do is what standard tools do not do: batch agents, episodes or
 teams into one array operation.
 """
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from core.learning.learner import LearnerParams
+from core.learning.config import LearnerParams
 from core.learning.qnet import StackedMLP
 from core.model.pettingzoo_env import HTParallelEnv
 from core.spec.specs import ScenarioSpec, TeamSpec

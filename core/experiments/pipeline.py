@@ -39,7 +39,9 @@ from core.evaluation.evaluate import (
     report,
 )
 from core.evaluation.evaluate import summarize as trial_summary
-from core.learning.learner import LearnerParams, TrainConfig, Trainer, stack_key
+from core.learning.config import LearnerParams, TrainConfig, default_learner, stack_key
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 from core.spec.specs import ScenarioSpec, TeamSpec
 
 # a baseline's fields in a summary; completion_score: the same score with system_w = 0 (completion only)
@@ -159,7 +161,7 @@ def grid(teams: Mapping[str, TeamSpec], scenarios: Mapping[str, ScenarioSpec], s
          name: str = "grid", **kw) -> Plan:
     """Teams x scenarios x seeds. A variant is `team` (or `team@scenario` with several scenarios); a run
     `<variant>/s<seed>`."""
-    lp = learner or LearnerParams()
+    lp = learner or default_learner()
     configs, labels, variants = [], [], []
     for sname, sc in scenarios.items():
         for tname, team in teams.items():
@@ -193,7 +195,7 @@ def start(configs: list[TrainConfig], hooks: Hooks | None = None) -> tuple[Train
     """The group's Trainer, resumed by `hooks.resume` when it can (then with the episode its checkpoints
     were saved at), else fresh (None)."""
     trainer = hooks.resume(configs) if hooks and hooks.resume else None
-    return (Trainer(configs), None) if trainer is None else (trainer, trainer.episodes_done)
+    return (make_trainer(configs), None) if trainer is None else (trainer, trainer.episodes_done)
 
 
 def train(trainer: Trainer, hooks: Hooks | None = None, saved_at: int | None = None) -> Trainer:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 from core.evaluation.evaluate import EvalConfig
-from core.learning.learner import TrainConfig
+from core.learning.config import TrainConfig
 from core.spec.specs import ScenarioSpec, SpecError
 
 MAX_ENV_STEPS_PER_RUN = 5_000_000  # episodes x horizon

@@ -26,7 +26,7 @@ import time
 from typing import TYPE_CHECKING
 
 from core.experiments import pipeline
-from core.learning.learner import config_from_dict
+from core.learning.config import config_from_dict
 
 from ..jobs.context import JobContext, StorageContext
 from ..jobs.units import Progress

@@ -25,7 +25,9 @@ import pickle
 from pathlib import Path
 
 from core.learning import checkpoint
-from core.learning.learner import TrainConfig, Trainer, config_from_dict
+from core.learning.config import TrainConfig, config_from_dict
+from core.learning.learner import make_trainer
+from core.learning.trainer import Trainer
 
 from .context import one_line
 
@@ -84,7 +86,7 @@ def resume(dirs: list[Path], run_ids: list[int], configs: list[TrainConfig],
         if len(eps) > 1:
             raise Unusable(f"the checkpoints of the stacked group are at different episodes "
                            f"({', '.join(map(str, eps))})")
-        trainer = Trainer(configs)
+        trainer = make_trainer(configs)
         for k, (d, rid) in enumerate(zip(dirs, run_ids, strict=True)):
             try:
                 st = checkpoint.load_state(d)

@@ -6,7 +6,7 @@ request within that bound; the job's `result` is exactly what the request would 
 from __future__ import annotations
 
 from core.evaluation.evaluate import EvalConfig, potential_report
-from core.learning.learner import TrainConfig, config_from_dict
+from core.learning.config import TrainConfig, config_from_dict
 
 from .context import JobContext
 from .units import eval_from_dict

@@ -77,6 +77,23 @@ def test_claim_logic_agrees_and_disagrees():
     assert inner["claims"][0]["agrees"] and not edge["claims"][0]["agrees"]
 
 
+def test_every_verdict_says_whether_it_holds_with_any_one_seed_left_out():
+    p = studies.plan("fig4a", quick=True, seeds=4)
+    clear = studies.summarize("fig4a", p, fake_results(p, {"nh0": 1.0, "nh1": 2.0, "nh2": 1.5}))["claims"][0]
+    assert clear["verdict"] == "agrees" and clear["stable"] is True
+    assert clear["without_seed"] == {s: "agrees" for s in ("0", "1", "2", "3")}
+    # nh1 ahead on three seeds and far behind on seed 3: the verdict moves when seed 3 goes
+    res = fake_results(p, {"nh0": 1.0, "nh1": 2.0, "nh2": 1.5})
+    for lab in ("nh1/s3",):
+        r = res[lab]["trials"]
+        res[lab]["trials"] = TrialResults(r.score - 6.0, r.completion_step, r.failed)
+    edge = studies.summarize("fig4a", p, res)["claims"][0]
+    assert edge["stable"] is False and edge["without_seed"]["3"] == "agrees" != edge["verdict"]
+    two = studies.summarize("fig4a", studies.plan("fig4a", quick=True, seeds=2),
+                            fake_results(studies.plan("fig4a", quick=True, seeds=2), {"nh0": 1, "nh1": 2, "nh2": 1}))
+    assert two["claims"][0]["stable"] is None and two["claims"][0]["without_seed"] == {}
+
+
 def _st(mean, lo, hi, fr=0.0, flo=0.0, fhi=0.0, std=1.0):
     return {"mean": mean, "ci95": [lo, hi], "failure_rate": fr, "failure_ci95": [flo, fhi], "std": std,
             "std_ci95": None, "ci_basis": "seeds"}
@@ -168,16 +185,17 @@ def test_fig6_full_trains_on_completion_and_fig78_have_u0():
 
 def test_completion_reward_is_the_system_reward_with_system_w_0():
     # two stacked runs on the same episodes and random actions: one on the system reward, one on "completion"
-    from core.learning.learner import LearnerParams, TrainConfig, Trainer
+    from core.learning.config import LearnerParams, TrainConfig
+    from core.learning.learner import make_trainer
     from core.spec.presets import DISASTER_RELIEF, uniform_team
 
     lp = LearnerParams(eps_start=1.0, eps_end=1.0, num_envs=64, learning_starts=10**6)
     cfgs = [TrainConfig(DISASTER_RELIEF, uniform_team(3), episodes=64, seed=0, reward=r, learner=lp).validate()
             for r in ("system", "completion")]
-    tr = Trainer(cfgs)
+    tr = make_trainer(cfgs)
     tr.run_round()
     n = tr.n
-    sys_r, comp_r = tr.buf_rew[:n, :tr.buf_size].numpy(), tr.buf_rew[n:2 * n, :tr.buf_size].numpy()
+    sys_r, comp_r = tr.memory.rew[:n, :tr.memory.size].numpy(), tr.memory.rew[n:2 * n, :tr.memory.size].numpy()
     assert ((sys_r > 0) & (sys_r < 1)).any() and (sys_r >= 1).any()  # both partial credit and completions occur
     np.testing.assert_array_equal(comp_r, (sys_r >= 1).astype(np.float32))
 
