@@ -37,6 +37,7 @@ HORIZONS = ("infinite", "finite")
 # One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
 ALGORITHMS = ("paper", "vdn", "guided")
 GUIDE_TARGETS = ("state", "belief")
+GUIDE_LOSSES = ("all", "centered")
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,11 @@ class LearnerParams:
     # states drawn from the agent's own belief (the planner's values, estimated; core/learning/guided.py).
     guide_target: str = "state"
     guide_samples: int = 16
+    # guided only: "all": the squared error of every house's Q against its target; "centered": of the
+    # differences between houses only (each side minus its mean over the houses), which is all the argmax
+    # reads, so the TD phase can move the values' level to the training reward's scale without the guidance
+    # holding it at the potential's.
+    guide_loss: str = "all"
 
     def validate(self, prefix: str = "learner") -> LearnerParams:
         hidden = self.hidden
@@ -102,6 +108,7 @@ class LearnerParams:
             guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),
             guide_target=_choice(f"{prefix}.guide_target", self.guide_target, GUIDE_TARGETS),
             guide_samples=_int(f"{prefix}.guide_samples", self.guide_samples, 1, 1024),
+            guide_loss=_choice(f"{prefix}.guide_loss", self.guide_loss, GUIDE_LOSSES),
         ).check(prefix)
 
     def _inputs(self, prefix: str) -> tuple[str, ...]:

@@ -112,5 +112,9 @@ class GuidedDQN(Trainer):
         return self.td_error(q, batch.rew + self.gamma * v_next).mean(dim=1)
 
     def guide_loss(self, q_all: torch.Tensor, batch: Batch) -> torch.Tensor:
-        """[G] each network's squared error against the potential's values of every house, not only the one taken."""
-        return ((q_all - batch.extra) ** 2).mean(dim=(1, 2))
+        """[G] each network's squared error against the potential's values of every house, not only the one
+        taken ("centered": of the differences between its houses only)."""
+        d = q_all - batch.extra
+        if self.lp.guide_loss == "centered":
+            d = d - d.mean(dim=-1, keepdim=True)
+        return (d**2).mean(dim=(1, 2))

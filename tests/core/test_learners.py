@@ -69,7 +69,8 @@ def test_configs_stored_before_learners_had_names_keep_their_learner():
 @pytest.mark.parametrize("bad,field", [({"algorithm": "qmix"}, "learner.algorithm"), (3, "learner"),
                                        ({"guide_anchor": -1.0}, "learner.guide_anchor"),
                                        ({"guide_target": "truth"}, "learner.guide_target"),
-                                       ({"guide_fraction": 2.0}, "learner.guide_fraction")])
+                                       ({"guide_fraction": 2.0}, "learner.guide_fraction"),
+                                       ({"guide_loss": "some"}, "learner.guide_loss")])
 def test_a_bad_learner_names_the_field(bad, field):
     with pytest.raises(SpecError) as e:
         learner_from_dict(bad).validate()
@@ -130,7 +131,10 @@ def _reference_loss(tr, idx, guiding: bool):
     for g in range(tr.G):
         for j in idx[g]:
             q = tr.online(m.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
-            guide = ((q - m.extra[g, j]) ** 2).mean()
+            d = q - m.extra[g, j]
+            if tr.lp.guide_loss == "centered":
+                d = d - sum(d) / len(d)
+            guide = (d**2).mean()
             if guiding:
                 total = total + guide / len(idx[g])
                 continue
@@ -141,10 +145,12 @@ def _reference_loss(tr, idx, guiding: bool):
     return total
 
 
+@pytest.mark.parametrize("guide_loss", ["all", "centered"])
 @pytest.mark.parametrize("episodes,guiding", [(16, False), (48, True)])
-def test_guided_loss_equals_a_loop_reference(episodes, guiding):
+def test_guided_loss_equals_a_loop_reference(episodes, guiding, guide_loss):
     """After the guidance phase (16 of 16 episodes done) and in it (a run of 48 stopped at 16)."""
-    configs = [cfg(s, episodes=episodes, reward=r) for s, r in ((0, "belief"), (1, "system"))]
+    lp = dataclasses.replace(GUIDED, guide_loss=guide_loss)
+    configs = [cfg(s, episodes=episodes, reward=r, lp=lp) for s, r in ((0, "belief"), (1, "system"))]
     tr = make_trainer(configs)
     while tr.episodes_done < 16:
         tr.run_round()
