@@ -141,6 +141,14 @@ LEARNERS: dict[str, LearnerParams] = {
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
 }
 DEFAULT_LEARNER = "paper"  # until issue 22's criterion picks (docs/model.md)
+# One line each, for the composer's choice and GET /api/presets.
+LEARNER_DESCRIPTIONS: dict[str, str] = {
+    "paper": "the paper's Algorithm 1: independent DQN on each agent's own belief",
+    "vdn": "centralised training on the sum of the team's Q (VDN); each agent acts alone",
+    "guided": "each agent's Q first regressed on the exact potential's values (training only), then TD on "
+              "its own training reward; each agent acts alone",
+}
+assert set(LEARNER_DESCRIPTIONS) == set(LEARNERS)
 
 
 def default_learner() -> LearnerParams:

@@ -60,7 +60,7 @@ export function mount(root) {
       const tr = ctx.state.training;
       const sweep = ctx.state.sweep; // the varied fields stay across a preset load
       ctx.state = fromPreset(p, ctx.presets.scenarios, { episodes: tr.episodes, seeds: tr.seeds, seed: tr.seed,
-        evaluate: tr.evaluate, trials: tr.trials });
+        learner: tr.learner || "", evaluate: tr.evaluate, trials: tr.trials });
       if (sweep) ctx.state.sweep = sweep;
       ctx.errors.clearAll();
       renderAll();

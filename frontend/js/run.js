@@ -116,7 +116,7 @@ export function mount(root, { arg }) {
         h("dt", {}, "Demands"), h("dd", {}, `${sc.rescue ? "fire and rescue" : "fire"}, levels 0..${sc.levels - 1}, discount ${sc.discount}`),
         h("dt", {}, "Comm channel"), h("dd", {}, sc.comm.channel),
         h("dt", {}, "Training"), h("dd", {}, `${c.episodes} episodes, seed ${c.seed}, ${c.reward} reward`),
-        h("dt", {}, "Learner"), h("dd", {}, `hidden ${c.learner.hidden.join("×")}, lr ${c.learner.lr}, batch ${c.learner.batch_size}, `
+        h("dt", {}, "Learner"), h("dd", {}, `${c.learner.algorithm || "paper"}: hidden ${c.learner.hidden.join("×")}, lr ${c.learner.lr}, batch ${c.learner.batch_size}, `
           + `ε ${c.learner.eps_start}→${c.learner.eps_end}`),
         h("dt", {}, "Created"), h("dd", {}, stamp(run.created_at)))));
     fill(configActions, csvButton(() => ({

@@ -34,7 +34,8 @@ function aboutText(sec) {
 export function sweepBody(state) {
   const tr = state.training;
   const one = jobBody(state, Number.isInteger(tr.seed) ? tr.seed : 0);
-  const b = { kind: "sweep", config: { scenario: one.config.scenario, team: one.config.team, reward: tr.reward },
+  const b = { kind: "sweep", config: { scenario: one.config.scenario, team: one.config.team, reward: tr.reward,
+    ...(one.config.learner ? { learner: one.config.learner } : {}) },
     vary: varyBody(state), seeds: tr.seeds, seed: one.config.seed, episodes: tr.episodes, trials: tr.trials };
   if (one.preset) b.preset = one.preset;
   const lab = String(tr.label || "").trim();
@@ -69,12 +70,20 @@ export function jobBody(state, seedValue) {
       episodes: tr.episodes, seed: seedValue, reward: tr.reward,
     },
   };
+  if (tr.learner) b.config.learner = { algorithm: tr.learner }; // a named learner's fields, by its name
   if (state.preset && !state.modified) b.preset = state.preset;
   const lab = String(tr.label || "").trim();
   if (lab) b.label = lab;
   else if (!state.preset || state.modified) b.label = state.teamName ? String(state.teamName).slice(0, 64) : "custom";
   if (tr.evaluate) b.evaluation = { trials: tr.trials };
   return b;
+}
+
+/** The learner a job of this state trains with: the chosen one, else the server's default. */
+function learnerName(ctx, tr) {
+  if (tr.learner) return tr.learner;
+  const def = ((ctx.presets && ctx.presets.learners) || []).find((l) => l.default);
+  return def ? def.name : "default";
 }
 
 export function launchCard(ctx) {
@@ -104,7 +113,7 @@ export function launchCard(ctx) {
         + `${state.preset ? ` (${state.preset}${state.modified ? ", modified" : ""})` : ""}`),
       h("dt", {}, "Scenario"), h("dd", {}, `${sc.houses} houses${sc.auxiliary ? ` + ${sc.auxiliary} aux` : ""}, horizon ${sc.horizon}`
         + `${sc.initial === "heavy" ? ", heavy" : ""}${sc.sudden_event ? `, event @${sc.sudden_event}` : ""}`),
-      h("dt", {}, "Training"), h("dd", {}, `${tr.episodes} episodes, ${tr.reward} reward`),
+      h("dt", {}, "Training"), h("dd", {}, `${tr.episodes} episodes, ${tr.reward} reward, ${learnerName(ctx, tr)} learner`),
       h("dt", {}, "Seeds"), h("dd", {}, sweepSize(state) ? `${seedsText(tr.seeds, tr.seed).replace(/ \(\d+ jobs\)$/, "")} per point`
         : seedsText(tr.seeds, tr.seed)),
       h("dt", {}, "Evaluation"), h("dd", {}, tr.evaluate || sweepSize(state) ? `${tr.trials} trials after training` : "none"),

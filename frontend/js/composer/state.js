@@ -6,7 +6,8 @@ export const CAPS = ["fire", "rescue", "sensing", "comm"];
 export const CAP_LABEL = { fire: "Fire", rescue: "Rescue", sensing: "Sensing", comm: "Comm" };
 export const CAP_COLOR = { fire: "#e4572e", rescue: "#3b6fd8", sensing: "#17a398", comm: "#9b5de5" }; // as .cap.* in app.css
 export const NOISY_THETA = 5;
-export const DEFAULT_TRAINING = { episodes: 500, seeds: 1, seed: 0, reward: "belief", evaluate: true, trials: 500, label: "" };
+// learner "": the server's default learner (GET /api/presets), else a named learner's name
+export const DEFAULT_TRAINING = { episodes: 500, seeds: 1, seed: 0, reward: "belief", learner: "", evaluate: true, trials: 500, label: "" };
 
 // Used only until /api/presets answers; the inputs are drawn again with the served limits then.
 const FALLBACK = { episodes: [1, 100000], trials: [1, 100000], capability: [0, 5], agents: [1, 16], houses: [1, 32],
@@ -62,7 +63,8 @@ export function loadConfig(config, label) {
     preset: null, modified: true, teamName: config.team.name || "",
     agents: config.team.agents.map((a) => ({ ...a })),
     scenarioBase: config.scenario.name || "custom", scenario: { ...config.scenario },
-    training: { ...DEFAULT_TRAINING, episodes: config.episodes, seed: config.seed, reward: config.reward, label: label || "" },
+    training: { ...DEFAULT_TRAINING, episodes: config.episodes, seed: config.seed, reward: config.reward,
+      learner: (config.learner && config.learner.algorithm) || "", label: label || "" },
   });
 }
 

@@ -1,6 +1,7 @@
 // The training card: episodes, how many seeds (one train job each) from which first seed, the training
-// reward, the evaluation after training, and the runs' label.
-import { card, h, nextId } from "../dom.js";
+// reward, the learner (GET /api/presets' named learners; none chosen: the server's default), the evaluation
+// after training, and the runs' label.
+import { card, fill, h, nextId } from "../dom.js";
 import { field, numIn, setRange } from "./fields.js";
 import { parse } from "./state.js";
 
@@ -9,6 +10,8 @@ export function trainingCard(ctx) {
   const episodes = numIn({ step: 1 });
   const seeds = numIn({ step: 1 });
   const seed = numIn({ min: 0, step: 1 });
+  const learner = h("select", { id: "learner" });
+  const learnerHint = h("span", { id: "learner-hint" });
   const rewardName = nextId("reward");
   const rewardBelief = h("input", { type: "radio", name: rewardName, value: "belief", id: "reward-belief" });
   const rewardSystem = h("input", { type: "radio", name: rewardName, value: "system", id: "reward-system" });
@@ -32,6 +35,7 @@ export function trainingCard(ctx) {
         h("span", { class: "hint" }, "agent belief or true state")),
       h("div", { class: "field full" }, h("label", { class: "check", for: "evaluate-after" }, evaluate, "Evaluate after training, trials:"),
         trials),
+      field(ctx, "Learner", learner, { fieldName: "learner.algorithm", cls: "full", hint: learnerHint }),
       field(ctx, "Label", label, { fieldName: "label", cls: "full" })),
   });
 
@@ -51,6 +55,12 @@ export function trainingCard(ctx) {
     evaluate.checked = !!tr.evaluate;
     trials.value = String(tr.trials);
     trials.disabled = !tr.evaluate;
+    const known = (ctx.presets && ctx.presets.learners) || [];
+    const def = known.find((l) => l.default);
+    fill(learner, ...known.map((l) => h("option", { value: l.name }, l.default ? `${l.name} (default)` : l.name)));
+    learner.value = known.some((l) => l.name === tr.learner) ? tr.learner : (def ? def.name : "");
+    const chosen = known.find((l) => l.name === learner.value);
+    learnerHint.textContent = chosen ? chosen.description : "";
     label.value = tr.label || "";
     label.placeholder = s.preset && !s.modified ? s.preset : "custom";
   }
@@ -72,6 +82,15 @@ export function trainingCard(ctx) {
       ctx.save();
     });
   }
+  learner.addEventListener("change", () => {
+    const known = (ctx.presets && ctx.presets.learners) || [];
+    const def = known.find((l) => l.default);
+    ctx.state.training.learner = def && learner.value === def.name ? "" : learner.value; // "": the default
+    const chosen = known.find((l) => l.name === learner.value);
+    learnerHint.textContent = chosen ? chosen.description : "";
+    ctx.errors.clear(learner);
+    ctx.save();
+  });
   evaluate.addEventListener("change", () => {
     ctx.state.training.evaluate = evaluate.checked;
     trials.disabled = !evaluate.checked;

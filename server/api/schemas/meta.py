@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 
 class HealthPublic(BaseModel):
@@ -15,11 +15,20 @@ class HealthPublic(BaseModel):
     executor: dict[str, Any] | None
 
 
+class LearnerBrief(BaseModel):
+    name: str
+    description: str
+    default: bool = Field(description="the learner a config gets when it names none")
+    learner: dict[str, Any] = Field(description="its fields")
+
+
 class PresetsPublic(BaseModel):
     teams: list[dict[str, Any]]
     scenarios: list[dict[str, Any]]
     studies: list[dict[str, Any]]
     limits: dict[str, Any]
+    learners: list[LearnerBrief] = Field(description="the named learners; a config names one by its "
+                                                     "learner.algorithm (the others' fields start from it)")
     defaults: dict[str, Any]
 
 
