@@ -61,7 +61,7 @@ def stack_child(teams: int, rounds: int, envs: int = 8) -> dict:
     tr = make_trainer(configs)
     times = _round_times(tr, 2, rounds)  # round 1 fills the memory, round 2 warms the update's kernels
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # KiB on Linux
-    tensors = [tr.buf, *tr.online.parameters(),
+    tensors = [tr.memory.buf, *tr.online.parameters(),
                *tr.target.parameters()] + [v for st in tr.opt.state.values() for v in st.values()]
     allocated = sum(t.numel() * t.element_size() for t in tensors)
     return {"teams": teams, "networks": tr.G, "envs_per_team": envs, "rounds": rounds,

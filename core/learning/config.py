@@ -68,7 +68,7 @@ class LearnerParams:
     algorithm: str = "paper"
     # guided only: the first guide_fraction of the episodes train on the guidance loss alone; the rest on
     # the TD loss of the training reward, plus guide_anchor times the guidance loss.
-    guide_fraction: float = 0.8
+    guide_fraction: float = 0.5  # the best of 0.2-0.8 on the tuning set (docs/model.md)
     guide_anchor: float = 0.0
     # guided only: the target of each agent's Q. "state": the potential's values at the TRUE state (the
     # regression learns their mean given what the agent knows); "belief": their mean over guide_samples
@@ -133,14 +133,15 @@ class LearnerParams:
         return scenario.houses * scenario.demands * scenario.levels + sum(extra[x] for x in self.inputs)
 
 
-# The named learners. "paper" is Algorithm 1 as docs/model.md's table gives it; "guided" is the
-# default (docs/model.md, "A learner that reaches the planner").
+# The named learners. "paper" is Algorithm 1 as docs/model.md's table gives it; "guided" the best
+# potential-guided candidate on the tuning set (docs/model.md, "A learner that reaches the planner"), which
+# met issue 22's criterion on three teams of four, so the paper's stays the default.
 LEARNERS: dict[str, LearnerParams] = {
     "paper": LearnerParams(),
     "vdn": LearnerParams(algorithm="vdn"),
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
 }
-DEFAULT_LEARNER = "paper"  # until issue 22's criterion picks (docs/model.md)
+DEFAULT_LEARNER = "paper"  # issue 22's criterion kept it (docs/model.md)
 # One line each, for the composer's choice and GET /api/presets.
 LEARNER_DESCRIPTIONS: dict[str, str] = {
     "paper": "the paper's Algorithm 1: independent DQN on each agent's own belief",

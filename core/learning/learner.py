@@ -1,5 +1,5 @@
 """The learners by name. Each algorithm is one module (core/learning/paper.py: Algorithm 1, the
-paper's; vdn.py; guided.py, the default) subclassing core.learning.trainer.Trainer, which holds what
+paper's; vdn.py; guided.py, potential-guided) subclassing core.learning.trainer.Trainer, which holds what
 they share (the stacked runs, the episode loop, memories, curves, checkpoints). `make_trainer`
 builds the one a stack of configs names (`LearnerParams.algorithm`)."""
 

@@ -9,7 +9,9 @@ import { paintAll, stepSentence } from "./replay/paint.js";
 import { scenarioText, teamText } from "./runs.js";
 import { replaceParams } from "./state/url.js";
 
-export const POLICIES = ["team", "random", "stay", "worst", "optimum"];
+export const POLICIES = ["team", "random", "stay", "worst", "optimum", "planner"];
+// what a policy decides from, where the switch shows it (the episode's `knows` says the same)
+const KNOWS = { optimum: "knows the state", planner: "knows the model, decides from its own belief" };
 const SPEEDS = [1, 2, 4, 8];
 const GLYPHS = { back: '<path d="M15 6l-6 6 6 6"/>', forward: '<path d="M9 6l6 6-6 6"/>',
   play: '<path d="M7 5l12 7-12 7z"/>', pause: '<path d="M8 5v14M16 5v14"/>' };
@@ -58,7 +60,7 @@ export function mount(root, { arg, params }) {
   // controls: policy, trial, speed; the transport; the scrubber
   const policyName = nextId("pol");
   const policyBox = h("fieldset", { class: "field rp-policy", id: "rp-policy" }, h("legend", { class: "label" }, "Policy"),
-    h("div", { class: "seg" }, POLICIES.map((p) => h("label", {},
+    h("div", { class: "seg" }, POLICIES.map((p) => h("label", KNOWS[p] ? { title: `${p}: ${KNOWS[p]}` } : {},
       h("input", { type: "radio", name: policyName, value: p, checked: p === st.policy }), p))));
   const trialIn = h("input", { type: "number", id: "rp-trial", min: 0, step: 1, value: String(st.trial), dataset: { field: "trial" } });
   const trialErr = h("div", { class: "field-error", id: "rp-trial-error", role: "alert" });
@@ -157,7 +159,7 @@ export function mount(root, { arg, params }) {
     const run = st.run;
     const outcome = ep.failed ? "failed" : `complete at step ${ep.completion_step}`;
     subtitle.textContent = `${run ? `${teamText(run.config)} — ${scenarioText(run.config)} — ` : ""}`
-      + `${ep.policy} scores ${num(ep.score, 3)} over ${ep.horizon} steps, ${outcome}`;
+      + `${ep.policy}${ep.knows ? ` (${ep.knows})` : ""} scores ${num(ep.score, 3)} over ${ep.horizon} steps, ${outcome}`;
   }
 
   // the line's rows are one trial's: fetched with the evaluation's protocol first, then per trial chosen

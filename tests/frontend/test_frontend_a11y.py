@@ -220,6 +220,9 @@ def focused(page) -> str:
 
 
 def test_keyboard_only_compose_and_launch(page, server):
+    # five agents are beyond what a request computes: the live estimate's POST /api/potential is a 422 with
+    # as_job (the box then offers the job), which the browser logs
+    page.watch.allow(r"Failed to load resource: the server responded with a status of 422 .*/api/potential")
     page.goto(f"{page.base}/#/compose")
     page.wait_for_selector("#team-table tbody tr")
     rows = page.locator("#team-table tbody tr")

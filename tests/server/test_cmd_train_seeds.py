@@ -86,8 +86,9 @@ def test_seeds_on_worker_processes_write_what_one_process_writes(tmp_path):
         assert main(["train", "--resume", "--episodes", "16", "--workers", more, "--out", str(one if more == "1"
                                                                                               else two)]) == 0
 
-    def steady(path):  # an evaluation less how long its potential took
+    def steady(path):  # an evaluation less how long its potential and its planner took
         doc = json.loads(path.read_text())
+        doc["planner"] = {k: v for k, v in doc["planner"].items() if k not in ("seconds", "cpu_seconds")}
         return {k: v for k, v in doc.items() if k not in ("potential", "code_version")}
 
     for s in range(3):

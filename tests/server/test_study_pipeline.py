@@ -175,7 +175,7 @@ def test_reproduce_merges_runs_under_single_variants_into_the_robustness_table()
 
 def test_reproduce_merges_runs_under_another_learner_as_rows():
     from server.cli.reproduce import merge
-    from server.report import markdown
+    from server.report import robustness_rows
 
     def run(learner, verdicts, variant="default"):
         ref = {"train": {"completion_rate": 1.0, "policy": "optimum"}, "eval": {"completion_rate": 0.9,
@@ -197,6 +197,7 @@ def test_reproduce_merges_runs_under_another_learner_as_rows():
                                                        {"default": "inconclusive", "learner=guided": "agrees"}]
     assert "guided learner" in rob["descriptions"]["learner=guided"]
     assert [c["verdict"] for c in out["claims"]] == ["agrees", "inconclusive"]  # the paper learner's are the claims
-    assert "learner=guided" in markdown(out)
+    head, rows = robustness_rows(rob)  # report.md's robustness table: a column per learner
+    assert "learner=guided" in head and rows[:2] == [["C1", "agrees", "contradicts"], ["C5", "inconclusive", "agrees"]]
     with pytest.raises(SystemExit, match="both a variant and another learner"):
         merge([run(None, {"C1": "agrees"}), run("guided", {"C1": "agrees"}, variant="last_known")])

@@ -103,7 +103,7 @@ def test_the_reader_sees_imports_and_cycles(tmp_path):
     full = graph()
     assert "storage.migrations" in full["storage.db"]  # module level
     assert "storage.errors" in full["storage.migrations"]
-    assert "core.learning.learner" in full["core.evaluation.evaluate"]  # a lazy import inside a function counts
+    assert "core.learning.inputs" in full["core.evaluation.evaluate"]  # a lazy import inside a function counts
     assert "core.model.env" in full["core.model.pettingzoo_env"]  # `from core.model import env`: the module
     assert "bench.suite" in full["bench.runner"]
     assert strongly_connected({"a": {"b"}, "b": {"a", "c"}, "c": set()}) == [{"a", "b"}]
@@ -176,7 +176,14 @@ def _under(module: str, prefix: str) -> bool:
     return module == prefix or module.startswith(prefix + ".")
 
 
+# Bare packages whose __init__ imports nothing (tested below): importing any of their modules runs it, from
+# any layer.
+EMPTY_PACKAGES = ("server",)
+
+
 def layer_of(module: str) -> int:
+    if module in EMPTY_PACKAGES:
+        return 0
     best, rank = "", None
     for i, layer in enumerate(LAYERS):
         for prefix in layer:
@@ -185,6 +192,11 @@ def layer_of(module: str) -> int:
     if rank is None:
         raise AssertionError(f"{module} is in no layer: add it to LAYERS")
     return rank
+
+
+def test_the_empty_packages_import_nothing():
+    g = graph()
+    assert all(g[p] == set() for p in EMPTY_PACKAGES)
 
 
 def layer_violations(g: dict[str, set[str]]) -> list[str]:

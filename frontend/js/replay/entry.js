@@ -5,7 +5,7 @@ import { h, nextId } from "../dom.js";
 import { num } from "../format.js";
 import { go } from "../state/url.js";
 
-const POLICIES = ["team", "random", "stay", "worst", "optimum"];
+const POLICIES = ["team", "random", "stay", "worst", "optimum", "planner"];
 
 export function replayHash(runId, trial, policy = "team") {
   return `#/replay/${runId}?trial=${trial}&policy=${policy}`;
