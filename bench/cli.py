@@ -9,6 +9,7 @@ import argparse
 import json
 import sys
 
+from .learner_cost import lines as learner_lines
 from .planner import lines as planner_lines
 
 SIZES = ("full", "quick", "tiny")
@@ -104,8 +105,8 @@ def _core_table(r: dict) -> list[str]:
         "potential (exact optimum), wall / CPU seconds:",
         *(f"  {k}  {v['seconds']:.2f} / {v['cpu_seconds']:.2f} s  ({v['states']:,} states, "
           f"{v['peak_mib']:.0f} MiB)" for k, v in r["potential"].items()),
-        "",
-        *planner_lines(r["planner"]),
+        *(["", *planner_lines(r["planner"])] if "planner" in r else []),
+        *(["", *learner_lines(r["learners"])] if "learners" in r else []),
     ]
     return rows
 

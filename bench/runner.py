@@ -6,10 +6,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from bench import curves, suite
+from bench import curves, learner_cost, suite
 from bench import planner as planner_bench
 
-CORE = ("rollout", "training", "sweep", "potential", "planner", "curves")  # the default: one process, a few minutes
+# the default: one process, a few minutes
+CORE = ("rollout", "training", "sweep", "potential", "planner", "learners", "curves")
 SERVER = ("load", "fig4a")  # each starts its own htlab serve and takes minutes: opt-in
 SECTIONS = CORE + SERVER
 
@@ -36,6 +37,9 @@ def run(size: str = "full", progress: Callable[[str], None] | None = None, threa
     if "planner" in only:
         say("planner")
         out["planner"] = planner_bench.run(sz.eval_trials)
+    if "learners" in only:
+        say("learners: CPU per episode of each named learner")
+        out["learners"] = learner_cost.run(sz.learner_cost_episodes)
     if "curves" in only:
         say("stacking curve and scaling table")
         out.update(curves.run(size))

@@ -71,6 +71,7 @@ class Sizes:
     sweep_episodes: int = 160
     learning_starts: int = 1000
     potential: tuple[tuple[int, int], ...] = ((3, 3), (4, 3), (3, 4))  # (houses, agents) solved exactly
+    learner_cost_episodes: int = 400  # per run, 3 runs stacked, every named learner
 
 
 FULL = Sizes()
@@ -79,7 +80,7 @@ QUICK = Sizes(rollout_batch=1024, rollout_reps=3, loop_seconds=2.0, throughput_r
 TINY = Sizes(rollout_batch=8, rollout_reps=1, loop_seconds=0.05, learner_envs=4, race_envs=4, throughput_rounds=1,
              baseline_steps=10, race_steps=120, race_checks=2, race_trials=8, race_max_factor=1.0, eval_trials=16,
              eval_reps=1,
-             sweep_episodes=4, learning_starts=16, potential=((2, 2),))
+             sweep_episodes=4, learning_starts=16, potential=((2, 2),), learner_cost_episodes=16)
 SIZES = {"full": FULL, "quick": QUICK, "tiny": TINY}
 
 

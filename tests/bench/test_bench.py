@@ -31,7 +31,12 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     out = capsys.readouterr().out
     result = json.loads(out)  # exactly one JSON document: json.loads rejects anything after it
     assert isinstance(result, dict)
-    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "planner", "stacking", "scaling"}
+    assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "planner", "learners", "stacking",
+                                        "scaling"}
+    lc = result["learners"]  # every named learner on the same three runs, its CPU per episode beside the paper's
+    assert set(lc["learners"]) == {"paper", "vdn", "guided"} and lc["vs_paper"]["paper"] == 1.0
+    for v in lc["learners"].values():
+        assert v["runs"] == 3 and v["episodes"] == 16 and v["cpu_s_per_episode"] == pytest.approx(v["cpu_s"] / 48)
     pl = result["planner"]  # cold in a fresh process (the solve with its tables, the rollout), then warm
     assert pl["trials"] == 16 and pl["same_again"] and pl["states"] == 25**3
     assert all(positive(pl[k]) for k in ("solve_tables_cpu_s", "rollout_cpu_s", "warm_cpu_s", "solve_cpu_s",
@@ -82,5 +87,6 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     # The human-readable table is made from the same object and names threads and machine.
     text = table(result)
     assert f"threads: torch {m['torch_threads']}" in text and f"{m['cpu_count']} CPUs" in text
-    for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential", "planner"):
+    for word in ("rollout", "training", "evaluation", "sweep", "ratio", "stacking", "scaling", "potential", "planner",
+                 "learners"):
         assert word in text

@@ -1,0 +1,33 @@
+"""bench.learner_tuning: the tuning set's runs are the learner's own stacked runs, evaluated beside the planner."""
+
+import dataclasses
+
+import numpy as np
+
+from bench import learner_tuning as T
+from core.evaluation.evaluate import PLANNER, EvalConfig, evaluate_baselines, evaluate_nets
+from core.learning.config import LEARNERS, TrainConfig
+from core.learning.learner import make_trainer
+
+SMALL = dataclasses.replace(LEARNERS["paper"], hidden=(16,), batch_size=16, buffer_size=500, learning_starts=32,
+                            num_envs=4)
+
+
+def test_a_row_is_each_seeds_score_and_the_planner_on_the_same_trials():
+    row = T.run_team("two", SMALL, episodes=8, trials=30, seeds=(100, 101))
+    sc, tm = T.TUNING["two"]
+    tr = make_trainer([TrainConfig(sc, tm, episodes=8, seed=s, learner=SMALL).validate() for s in (100, 101)])
+    while not tr.finished:
+        tr.run_round()
+    want = [float(r.score.mean()) for r in evaluate_nets(tr.online, [tm, tm], sc, EvalConfig(trials=30))]
+    assert row["scores"] == want and row["mean"] == np.mean(want)
+    planner = evaluate_baselines(sc, tm, EvalConfig(trials=30, baselines=(PLANNER,)))[PLANNER].score.mean()
+    assert row["planner"] == planner and row["margin"] == row["mean"] - (planner - 0.1)
+    assert row["learner"]["algorithm"] == "paper" and row["cpu_seconds"] > 0
+
+
+def test_bad_arguments_are_one_line_errors(capsys):
+    assert T.main(["--learner", '{"lr": -1}']) == 2
+    assert "learner.lr" in capsys.readouterr().err
+    assert T.main(["--teams", "mixA,fig4-nh1"]) == 2
+    assert "fig4-nh1" in capsys.readouterr().err
