@@ -236,6 +236,11 @@ _TABLES: dict[tuple, DeviationTables] = {}  # in-process, like the solutions: a 
 _TABLES_BYTES = 256 * 2**20
 
 
+def is_cached(params: env.EnvParams) -> bool:
+    """Whether this process holds the planner's tables of row 0's team (a replay then reads them at once)."""
+    return _key(params) in _TABLES
+
+
 def tables_for(params: env.EnvParams) -> DeviationTables | None:
     """The planner's tables of the team of row 0 of `params` (cached beside its solution), None beyond the
     exact budget. When the team is not solved yet and its tables are kept whole, they are read from the

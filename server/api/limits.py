@@ -81,6 +81,31 @@ def check_request_potential(cfg: TrainConfig, ec: EvalConfig, where: str = "conf
                         '"kind": "potential"', field, as_job="potential")
 
 
+def check_request_replay(cfg: TrainConfig, ec: EvalConfig, policy: str) -> None:
+    """A replay of the optimum or the planner solves the team's exact potential (the planner: and its tables)
+    in the request unless this process holds them: at most REQUEST_WORK of solver work, else a 422 naming
+    `policy` (the trial's score is in the run's evaluation, which a job computed). Beyond the solver's budget
+    the heuristic's one trial is simulated step by step, a fraction of a second."""
+    from core.evaluation.evaluate import OPTIMUM, PLANNER, eval_params
+    from core.potential import exact, planner
+    from core.potential.exact import Problem
+
+    from .errors import ApiError
+
+    if policy not in (OPTIMUM, PLANNER):
+        return
+    params = eval_params(cfg.scenario, [cfg.team], dataclasses.replace(ec, trials=1))
+    pb = Problem(exact.first_row(params))
+    have = exact.is_cached(params) if policy == OPTIMUM else planner.is_cached(params)
+    if not pb.fits() or pb.work <= REQUEST_WORK or have:
+        return
+    size = f"{cfg.team.n} agent{'s' if cfg.team.n > 1 else ''} on {cfg.scenario.houses} houses"
+    raise ApiError(422, f"policy: replaying the {policy} of {size} solves its exact potential, {pb.work:.2g} units "
+                        f"of solver work, more than a request computes (at most {REQUEST_WORK:.0e}, about a second); "
+                        "this trial's score under it is in the run's evaluation (GET /api/runs/{id}/evaluation"
+                        "?trial=N)", "policy")
+
+
 # ---------------------------------------------------------------------------- the job queue
 def check_queue(storage, settings) -> None:
     """A bounded queue: 429 with Retry-After while `settings.max_queued` jobs wait."""

@@ -76,3 +76,27 @@ def test_one_trial_of_the_evaluation_is_its_rows_alone(client, evaluated):
     assert beyond["trials"] == [] and beyond["protocol"]["trials"] == 10  # none there; the count still told
     r = client.get(f"/api/runs/{evaluated}/evaluation", params={"trial": -1})
     assert r.status_code == 422 and r.json()["field"] == "trial"
+
+
+@pytest.mark.parametrize("policy", ["optimum", "planner"])
+def test_a_replay_solves_in_the_request_only_within_the_bound(client, evaluated, monkeypatch, policy):
+    """Beyond REQUEST_WORK the optimum's and the planner's replay is a 422 naming policy, unless this process
+    already holds the solution (the planner: its tables); then it is the evaluation's trial."""
+    from core.potential import exact, planner
+    from server.api import limits
+
+    rid = evaluated
+    monkeypatch.setattr(limits, "REQUEST_WORK", 1)  # every exact solve is then more than a request computes
+    monkeypatch.setattr(exact, "_SOLVED", {})
+    monkeypatch.setattr(planner, "_TABLES", {})
+    r = client.get(f"/api/runs/{rid}/episode", params={"trial": 3, "policy": policy})
+    assert r.status_code == 422 and r.json()["field"] == "policy" and "at most 1e+00" in r.json()["detail"], r.text
+    assert client.get(f"/api/runs/{rid}/episode", params={"trial": 3, "policy": "stay"}).status_code == 200
+    monkeypatch.setattr(limits, "REQUEST_WORK", 10**12)
+    ep = client.get(f"/api/runs/{rid}/episode", params={"trial": 3, "policy": policy})  # solves, and keeps it
+    assert ep.status_code == 200, ep.text
+    monkeypatch.setattr(limits, "REQUEST_WORK", 1)
+    again = client.get(f"/api/runs/{rid}/episode", params={"trial": 3, "policy": policy})
+    assert again.status_code == 200 and again.json() == ep.json()
+    row = client.get(f"/api/runs/{rid}/evaluation", params={"trial": 3}).json()
+    assert ep.json()["score"] == pytest.approx(row["baseline_trials"][policy][0]["score"], abs=1e-9)

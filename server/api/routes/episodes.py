@@ -20,6 +20,7 @@ from core.spec.specs import SpecError
 from ...jobs.units import eval_from_dict
 from ..deps import SettingsDep, StorageDep, found
 from ..errors import ApiError
+from ..limits import check_request_replay
 from ..schemas.common import MAX_ID, ErrorPublic, IntIn
 from ..schemas.episodes import EpisodePublic
 
@@ -48,6 +49,7 @@ def episode(storage: StorageDep, settings: SettingsDep, run_id: Id,
 
     cfg = config_from_dict(found(storage.get_run(run_id), "run", run_id)["config"])
     ec = _protocol(storage, run_id, eval_id)
+    check_request_replay(cfg, ec, policy)
     net = None
     if policy == "team":
         d = settings.files.dir(run_id)
