@@ -15,7 +15,8 @@ def test_an_unknown_section_is_a_one_line_error(capsys):
     with pytest.raises(SystemExit):
         main(["bench", "--only", "rollout,nope"])
     err = capsys.readouterr().err
-    assert "--only: must be sections among rollout, training, sweep, potential, planner, learners, curves, load, fig4a" in err
+    assert ("--only: must be sections among rollout, training, sweep, potential, planner, learners, curves, load, "
+            "fig4a") in err
 
 
 def test_the_projection_is_the_cut_s_estimated_wall_time():

@@ -234,3 +234,28 @@ def test_the_folders_stay_small():
         for p in mods:
             n = len(p.read_text().splitlines())
             assert n <= 400, f"{p.relative_to(ROOT)} has {n} lines: split it"
+
+
+def test_the_architecture_page_draws_core_as_it_is_on_disk():
+    """docs/architecture.md's core/ tree names every module of every core/ folder, and no module that is not
+    there (the folders are the parts: a module moved or added without the page fails here)."""
+    import re
+
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    block = text[text.index("core/          "):text.index("\nstorage/")]
+    drawn: dict[str, set[str]] = {}
+    folder = ""
+    for line in block.splitlines():
+        m = re.match(r"^  (\w+)/ ", line)
+        if m:
+            folder = m.group(1)
+        names = set(re.findall(r"(?<![/\w])(\w+)\.py\b", line))  # not a path (tests/storage/...)
+        if names:
+            drawn.setdefault(folder if line.startswith("    ") else "", set()).update(names)
+    disk: dict[str, set[str]] = {}
+    for p in (ROOT / "core").rglob("*.py"):
+        if p.name != "__init__.py":
+            disk.setdefault("" if p.parent.name == "core" else p.parent.name, set()).add(p.stem)
+    assert disk and drawn == disk, {k: (sorted(drawn.get(k, set()) - disk.get(k, set())),
+                                           sorted(disk.get(k, set()) - drawn.get(k, set())))
+                                       for k in set(drawn) | set(disk) if drawn.get(k) != disk.get(k)}
