@@ -4,14 +4,13 @@
 // keeps the step. The live region speaks the step when the user steps or pauses, never on a playing tick.
 import { ApiError, api, runDetail } from "./api.js";
 import { announce, card, emptyState, fill, h, nextId } from "./dom.js";
+import { knowsText } from "./evaluation.js";
 import { num } from "./format.js";
 import { paintAll, stepSentence } from "./replay/paint.js";
 import { scenarioText, teamText } from "./runs.js";
 import { replaceParams } from "./state/url.js";
 
 export const POLICIES = ["team", "random", "stay", "worst", "optimum", "planner"];
-// what a policy decides from, where the switch shows it (the episode's `knows` says the same)
-const KNOWS = { optimum: "knows the state", planner: "knows the model, decides from its own belief" };
 const SPEEDS = [1, 2, 4, 8];
 const GLYPHS = { back: '<path d="M15 6l-6 6 6 6"/>', forward: '<path d="M9 6l6 6-6 6"/>',
   play: '<path d="M7 5l12 7-12 7z"/>', pause: '<path d="M8 5v14M16 5v14"/>' };
@@ -60,7 +59,8 @@ export function mount(root, { arg, params }) {
   // controls: policy, trial, speed; the transport; the scrubber
   const policyName = nextId("pol");
   const policyBox = h("fieldset", { class: "field rp-policy", id: "rp-policy" }, h("legend", { class: "label" }, "Policy"),
-    h("div", { class: "seg" }, POLICIES.map((p) => h("label", KNOWS[p] ? { title: `${p}: ${KNOWS[p]}` } : {},
+    // what a policy decides from, where the switch shows it (the episode's `knows` says the same)
+    h("div", { class: "seg" }, POLICIES.map((p) => h("label", knowsText(p) ? { title: `${p}: ${knowsText(p)}` } : {},
       h("input", { type: "radio", name: policyName, value: p, checked: p === st.policy }), p))));
   const trialIn = h("input", { type: "number", id: "rp-trial", min: 0, step: 1, value: String(st.trial), dataset: { field: "trial" } });
   const trialErr = h("div", { class: "field-error", id: "rp-trial-error", role: "alert" });

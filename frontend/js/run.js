@@ -1,12 +1,13 @@
-// One run: its live learning curve, its evaluation (histogram against the baselines, the optimum and each
-// score's share of the potential), a form to evaluate it again under another protocol, its full config
+// One run: its live learning curve, its evaluation (histogram against the baselines, the optimum and the planner
+// each saying what it knows, each score's share of the potential and of the planner), a form to evaluate it again under another protocol, its full config
 // (open it in the composer to vary it), and its label and tags (PATCH /api/runs/{id}).
 import { api, csvUrl, forgetRun, poll } from "./api.js";
 import { chartBox, color, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
 import { csvButton, csvLink, download } from "./csv.js";
 import { announce, card, emptyState, fill, h, icon, nextId, statusPill, toast } from "./dom.js";
-import { BASELINE_COLORS, FRACTION_HELP, fractionText, hasFraction, policyName, policyRows, potentialNote } from "./evaluation.js";
+import { BASELINE_COLORS, FRACTION_HELP, fractionText, hasFraction, hasPlannerFraction, knowsNote, knowsText, PLANNER_FRACTION_HELP,
+  plannerFractionText, policyName, policyRows, potentialNote } from "./evaluation.js";
 import { ci, num, pct, stamp } from "./format.js";
 import { liveCurve } from "./livecurve.js";
 import { replayOnClick, replayPicker } from "./replay/entry.js";
@@ -90,7 +91,8 @@ export function mount(root, { arg }) {
     const s = run.summary || {};
     const stat = (labelText, value, sub) => h("div", { class: "stat" }, h("div", { class: "label" }, labelText),
       h("div", { class: "value" }, value), h("div", { class: "sub" }, sub || " "));
-    const frac = s.potential_fraction !== undefined && s.potential_fraction !== null ? `, ${pct(s.potential_fraction)} of potential` : "";
+    const of = (f, what) => (f !== undefined && f !== null ? `, ${pct(f)} of ${what}` : "");
+    const frac = of(s.potential_fraction, "potential") + of(s.planner_fraction, "planner");
     fill(stats,
       stat("Mean score", num(s.mean_score, 2), s.score_ci95 ? `95% CI ${ci(s.score_ci95)}${frac}` : "not evaluated yet"),
       stat("Failure rate", pct(s.failure_rate, 1), s.eval_trials ? `${s.eval_trials} trials` : ""),
@@ -140,25 +142,31 @@ export function mount(root, { arg }) {
     }
     const ev = await api.evaluation(id);
     const potential = ev.summary.potential || null;
+    const planner = ev.summary.planner || null;
+    const about = (k) => (k === "optimum" ? potential : k === "planner" ? planner : null);
     // baselines light behind, the team strong on top
-    const groups = [...Object.entries(ev.baseline_trials).map(([k, v]) => ({ name: `${policyName(k, potential)} (baseline)`,
+    const groups = [...Object.entries(ev.baseline_trials).map(([k, v]) => ({ name: `${policyName(k, potential, planner)} (baseline)`,
       values: v.map((t) => t.score), color: BASELINE_COLORS[k] || "#999", opacity: 0.35, policy: k, rows: v })),
     { name: "team", values: ev.trials.map((t) => t.score), color: color(0), opacity: 0.8, policy: "team", rows: ev.trials }];
     const s = ev.summary.team;
     const policies = policyRows(ev.summary);
     const withFraction = hasFraction(policies.map(([, v]) => v));
+    const withPlanner = hasPlannerFraction(policies.map(([, v]) => v)); // old summaries have none: no column
     const rows = policies.map(([k, v]) => h("tr", { dataset: { policy: k } },
-      h("th", { scope: "row" }, k === "team" ? h("strong", {}, "team") : policyName(k, potential)), h("td", { class: "num" }, num(v.mean, 3)),
+      h("th", { scope: "row" }, k === "team" ? h("strong", { class: "policy" }, "team")
+        : h("span", { class: "policy" }, policyName(k, potential, planner)), knowsNote(k, about(k))),
+      h("td", { class: "num" }, num(v.mean, 3)),
       h("td", { class: "num small muted" }, ci(v.ci95)),
       withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
+      withPlanner ? h("td", { class: "num", dataset: { col: "of-planner" } }, plannerFractionText(v)) : null,
       h("td", { class: "num" }, pct(v.failure_rate, 1)),
       h("td", { class: "num" }, num(v.completion_step_mean, 1))));
     const p = ev.protocol;
     const summaryCsv = csvButton(() => ({
       name: `htlab-run${id}-eval${ev.eval_id}-summary.csv`,
       columns: ["policy", "trials", "mean", "ci95_low", "ci95_high", "std", "failure_rate", "completion_step_mean",
-        ...(withFraction ? ["potential_fraction"] : [])],
-      rows: policies.map(([k, v]) => ({ policy: k, ...v, ci95_low: v.ci95[0], ci95_high: v.ci95[1] })),
+        ...(withFraction ? ["potential_fraction"] : []), ...(withPlanner ? ["planner_fraction"] : []), "knows"],
+      rows: policies.map(([k, v]) => ({ policy: k, ...v, ci95_low: v.ci95[0], ci95_high: v.ci95[1], knows: knowsText(k, about(k)) })),
     }), "Summary CSV", "Download the evaluation summary as CSV");
     const trialsCsv = csvLink(csvUrl.evaluation(id, ev.eval_id), "Trials CSV", "Download every evaluation trial as CSV");
     const chartEl = chartBox("Histogram of evaluation scores, team against the baselines (click a bar to replay a trial in it)", { id: "eval-hist", data: trialsCsv });
@@ -173,6 +181,7 @@ export function mount(root, { arg }) {
         h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "Policy"), h("th", { scope: "col", class: "num" }, "Mean score"),
           h("th", { scope: "col", class: "num" }, "95% CI"),
           withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
+          withPlanner ? h("th", { scope: "col", class: "num", title: PLANNER_FRACTION_HELP }, "Of planner") : null,
           h("th", { scope: "col", class: "num" }, "Failure"), h("th", { scope: "col", class: "num" }, "Completion step"))),
         h("tbody", {}, rows))),
       replayPicker(id, ev));

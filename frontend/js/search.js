@@ -2,7 +2,8 @@
 // range or fixed, a budget: a mean per attribute or a cost per level with a total; top K, seeds, episodes), shows how
 // many compositions are admissible before launch (POST /api/searches/preview: the server counts) and lists the
 // search jobs. #/search/<job_id> shows a search's results (core/experiments/search.py): every composition ranked by potential,
-// the learned score of those trained, the scatter of learned score vs potential with Spearman's rho, the Pareto
+// beside its planner score and planner rank (no training either), the learned score of those trained, the scatter of
+// learned score vs potential with Spearman's rho of the learned score against each ranking, the Pareto
 // front of score vs failure rate and cost, a CSV beside each, and "Open in composer" on every row. The browser
 // only draws; the server computes every number.
 import { api, csvUrl } from "./api.js";
@@ -10,6 +11,7 @@ import { chartBox, ciErrors, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
 import { csvLink } from "./csv.js";
 import { card, emptyState, fill, h, nextId, statusPill, toast } from "./dom.js";
+import { HEURISTIC, isHeuristic, PLANNER_HELP, POTENTIAL_HELP } from "./evaluation.js";
 import { jobResults } from "./jobpage.js";
 import { ago, ci, num, pct } from "./format.js";
 
@@ -274,24 +276,39 @@ function render(content, id, res) {
   const about = info.mode === "enumerated"
     ? `${info.admissible} admissible compositions, every one ranked by its potential (${info.methods.join(", ")}) in ${num(info.seconds, 1)} s`
     : `a sample of ${info.ranked} compositions (of more than ${info.admissible_more_than}), ranked by potential`;
-  fill(content, h("p", { class: "small", id: "search-summary" }, `${about}. Stage two: ${res.rungs.map((g, k) =>
+  // the planner's stage one, where the search has it (searches from before the planner have none)
+  const planner = info.planner_methods && info.planner_methods.length ? ` Each is also scored by the planner (${PLANNER_HELP}; `
+    + `${info.planner_methods.join(", ")}, ${info.planner_trials} trials)${info.spearman_potential_planner === null
+      || info.spearman_potential_planner === undefined ? "" : `; the two rankings agree with Spearman's `
+      + `${rhoText(info.spearman_potential_planner, info.p_value_potential_planner)}`}.` : "";
+  fill(content, h("p", { class: "small", id: "search-summary" }, `${about}.${planner} Stage two: ${res.rungs.map((g, k) =>
     `${rungText(res, k)} (${g.candidates} trained)`).join(", then ")}.`),
   h("div", { class: "grid two" }, scatterCard(id, res), paretoCard(id, res)), tableCard(id, res));
   content.dataset.ranked = String(res.ranked.length);
 }
 
+/** "ρ = 0.90 (p < 0.001)" of the server's rho and p, or "ρ n/a (...)" without one. */
+function rhoText(rho, p) {
+  if (rho === null || rho === undefined) return `ρ ${NO_RHO}`;
+  return `ρ = ${rho.toFixed(2)} (p ${p === null || p === undefined ? "n/a" : p < 0.001 ? "< 0.001" : `= ${p.toFixed(3)}`})`;
+}
+
+const NO_RHO = "n/a (fewer than 3 points or a constant side)";
+
 function scatterCard(id, res) {
   const sc = res.scatter;
   const link = csvLink(csvUrl.search(id, "scatter"), "CSV", "Download learned score vs potential as CSV");
   const el = chartBox("Learned score against potential of every trained composition", { id: "search-scatter", data: link });
-  const rho = sc.spearman === null ? "Spearman's ρ: n/a (fewer than 3 points or a constant side)"
-    : `Spearman's ρ = ${sc.spearman.toFixed(2)} (p ${sc.p_value < 0.001 ? "< 0.001" : `= ${sc.p_value.toFixed(3)}`})`;
+  // the learned score against each ranking of stage one: the potential's (knows the state) and the planner's
+  const withPlanner = sc.points.some((q) => q.planner !== null && q.planner !== undefined);
+  const rho = `Spearman's rank correlation of the learned score with the potential: ${rhoText(sc.spearman, sc.p_value)}`
+    + (withPlanner ? `; with the planner score: ${rhoText(sc.spearman_planner, sc.p_value_planner)}` : "");
   setTimeout(() => {
     const traces = ["top", "random"].map((w) => {
       const p = sc.points.filter((q) => q.selected === w);
       const c = w === "top" ? TOP : RANDOM;
       return { type: "scatter", mode: "markers", name: w === "top" ? "top by potential" : "random check", x: p.map((q) => q.potential),
-        y: p.map((q) => q.score), text: p.map((q) => `#${q.rank} ${q.label}`), marker: { size: 10, color: c, symbol: w === "top" ? "circle" : "diamond" },
+        y: p.map((q) => q.score), text: p.map((q) => `#${q.rank} ${q.label}${withPlanner ? `, planner ${num(q.planner, 3)} (#${q.planner_rank} by planner)` : ""}`), marker: { size: 10, color: c, symbol: w === "top" ? "circle" : "diamond" },
         error_y: ciErrors(p.map((q) => q.score), p.map((q) => (q.score_ci95 ? q.score_ci95[0] : null)), p.map((q) => (q.score_ci95 ? q.score_ci95[1] : null)), c),
         hovertemplate: "%{text}<br>potential %{x:.3f}<br>learned %{y:.3f}<extra></extra>" };
     });
@@ -299,8 +316,8 @@ function scatterCard(id, res) {
       margin: { t: 16 }, uirevision: "search-scatter" });
   });
   return card("How learnable each design is", { id: "search-scatter-card",
-    sub: `${rho} over ${sc.points.length} compositions; ${rungText(res, 0)}, the budget every trained one had`,
-    actions: link, body: h("div", { class: "card-b" }, el) });
+    sub: `learned score over ${sc.points.length} compositions; ${rungText(res, 0)}, the budget every trained one had`,
+    actions: link, body: h("div", { class: "card-b" }, el, h("p", { class: "small", id: "search-rho" }, `${rho}.`)) });
 }
 
 function paretoCard(id, res) {
@@ -336,12 +353,23 @@ function openInComposer(res, row) {
 
 function tableCard(id, res) {
   const varied = res.space.ranges ? Object.keys(res.space.ranges) : ["fire", "rescue"];
-  const cols = ["Rank", `Composition (${varied.join("-")} per agent)`, "Potential", "Cost", "Trained", "Rungs", "Learned score", "Failure", ""];
+  const withPlanner = res.ranked.some((r) => r.planner !== null && r.planner !== undefined); // none in old searches
+  const cols = ["Rank", `Composition (${varied.join("-")} per agent)`, "Potential", ...(withPlanner ? ["Planner", "Planner rank"] : []),
+    "Cost", "Trained", "Rungs", "Learned score", "Failure", ""];
+  const numeric = new Set(["Rank", "Potential", "Planner", "Planner rank", "Cost", "Rungs", "Learned score", "Failure"]);
+  const titles = { Potential: `the exact centralised optimum: ${POTENTIAL_HELP}`,
+    Planner: `each agent alone: ${PLANNER_HELP}; mean over its trials, 95% CI below`,
+    "Planner rank": "the composition's rank by planner score (1 = best)" };
   const score = (r) => (r.score === null ? "—" : [num(r.score, 3), r.score_ci95 ? h("div", { class: "small muted" }, ci(r.score_ci95, 3)) : null]);
   const rows = res.ranked.map((r) => h("tr", { dataset: { rank: String(r.rank), trained: r.stage ? "1" : "0" }, class: r.rank === res.best ? "selected" : null },
     h("td", { class: "num" }, String(r.rank)),
     h("th", { scope: "row" }, r.label),
-    h("td", { class: "num" }, num(r.potential, 4), r.method !== "exact" ? h("div", { class: "small muted" }, "heuristic (not a bound)") : null),
+    h("td", { class: "num" }, num(r.potential, 4), r.method !== "exact" ? h("div", { class: "small muted" }, HEURISTIC) : null),
+    withPlanner ? [
+      h("td", { class: "num", dataset: { col: "planner" } }, num(r.planner, 4),
+        isHeuristic({ method: r.planner_method }) ? h("div", { class: "small muted", dataset: { heuristic: "" } }, "heuristic") : null,
+        r.planner_ci95 ? h("div", { class: "small muted" }, ci(r.planner_ci95, 3)) : null),
+      h("td", { class: "num", dataset: { col: "planner-rank" } }, r.planner_rank === null || r.planner_rank === undefined ? "—" : String(r.planner_rank))] : null,
     h("td", { class: "num" }, num(r.cost, 1)),
     h("td", {}, r.selected || "—"),
     h("td", { class: "num" }, r.stage ? `${r.stage} of ${res.rungs.length}` : "—"),
@@ -350,10 +378,11 @@ function tableCard(id, res) {
     h("td", {}, h("button", { type: "button", class: "btn sm ghost", "aria-label": `Open in composer: #${r.rank} ${r.label}`,
       onclick: () => openInComposer(res, r) }, "Open in composer"))));
   return card("Every composition by potential", { id: "search-table-card",
-    sub: "learned score: mean over seeds at the last rung reached, 95% CI across seeds below; the best trained row is highlighted",
+    sub: `${withPlanner ? `planner: ${PLANNER_HELP}, its rank beside it; ` : ""}learned score: mean over seeds at the last rung reached, `
+      + "95% CI across seeds below; the best trained row is highlighted",
     actions: csvLink(csvUrl.search(id, "ranked"), "CSV", "Download the ranked table as CSV"),
     body: h("div", { class: "table-wrap" }, h("table", { class: "data", id: "search-table" },
       h("caption", { class: "sr-only" }, "Every admissible composition ranked by potential, with the learned score of those trained"),
-      h("thead", {}, h("tr", {}, ...cols.map((t, i) => h("th", { scope: "col", class: [0, 2, 3, 5, 6, 7].includes(i) ? "num" : "" }, t)))),
+      h("thead", {}, h("tr", {}, ...cols.map((t) => h("th", { scope: "col", class: numeric.has(t) ? "num" : "", title: titles[t] }, t)))),
       h("tbody", {}, rows))) });
 }

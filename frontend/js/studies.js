@@ -1,15 +1,16 @@
 // Studies: the paper's figures (Sec. III) from study jobs — Fig. 4 learning curves and histograms, the
 // sweeps of Fig. 5, 6 and 8 with 95% CIs, Fig. 7's belief-vs-system curves — and the claims table that
 // sets each claim of the paper beside the measured result; beside every variant its baselines (the optimum
-// first) and its share of the potential, where the server has them.
+// first, then the planner) and its shares of the potential and of the planner, where the server has them
+// (study_baselines.js).
 import { api, csvUrl, poll } from "./api.js";
 import { band, chartBox, ciErrors, color, dataOf, plot, SERIES } from "./charts.js";
 import { csvButton, csvLink } from "./csv.js";
 import { card, emptyState, fill, h, icon, statusPill, toast } from "./dom.js";
 import { ACTIVE, jobResults } from "./jobpage.js";
-import { FRACTION_HELP, fractionText, hasFraction, isHeuristic, orderedBaselines, policyName, potentialText } from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 import { replaceParams } from "./state/url.js";
+import { baselinesTable } from "./study_baselines.js";
 import { referenceNote, robustnessCard, verdictBadge } from "./study_claims.js";
 
 const CURVES_FIRST = /^fig4|^fig7/;
@@ -27,45 +28,6 @@ function valueLines(v, prefix = "") {
 function withData(el, ctl) {
   dataOf(el, ctl);
   return ctl;
-}
-
-/** Each variant beside its baselines (optimum first) and its share of the potential; null when the study
- *  holds no baselines (results from before they were kept). */
-export function baselinesTable(name, study) {
-  const vs = study.variants || [];
-  const names = [];
-  for (const v of vs) for (const [k] of orderedBaselines(v.baselines)) if (!names.includes(k)) names.push(k);
-  if (!names.length) return null;
-  const potentialOf = (v) => v.potential || (study.potential && study.potential[v.label]) || null;
-  const withFraction = hasFraction(vs);
-  const anyPotential = vs.some((v) => potentialText(potentialOf(v)));
-  const heuristic = vs.some((v) => isHeuristic(potentialOf(v)));
-  const mean = (s) => (s && s.mean !== undefined ? num(s.mean, 3) : "—");
-  // beside the partial-credit score, the completion-only one (system_w = 0) on the same trials, where stored
-  const withOnly = vs.some((v) => v.completion_score !== undefined && v.completion_score !== null);
-  const cell = (s) => [mean(s), withOnly && s && s.completion_score !== undefined && s.completion_score !== null
-    ? h("div", { class: "small muted", dataset: { only: "" } }, `${num(s.completion_score, 3)} completion-only`) : null];
-  // focusable: a table wider than the card scrolls, and a scrollable region must take the keyboard
-  return h("div", { class: "table-wrap baselines", tabindex: "0", role: "region",
-    "aria-label": `${study.figure}: each variant beside its baselines` },
-  h("h3", { class: "table-title" }, "Each variant beside its baselines",
-    withFraction ? h("span", { class: "faint small", style: { fontWeight: 400 } }, ` · of potential: ${FRACTION_HELP}`) : null,
-    withOnly ? h("span", { class: "faint small", style: { fontWeight: 400 } },
-      " · each score with partial credit, and below it the completion-only score (reward only with every demand at 0)") : null),
-  h("table", { class: "data", id: `baselines-${name}` },
-    h("caption", { class: "sr-only" }, `${study.figure}: each variant beside its baselines`),
-    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, study.x_label || "variant"), h("th", { scope: "col", class: "num" }, "Team"),
-      withFraction ? h("th", { scope: "col", class: "num", title: FRACTION_HELP }, "Of potential") : null,
-      ...names.map((k) => h("th", { scope: "col", class: "num" }, heuristic ? policyName(k, { method: "heuristic" }) : k)),
-      anyPotential ? h("th", { scope: "col" }, "Potential") : null)),
-    h("tbody", {}, vs.map((v) => h("tr", { dataset: { variant: v.label } },
-      h("th", { scope: "row" }, String(v.label), v.same_as ? h("div", { class: "small faint" }, v.note) : null),
-      h("td", { class: "num" }, cell(v)),
-      withFraction ? h("td", { class: "num", dataset: { col: "potential" } }, fractionText(v)) : null,
-      ...names.map((k) => h("td", { class: "num", dataset: { col: k }, title: policyName(k, potentialOf(v)) },
-        cell((v.baselines || {})[k]))),
-      anyPotential ? h("td", { class: `small ${isHeuristic(potentialOf(v)) ? "heuristic" : "muted"}` },
-        potentialText(potentialOf(v), { prefix: false }) || "—") : null)))));
 }
 
 export function mount(root, { params }) {

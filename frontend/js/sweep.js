@@ -7,7 +7,8 @@ import { band, chartBox, ciErrors, color, heatTraces, plot } from "./charts.js";
 import { csvLink } from "./csv.js";
 import { card, emptyState, fill, h, statusPill } from "./dom.js";
 import { jobResults } from "./jobpage.js";
-import { BASELINE_COLORS, FRACTION_HELP, orderedBaselines, policyName, potentialText } from "./evaluation.js";
+import { BASELINE_COLORS, FRACTION_HELP, isHeuristic, knowsText, orderedBaselines, PLANNER_FRACTION_HELP, policyName, potentialText }
+  from "./evaluation.js";
 import { ago, ci, num, pct } from "./format.js";
 
 const TEAM = "#3b6fd8";
@@ -100,11 +101,13 @@ function lineCards(id, res, sub) {
       error_y: ciErrors(m, pts.map((p) => lo(p.completion_score)), pts.map((p) => hi(p.completion_score)), ONLY),
       hovertemplate: `${ax.label} %{x}<br>completion-only %{y:.3f}<extra></extra>` });
   }
+  // the optimum (the potential, knows the state) solid, the planner (from its own belief) dashed, the others dotted
+  const legend = { optimum: " (potential)", planner: " (own belief)" };
   for (const [k] of orderedBaselines(pts[0].baselines)) {
-    traces.push({ type: "scatter", mode: "lines", name: k === "optimum" ? policyName(k, pts[0].potential) + " (potential)" : k, x,
+    traces.push({ type: "scatter", mode: "lines", name: policyName(k, pts[0].potential, pts[0].planner) + (legend[k] || ""), x,
       y: pts.map((p) => (p.baselines && p.baselines[k] ? p.baselines[k].mean : null)),
-      line: { color: BASELINE_COLORS[k] || "#9aa5b4", width: 1.5, dash: k === "optimum" ? "solid" : "dot" },
-      hovertemplate: `${k} %{y:.3f}<extra></extra>` });
+      line: { color: BASELINE_COLORS[k] || "#9aa5b4", width: 1.5, dash: k === "optimum" ? "solid" : k === "planner" ? "dash" : "dot" },
+      hovertemplate: `${k}${knowsText(k) ? ` (${knowsText(k)})` : ""} %{y:.3f}<extra></extra>` });
   }
   const failure = chartCard(`Failure rate by ${ax.label}`, "sweep-failure", "failure", id, "Download the failure rates as CSV", sub);
   const fm = pts.map((p) => mean(p.failure_rate));
@@ -183,8 +186,13 @@ function curvesCard(id, res) {
 function tableCard(id, res) {
   const pts = res.points;
   const only = pts.some((p) => p.completion_score);
+  // a point's planner_fraction is the across-seed summary {mean, ci95}; sweeps from before the planner have none
+  const planner = pts.some((p) => (p.planner_fraction && Number.isFinite(p.planner_fraction.mean)) || (p.baselines && p.baselines.planner));
+  const plannerName = pts.some((p) => isHeuristic(p.planner)) ? "Planner, heuristic" : "Planner";
   const cols = ["Point", "Score", ...(only ? ["Completion-only"] : []), "Failure rate", "Completion step", "Of potential",
-    "Optimum", "Random", "Potential", "Runs"];
+    ...(planner ? ["Of planner"] : []), "Optimum", ...(planner ? [plannerName] : []), "Random", "Potential", "Runs"];
+  const titles = { "Of potential": FRACTION_HELP, "Of planner": PLANNER_FRACTION_HELP, Optimum: `the potential: ${knowsText("optimum")}`,
+    [plannerName]: `the planner: ${knowsText("planner")}` };
   const ids = Object.fromEntries((res.runs || []).map((r) => [r.label, r.run_id]));
   const runsLink = (p) => {
     const rs = p.runs.map((lab) => ids[lab]).filter(Boolean);
@@ -200,15 +208,18 @@ function tableCard(id, res) {
     actions: csvLink(csvUrl.sweep(id, "points"), "CSV", "Download every point's numbers as CSV"),
     body: h("div", { class: "table-wrap" }, h("table", { class: "data", id: "sweep-table" },
       h("caption", { class: "sr-only" }, "Every point of the sweep with its statistics"),
-      h("thead", {}, h("tr", {}, ...cols.map((t, i) => h("th", { scope: "col", class: i ? "num" : "" }, t)))),
+      h("thead", {}, h("tr", {}, ...cols.map((t, i) => h("th", { scope: "col", class: i ? "num" : "", title: titles[t] }, t)))),
       h("tbody", {}, pts.map((p) => h("tr", { dataset: { point: p.label } },
         h("th", { scope: "row" }, p.label),
         h("td", { class: "num" }, stat(p.score)),
         only ? h("td", { class: "num" }, stat(p.completion_score)) : null,
         h("td", { class: "num" }, rate(p.failure_rate)),
         h("td", { class: "num" }, stat(p.completion_step, 1)),
-        h("td", { class: "num", title: FRACTION_HELP }, rate(p.potential_fraction)),
-        h("td", { class: "num" }, base(p, "optimum")), h("td", { class: "num" }, base(p, "random")),
+        h("td", { class: "num", title: FRACTION_HELP, dataset: { col: "potential" } }, rate(p.potential_fraction)),
+        planner ? h("td", { class: "num", title: PLANNER_FRACTION_HELP, dataset: { col: "of-planner" } }, rate(p.planner_fraction)) : null,
+        h("td", { class: "num", dataset: { col: "optimum" } }, base(p, "optimum")),
+        planner ? h("td", { class: "num", dataset: { col: "planner" } }, base(p, "planner")) : null,
+        h("td", { class: "num" }, base(p, "random")),
         h("td", { class: "small muted" }, potentialText(p.potential, { prefix: false }) || "—"),
         h("td", { class: "small" }, runsLink(p))))))),
   });

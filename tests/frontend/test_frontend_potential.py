@@ -67,7 +67,8 @@ def test_run_page_labels_a_heuristic_potential(page, trained):
     page.goto(f"{page.base}/#/run/{trained[2]}")
     page.wait_for_selector("#eval-hist .main-svg")
     expect(page.locator("#eval-potential")).to_contain_text(HEURISTIC)
-    expect(page.locator('#eval-summary tr[data-policy="optimum"] th')).to_have_text(f"optimum, {HEURISTIC}")
+    expect(page.locator('#eval-summary tr[data-policy="optimum"] th .policy')).to_have_text(f"optimum, {HEURISTIC}")
+    expect(page.locator('#eval-summary tr[data-policy="optimum"] th .knows')).to_have_text("knows the state")
 
 
 def test_run_page_draws_an_old_summary_without_the_potential(page, trained):
@@ -77,6 +78,7 @@ def test_run_page_draws_an_old_summary_without_the_potential(page, trained):
     page.wait_for_selector("#eval-hist .main-svg")
     expect(page.locator("#eval-summary tbody tr")).to_have_count(4)
     expect(page.locator("#eval-summary thead")).not_to_contain_text("Of potential")
+    expect(page.locator("#eval-summary thead")).not_to_contain_text("Of planner")
     expect(page.locator("#eval-potential")).to_have_count(0)
 
 
@@ -100,6 +102,7 @@ def test_compare_draws_old_summaries_without_the_potential(page, trained):
     page.goto(f"{page.base}/#/compare?runs={trained[0]},{trained[2]}")
     page.wait_for_selector("#compare-summary tbody tr")
     expect(page.locator("#compare-summary thead")).not_to_contain_text("Of potential")
+    expect(page.locator("#compare-summary thead")).not_to_contain_text("Of planner")
 
 
 @pytest.fixture

@@ -67,6 +67,8 @@ def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(pag
     assert any(n.startswith("optimum") for n in names) and "random" in names
     opt = next(t for t in data if t["name"].startswith("optimum"))
     assert opt["y"] == [p["baselines"]["optimum"]["mean"] for p in res["points"]]
+    planner = next(t for t in data if t["name"] == "planner (own belief)")  # beside the optimum, dashed
+    assert planner["y"] == [p["baselines"]["planner"]["mean"] for p in res["points"]]
     rows = page.locator("#sweep-table tbody tr")
     expect(rows).to_have_count(4)
     expect(rows.first.locator("th")).to_have_text("theta[0]=0.5")

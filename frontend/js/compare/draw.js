@@ -2,7 +2,8 @@
 // groups' curves and pooled summaries, each run's evaluation summary); the page only picks and lays them out.
 import { band, ciErrors, rgba } from "../charts.js";
 import { h } from "../dom.js";
-import { FRACTION_HELP, fractionText, HEURISTIC, isHeuristic } from "../evaluation.js";
+import { FRACTION_HELP, fractionText, HEURISTIC, isHeuristic, knowsText, PLANNER_FRACTION_HELP, plannerFractionText }
+  from "../evaluation.js";
 import { ci, num, pct } from "../format.js";
 
 export const METRIC_LABEL = { system_score: "System score", belief_reward: "Belief reward" };
@@ -45,28 +46,37 @@ export function barTrace(groups, [, title, value, lo, hi, fmt]) {
   };
 }
 
-/** The team's potential fraction and the optimum of each run of a group, as its evaluations state them
- *  (one value per evaluated run; the server pools no potential across seeds). */
+/** The team's potential and planner fractions and the optimum's and planner's scores of each run of a group, as
+ *  its evaluations state them (one value per evaluated run; the server pools neither across seeds). */
 function potentialOf(g, evaluations) {
   const evs = g.run_ids.map((id) => evaluations[String(id)]).filter(Boolean);
-  const fractions = evs.map((e) => e.team).filter((t) => t && t.potential_fraction !== undefined && t.potential_fraction !== null);
-  const optima = [...new Set(evs.map((e) => (e.baselines && e.baselines.optimum ? num(e.baselines.optimum.mean, 3) : null))
+  const has = (f) => (t) => t && t[f] !== undefined && t[f] !== null;
+  const means = (k) => [...new Set(evs.map((e) => (e.baselines && e.baselines[k] ? num(e.baselines[k].mean, 3) : null))
     .filter(Boolean))];
-  return { fractions, optima, heuristic: evs.some((e) => isHeuristic(e.potential)) };
+  return { fractions: evs.map((e) => e.team).filter(has("potential_fraction")), optima: means("optimum"),
+    heuristic: evs.some((e) => isHeuristic(e.potential)),
+    plannerFractions: evs.map((e) => e.team).filter(has("planner_fraction")), planners: means("planner"),
+    plannerHeuristic: evs.some((e) => isHeuristic(e.planner)) };
 }
 
 export function summaryTable(groups, evaluations, teamOf) {
   const pots = groups.map((g) => potentialOf(g, evaluations));
   const withPotential = pots.some((p) => p.fractions.length || p.optima.length);
+  const withPlanner = pots.some((p) => p.plannerFractions.length || p.planners.length); // none in old summaries
   const heuristic = pots.some((p) => p.heuristic);
   const col = (t, cls = "num", title = null) => h("th", { scope: "col", class: cls, title }, t);
-  return h("table", { class: "data", id: "compare-summary" },
+  // what each reference knows, under the table (in a column's header it would wrap into a tall narrow block)
+  const knows = [withPotential ? `optimum (the potential): ${knowsText("optimum")}` : null,
+    withPlanner ? `planner: ${knowsText("planner")}` : null].filter(Boolean);
+  return [h("table", { class: "data", id: "compare-summary" },
     h("caption", { class: "sr-only" }, "Summary of each configuration, pooled over its seeds' evaluation trials"),
     h("thead", {}, h("tr", {}, h("th", { scope: "col", class: "c" }, h("span", { class: "sr-only" }, "Colour")),
       col("Configuration", ""), col("Runs", ""), col("Trials"), col("Mean score"), col("95% CI"),
       col("Across seeds", "num", "95% t-interval of the seeds' mean scores (2 or more evaluated seeds)"),
       withPotential ? [col("Of potential", "num", `${FRACTION_HELP}; one value per evaluated seed`),
-        col(heuristic ? `Optimum, ${HEURISTIC}` : "Optimum")] : null,
+        col(heuristic ? `Optimum, ${HEURISTIC}` : "Optimum", "num", `the potential: ${knowsText("optimum")}`)] : null,
+      withPlanner ? [col("Of planner", "num", `${PLANNER_FRACTION_HELP}; one value per evaluated seed`),
+        col(pots.some((p) => p.plannerHeuristic) ? "Planner, heuristic" : "Planner", "num", `the planner: ${knowsText("planner")}`)] : null,
       col("Failure"), col("First completion"), col("Training (last 20)"))),
     h("tbody", {}, groups.map((g, i) => {
       const s = g.summary;
@@ -82,7 +92,12 @@ export function summaryTable(groups, evaluations, teamOf) {
           h("td", { class: "num", dataset: { col: "potential" } }, pots[i].fractions.length
             ? pots[i].fractions.map((t) => fractionText(t)).join(" · ") : "—"),
           h("td", { class: "num", dataset: { col: "optimum" } }, pots[i].optima.join(" · ") || "—")] : null,
+        withPlanner ? [
+          h("td", { class: "num", dataset: { col: "of-planner" } }, pots[i].plannerFractions.length
+            ? pots[i].plannerFractions.map((t) => plannerFractionText(t)).join(" · ") : "—"),
+          h("td", { class: "num", dataset: { col: "planner" } }, pots[i].planners.join(" · ") || "—")] : null,
         h("td", { class: "num" }, pct(s.failure.rate, 1)), h("td", { class: "num" }, num(s.completion_step.mean, 1)),
         h("td", { class: "num" }, num(s.training_score_last20, 2)));
-    })));
+    }))),
+  knows.length ? h("p", { class: "small muted card-b", id: "compare-knows" }, `${knows.join("; ")}.`) : null];
 }
