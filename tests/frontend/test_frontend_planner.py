@@ -174,4 +174,5 @@ def test_search_labels_a_heuristic_planner(page, tiny_search):
     page.goto(f"{page.base}/#/search/{tiny_search}")
     first = page.locator('#search-table tbody tr[data-rank="1"] td[data-col="planner"]')
     expect(first).to_contain_text("heuristic", timeout=60000)
-    expect(page.locator('#search-table tbody tr[data-rank="2"] td[data-col="planner"]')).not_to_contain_text("heuristic")
+    second = page.locator('#search-table tbody tr[data-rank="2"] td[data-col="planner"]')
+    expect(second).not_to_contain_text("heuristic")
