@@ -199,7 +199,7 @@ def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, clie
     assert j["status"] == "queued" and j["attempts"] == 0 and "server stopped" in j["note"]
     assert run["status"] == "queued" and 40 <= (run["checkpoint_episode"] or 0) < 3200
     with RayApp(tmp_path) as app:  # same database: the server started again
-        done = app.wait(job["id"], 60)
+        done = app.wait(job["id"], 180)  # a hang guard: a loaded machine trains the rest slowly
         assert done["status"] == "succeeded"
         got = outcome(app.client, done)
     assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
