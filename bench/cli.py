@@ -59,8 +59,10 @@ def table(r: dict) -> str:
     head = [f"htlab bench ({m['bench_size']}) on {m['processor']}, {m['cpu_count']} CPUs, {m['platform']}",
             f"threads: torch {m['torch_threads']}, BLAS {m['blas_threads']}; python {m['python']}, "
             f"numpy {m['numpy']}, torch {m['torch']}"]
-    if not {"rollout", "training", "sweep", "potential", "stacking"} <= set(r):
-        return "\n".join(head + server_table(r))  # some sections only (--only)
+    if not {"rollout", "training", "sweep", "potential", "stacking"} <= set(r):  # some sections only (--only)
+        some = [*(planner_lines(r["planner"]) if "planner" in r else []),
+                *(learner_lines(r["learners"]) if "learners" in r else [])]
+        return "\n".join(head + some + server_table(r))
     return "\n".join(_core_table(r) + server_table(r))
 
 
