@@ -153,24 +153,32 @@ class LookaheadPolicy:
         p, n = self.params.scenario.houses, self.params.n
         B = len(levels)
         a = np.broadcast_to(np.arange(n) % p, (B, n)).copy()
-        best = self.score(levels, self._caps_at(a), t)
-        for _ in range(self.sweeps):
-            moved = False
-            for i in range(n):
-                for c in range(p):
-                    trial = a.copy()
-                    trial[:, i] = c
-                    v = self.score(levels, self._caps_at(trial), t)
-                    better = v > best + EPS
-                    if better.any():
-                        moved = True
-                        a[better, i] = c
-                        best = np.where(better, v, best)
-            if not moved:
-                break
-        return a
+        return ascend(a, lambda x: self.score(levels, self._caps_at(x), t), p, self.sweeps)
 
     def __call__(self, state: env.EnvState, t: int) -> np.ndarray:
         if self.problem is not None:
             return self._exhaustive(state.levels, t)
         return self._ascent(state.levels, t)
+
+
+def ascend(a: np.ndarray, score, p: int, sweeps: int) -> np.ndarray:
+    """Coordinate ascent of the rows' joint plans a [R, n] (in place, returned): each agent in turn to the
+    house of p that raises score(plans) [R] by more than EPS, up to `sweeps` passes or until none moves.
+    The look-ahead heuristic on the true state and the planner's on each belief share it."""
+    n = a.shape[1]
+    best = score(a)
+    for _ in range(sweeps):
+        moved = False
+        for i in range(n):
+            for c in range(p):
+                trial = a.copy()
+                trial[:, i] = c
+                v = score(trial)
+                better = v > best + EPS
+                if better.any():
+                    moved = True
+                    a[better, i] = c
+                    best = np.where(better, v, best)
+        if not moved:
+            break
+    return a

@@ -33,7 +33,7 @@ import torch
 from core.model import env, kernels
 from core.model.tables import FIRE
 from core.potential.exact import MAX_JOINT, heuristic_problem, one_thread
-from core.potential.heuristic import EPS, SWEEPS, LookaheadPolicy
+from core.potential.heuristic import EPS, SWEEPS, LookaheadPolicy, ascend
 
 PREFER = 1e-9  # the planners' tie bonus on the plan's (the optimum's) own house, relative to the values' scale
 ROWS_BYTES = 32 * 2**20  # the leaf scores and per-house tables per chunk of rows
@@ -161,22 +161,8 @@ class BeliefLookahead:
             k = env.joint_capability(a, np.broadcast_to(caps, a.shape + (D,)), p)[:, : self.q]
             return lut[tuple(np.minimum(k, K - 1).transpose(2, 0, 1))]
 
-        a = np.broadcast_to(np.arange(n) % p, (R, n)).copy()
-        best = self._score(ea, ep, k_of(a), t)
-        for _ in range(SWEEPS):
-            moved = False
-            for i in range(n):
-                for c in range(p):
-                    trial = a.copy()
-                    trial[:, i] = c
-                    v = self._score(ea, ep, k_of(trial), t)
-                    better = v > best + EPS
-                    if better.any():
-                        moved = True
-                        a[better, i] = c
-                        best = np.where(better, v, best)
-            if not moved:
-                break
+        a = ascend(np.broadcast_to(np.arange(n) % p, (R, n)).copy(), lambda x: self._score(ea, ep, k_of(x), t), p,
+                   SWEEPS)
         vals = np.empty((R, p))
         for c in range(p):  # the plan with the row's own agent moved to house c
             trial = a.copy()
