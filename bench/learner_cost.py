@@ -25,9 +25,7 @@ def cost(name: str, episodes: int) -> dict:
     configs = [TrainConfig(cfg.scenario, cfg.team, episodes=episodes, seed=s, learner=lp).validate() for s in SEEDS]
     exact._SOLVED.clear()  # a run's own solve is part of its cost
     c0, w0 = time.process_time(), time.perf_counter()
-    tr = make_trainer(configs)
-    while not tr.finished:
-        tr.run_round()
+    make_trainer(configs).run()
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     return {"runs": len(configs), "episodes": episodes, "cpu_s": cpu, "wall_s": wall,
             "cpu_s_per_episode": cpu / (episodes * len(configs))}

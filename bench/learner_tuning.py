@@ -45,9 +45,7 @@ def run_team(name: str, learner, episodes: int = 3000, trials: int = 2000, seeds
     sc, tm = TUNING[name]
     cfgs = [TrainConfig(sc, tm, episodes=episodes, seed=s, learner=learner).validate() for s in seeds]
     c0 = time.process_time()
-    tr = make_trainer(cfgs)
-    while not tr.finished:
-        tr.run_round()
+    tr = make_trainer(cfgs).run()
     cpu = time.process_time() - c0
     ec = EvalConfig(trials=trials).validate(sc)
     scores = [float(r.score.mean()) for r in evaluate_nets(tr.online, [tm] * len(cfgs), sc, ec)]

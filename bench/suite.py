@@ -332,10 +332,7 @@ def sweep(sz: Sizes) -> dict:
                for k, t in enumerate(SWEEP_TEAMS)]
 
     def train(cs):
-        tr = make_trainer(cs)
-        while not tr.finished:
-            tr.run_round()
-        return tr
+        return make_trainer(cs).run()
 
     warm = [dataclasses.replace(c, episodes=lp.num_envs).validate() for c in configs]
     train(warm)  # warm-up: first calls of torch kernels and the env's table caches

@@ -190,6 +190,13 @@ class Trainer:
     def finished(self) -> bool:
         return self.rounds_done >= self.total_rounds
 
+    def run(self) -> Trainer:
+        """Train to the end in this process, nothing reported (core.experiments.pipeline.run adds progress,
+        stops and checkpoints)."""
+        while not self.finished:
+            self.run_round()
+        return self
+
     # -- checkpoints: the full learner state of one run, sliced out of the stack
     def run_state(self, k: int) -> dict:
         sl = slice(k * self.n, (k + 1) * self.n)

@@ -16,9 +16,7 @@ SMALL = dataclasses.replace(LEARNERS["paper"], hidden=(16,), batch_size=16, buff
 def test_a_row_is_each_seeds_score_and_the_planner_on_the_same_trials():
     row = T.run_team("two", SMALL, episodes=8, trials=30, seeds=(100, 101))
     sc, tm = T.TUNING["two"]
-    tr = make_trainer([TrainConfig(sc, tm, episodes=8, seed=s, learner=SMALL).validate() for s in (100, 101)])
-    while not tr.finished:
-        tr.run_round()
+    tr = make_trainer([TrainConfig(sc, tm, episodes=8, seed=s, learner=SMALL).validate() for s in (100, 101)]).run()
     want = [float(r.score.mean()) for r in evaluate_nets(tr.online, [tm, tm], sc, EvalConfig(trials=30))]
     assert row["scores"] == want and row["mean"] == np.mean(want)
     planner = evaluate_baselines(sc, tm, EvalConfig(trials=30, baselines=(PLANNER,)))[PLANNER].score.mean()

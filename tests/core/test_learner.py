@@ -29,10 +29,7 @@ def small_config(seed=0, team=None, episodes=16, reward="belief", horizon=8):
 
 
 def train(configs):
-    tr = make_trainer(configs)
-    while not tr.finished:
-        tr.run_round()
-    return tr
+    return make_trainer(configs).run()
 
 
 def test_stacked_runs_match_runs_trained_alone():

@@ -37,10 +37,7 @@ def cfg(seed=0, team=None, episodes=16, reward="belief", lp=GUIDED, horizon=6, h
 
 
 def train(configs):
-    tr = make_trainer(configs)
-    while not tr.finished:
-        tr.run_round()
-    return tr
+    return make_trainer(configs).run()
 
 
 def test_named_learners_and_their_dict_forms():
