@@ -126,7 +126,7 @@ class Farm:
                 if all(r["status"] == "done" for r in rows):
                     self.ran.extend(_public(r) for r in rows)
                     return rows
-                self.w.stopper.event.wait(self.w.settings.poll_interval)  # pieces run elsewhere
+                self.w.stopper.wait(self.w.settings.poll_interval)  # pieces run elsewhere
         finally:
             self._report = None
 

@@ -171,7 +171,7 @@ class Worker:
                 self._sleep(self.backoff(trouble))
                 continue
             if work is None:
-                self.stopper.event.wait(self.settings.poll_interval)
+                self.stopper.wait(self.settings.poll_interval)
                 continue
             what, item, job = work
             if what == "piece":

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import select
 import signal
 import threading
 from abc import ABC, abstractmethod
@@ -42,26 +44,47 @@ class Interrupted(Stop):
 class Stopper:
     """A worker's stop requests (signals, cancel flags), checked by job code at safe points.
 
-    `request()` may be called from a signal handler. Inside `interruptible()` (long calls with no
-    safe points, like a 100 000-trial evaluation) it raises at once instead of waiting.
+    `request()` may be called from a signal handler, so it takes no lock: a handler runs between two
+    bytecodes of the main thread, and one that waited on a lock the interrupted code holds (a
+    `threading.Event`'s, say, under a second SIGTERM) would wait forever. It sets a plain attribute and
+    writes a byte to a pipe, which `wait()` selects on. Inside `interruptible()` (long calls with no safe
+    points, like a 100 000-trial evaluation) it raises at once instead of waiting.
     """
 
     def __init__(self) -> None:
         self.reason: str | None = None  # "cancel" | "shutdown"
-        self.event = threading.Event()
         self._interruptible = 0
+        self._pipe: tuple[int, int] | None = None  # made by the first wait(): only a worker's loop waits
 
     def request(self, reason: str) -> None:
         if self.reason != "shutdown":
             self.reason = reason
-        self.event.set()
+        if self._pipe is not None:
+            with contextlib.suppress(OSError):  # full (a wake is pending anyway) or closed
+                os.write(self._pipe[1], b"!")
         if self._interruptible and threading.current_thread() is threading.main_thread():
             self.raise_if_stopped()
+
+    def wait(self, timeout: float) -> None:
+        """Sleep up to `timeout` seconds, or until a stop is requested (from a signal handler too)."""
+        if self._pipe is None:
+            self._pipe = os.pipe()
+            for fd in self._pipe:
+                os.set_blocking(fd, False)
+        if self.reason is None:  # after the pipe exists: a request from here on wakes the select
+            select.select([self._pipe[0]], [], [], timeout)
+        self._drain()
+
+    def _drain(self) -> None:
+        if self._pipe is not None:
+            with contextlib.suppress(OSError):
+                while os.read(self._pipe[0], 4096):
+                    pass
 
     def clear_cancel(self) -> None:
         if self.reason == "cancel":
             self.reason = None
-            self.event.clear()
+            self._drain()
 
     def raise_if_stopped(self) -> None:
         if self.reason == "shutdown":
