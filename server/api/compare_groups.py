@@ -107,11 +107,31 @@ def compare_groups(runs: list[dict], cols: dict[int, dict[str, list]], length: i
 SUMMARY_COLUMNS = ["group", "runs", "seeds", "trials", "mean_score", "ci95_low", "ci95_high", "failure_rate",
                    "failure_ci95_low", "failure_ci95_high", "completion_step_mean", "completion_ci95_low",
                    "completion_ci95_high", "seed_mean_score", "seed_ci95_low", "seed_ci95_high",
-                   "training_score_last20"]
+                   "training_score_last20", "potential_fractions", "optimum_means", "planner_fractions",
+                   "planner_means"]
 
 
-def summary_rows(groups: list[dict]) -> list[dict]:
-    """One CSV row per group: the summary table the Compare page shows."""
+def _per_run(groups_runs: list[int], evaluations: dict[int, dict], part: str, key: str) -> str:
+    """One value per evaluated run of a group, space-separated in run order, as the Compare page shows them
+    (a potential or planner fraction is each seed's own: never pooled across seeds)."""
+    out = []
+    for rid in groups_runs:
+        ev = evaluations.get(rid)
+        summary = (ev or {}).get("summary") or {}
+        if part == "team":
+            v = (summary.get("team") or {}).get(key)
+        else:
+            v = ((summary.get("baselines") or {}).get(key) or {}).get("mean")
+        if v is not None:
+            out.append(f"{float(v):.6g}")
+    return " ".join(out)
+
+
+def summary_rows(groups: list[dict], evaluations: dict[int, dict] | None = None) -> list[dict]:
+    """One CSV row per group: the summary table the Compare page shows (`evaluations`: run id -> its latest
+    evaluation, for the potential and planner columns)."""
+    evaluations = evaluations or {}
+
     def ci(d: dict, i: int):
         return d["ci95"][i] if d["ci95"] else None
 
@@ -127,5 +147,9 @@ def summary_rows(groups: list[dict]) -> list[dict]:
             "completion_ci95_high": ci(s["completion_step"], 1), "seed_mean_score": s["seed_score"]["mean"],
             "seed_ci95_low": ci(s["seed_score"], 0), "seed_ci95_high": ci(s["seed_score"], 1),
             "training_score_last20": s["training_score_last20"],
+            "potential_fractions": _per_run(g["run_ids"], evaluations, "team", "potential_fraction"),
+            "optimum_means": _per_run(g["run_ids"], evaluations, "baselines", "optimum"),
+            "planner_fractions": _per_run(g["run_ids"], evaluations, "team", "planner_fraction"),
+            "planner_means": _per_run(g["run_ids"], evaluations, "baselines", "planner"),
         })
     return rows

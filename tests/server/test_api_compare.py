@@ -22,8 +22,10 @@ def config(seed: int, houses: int = 3) -> dict:
             "seed": seed, "reward": "belief", "learner": {}, "preset": "fig4-nh1"}
 
 
-def make_runs(storage, designs: list[tuple[dict, str, list[float], list[dict] | None, float]]) -> list[int]:
-    """Each design: (config, label, system scores per episode, team trials or None, score_last20)."""
+def make_runs(storage, designs: list[tuple[dict, str, list[float], list[dict] | None, float]],
+              summaries: list[dict] | None = None) -> list[int]:
+    """Each design: (config, label, system scores per episode, team trials or None, score_last20);
+    `summaries`: each evaluated design's evaluation summary (default a bare one)."""
     job = storage.create_job("train", {}, runs_new=[
         {"label": label, "preset": "fig4-nh1", "tags": [], "config": cfg, "seed": cfg["seed"], "code_version": "v",
          "episodes_total": len(curve)} for cfg, label, curve, _, _ in designs])
@@ -33,10 +35,11 @@ def make_runs(storage, designs: list[tuple[dict, str, list[float], list[dict] | 
     curves = {rid: [{"episode": e, "system_score": s, "belief_reward": 2 * s, "agent_belief_rewards": [s],
                      "epsilon": 0.1} for e, s in enumerate(d[2])] for rid, d in zip(ids, designs, strict=True)}
     storage.record_progress(job["id"], held["attempts"], curves_new=curves)
-    for rid, (_, _, _, trials, last20) in zip(ids, designs, strict=True):
+    for i, (rid, (_, _, _, trials, last20)) in enumerate(zip(ids, designs, strict=True)):
         if trials is not None:
+            summary = summaries[i] if summaries else {"team": {"mean": 0.0}, "baselines": {}}
             storage.save_evaluation(job["id"], held["attempts"], rid, protocol={"trials": len(trials)},
-                                    summary={"team": {"mean": 0.0}, "baselines": {}}, trials={"team": trials},
+                                    summary=summary, trials={"team": trials},
                                     code_version="v", run_summary={})
         storage.finish_runs(job["id"], held["attempts"], {rid: {"score_last20": last20}})
     storage.finish_job(job["id"], held["attempts"], "succeeded")
@@ -151,6 +154,25 @@ def test_csv_tables_carry_the_group_statistics(client, runs):
     s = cmp["groups"][0]["summary"]
     assert num(summary[0]["failure_ci95_high"]) == pytest.approx(s["failure"]["ci95"][1])
     assert summary[1]["mean_score"] == ""
+
+
+def test_summary_csv_carries_each_seeds_potential_and_planner(client, storage):
+    """The summary table's potential and planner columns: one value per evaluated run, in run order, as the
+    page shows them (a seed's fraction is its own, never pooled); empty where an evaluation has none."""
+    def summary(frac, pfrac, opt, plan):
+        return {"team": {"mean": 1.0, "potential_fraction": frac, "planner_fraction": pfrac},
+                "baselines": {"optimum": {"mean": opt}, "planner": {"mean": plan}}}
+    t = trials([1.0], [2], [False])
+    ids = make_runs(storage, [(config(0), "a/s0", [1.0], t, 1.0), (config(1), "a/s1", [1.0], t, 1.0),
+                              (config(0, houses=4), "b", [1.0], t, 1.0)],
+                    summaries=[summary(0.25, 0.5, 10.0, 9.0), summary(0.75, 1.25, 10.5, 9.5),
+                               {"team": {"mean": 1.0}, "baselines": {}}])
+    rows = parse_csv(client.get("/api/compare.csv", params={"runs": ",".join(map(str, ids)),
+                                                             "table": "summary"}).text)
+    a, b = rows
+    assert (a["potential_fractions"], a["planner_fractions"]) == ("0.25 0.75", "0.5 1.25")
+    assert (a["optimum_means"], a["planner_means"]) == ("10 10.5", "9 9.5")
+    assert b["potential_fractions"] == b["planner_fractions"] == b["optimum_means"] == b["planner_means"] == ""
 
 
 @pytest.mark.parametrize("bad", ["¹", "1,²", "١", "①", "1e3", "0", "1000000000001", "-1", "1;2", " , "])

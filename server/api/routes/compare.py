@@ -94,16 +94,17 @@ def compare_csv(storage: StorageDep, runs: RunsParam, request: Request, window: 
     run<r>_system_score_std<w>, run<r>_belief_reward, run<r>_belief_reward_mean<w>, run<r>_belief_reward_std<w>
     (empty where a run has no such episode); then per group g (1, 2, ... as in GET /api/compare):
     group<g>_<metric>_mean<w>, group<g>_<metric>_std<w>, group<g>_<metric>_n.
-    `table=summary`: one row per group with its summary statistics."""
+    `table=summary`: one row per group with its summary statistics, and per evaluated run (space-separated)
+    its potential and planner fractions and the optimum's and planner's mean scores."""
     ids = parse_ids(runs)
     found_runs = _runs(storage, ids)
     tag = caching.runs_tag(request, found_runs)
     if caching.fresh(request, tag):
         return caching.not_modified(tag)
     rows, episodes, cols = _load(storage, found_runs, window)
-    groups, _ = _groups(storage, rows, episodes, cols, group)
+    groups, evs = _groups(storage, rows, episodes, cols, group)
     if table == "summary":
-        return caching.mark(csv_response(summary_rows(groups),
+        return caching.mark(csv_response(summary_rows(groups, evs),
                                          f"htlab-compare-runs-{'-'.join(map(str, ids))}-summary.csv",
                                          SUMMARY_COLUMNS), tag)
     names = {"system_score": "system_score", "system_score_mean": f"system_score_mean{window}",
