@@ -11,7 +11,7 @@ import { chartBox, ciErrors, plot } from "./charts.js";
 import { loadConfig } from "./composer.js";
 import { csvLink } from "./csv.js";
 import { card, emptyState, fill, h, nextId, statusPill, toast } from "./dom.js";
-import { HEURISTIC, isHeuristic, PLANNER_HELP, POTENTIAL_HELP } from "./evaluation.js";
+import { HEURISTIC, isHeuristic, knowsText, PLANNER_HELP, POTENTIAL_HELP } from "./evaluation.js";
 import { jobResults } from "./jobpage.js";
 import { ago, ci, num, pct } from "./format.js";
 
@@ -297,27 +297,34 @@ const NO_RHO = "n/a (fewer than 3 points or a constant side)";
 
 function scatterCard(id, res) {
   const sc = res.scatter;
-  const link = csvLink(csvUrl.search(id, "scatter"), "CSV", "Download learned score vs potential as CSV");
-  const el = chartBox("Learned score against potential of every trained composition", { id: "search-scatter", data: link });
+  const link = csvLink(csvUrl.search(id, "scatter"), "CSV", "Download learned score vs potential and planner as CSV");
+  const el = chartBox("Learned score against potential or planner score of every trained composition", { id: "search-scatter", data: link });
   // the learned score against each ranking of stage one: the potential's (knows the state) and the planner's
   const withPlanner = sc.points.some((q) => q.planner !== null && q.planner !== undefined);
   const rho = `Spearman's rank correlation of the learned score with the potential: ${rhoText(sc.spearman, sc.p_value)}`
     + (withPlanner ? `; with the planner score: ${rhoText(sc.spearman_planner, sc.p_value_planner)}` : "");
-  setTimeout(() => {
+  const axes = { potential: "potential (exact optimum, knows the state)", planner: `planner score (${knowsText("planner")})` };
+  const xSel = withPlanner ? h("select", { id: "search-scatter-x", "aria-label": "Horizontal axis of the scatter" },
+    h("option", { value: "potential" }, "against the potential"), h("option", { value: "planner" }, "against the planner")) : null;
+  const draw = () => {
+    const x = xSel ? xSel.value : "potential";
     const traces = ["top", "random"].map((w) => {
       const p = sc.points.filter((q) => q.selected === w);
       const c = w === "top" ? TOP : RANDOM;
-      return { type: "scatter", mode: "markers", name: w === "top" ? "top by potential" : "random check", x: p.map((q) => q.potential),
+      return { type: "scatter", mode: "markers", name: w === "top" ? "top by potential" : "random check", x: p.map((q) => q[x]),
         y: p.map((q) => q.score), text: p.map((q) => `#${q.rank} ${q.label}${withPlanner ? `, planner ${num(q.planner, 3)} (#${q.planner_rank} by planner)` : ""}`), marker: { size: 10, color: c, symbol: w === "top" ? "circle" : "diamond" },
         error_y: ciErrors(p.map((q) => q.score), p.map((q) => (q.score_ci95 ? q.score_ci95[0] : null)), p.map((q) => (q.score_ci95 ? q.score_ci95[1] : null)), c),
-        hovertemplate: "%{text}<br>potential %{x:.3f}<br>learned %{y:.3f}<extra></extra>" };
+        hovertemplate: `%{text}<br>${x} %{x:.3f}<br>learned %{y:.3f}<extra></extra>` };
     });
-    plot(el, traces, { xaxis: { title: { text: "potential (exact optimum)" } }, yaxis: { title: { text: `learned score, ${rungText(res, 0)}` } },
-      margin: { t: 16 }, uirevision: "search-scatter" });
-  });
+    el.dataset.x = x;
+    plot(el, traces, { xaxis: { title: { text: axes[x] } }, yaxis: { title: { text: `learned score, ${rungText(res, 0)}` } },
+      margin: { t: 16 }, uirevision: `search-scatter-${x}` });
+  };
+  if (xSel) xSel.addEventListener("change", draw);
+  setTimeout(draw);
   return card("How learnable each design is", { id: "search-scatter-card",
     sub: `learned score over ${sc.points.length} compositions; ${rungText(res, 0)}, the budget every trained one had`,
-    actions: link, body: h("div", { class: "card-b" }, el, h("p", { class: "small", id: "search-rho" }, `${rho}.`)) });
+    actions: xSel ? [xSel, link] : link, body: h("div", { class: "card-b" }, el, h("p", { class: "small", id: "search-rho" }, `${rho}.`)) });
 }
 
 function paretoCard(id, res) {

@@ -162,6 +162,20 @@ def test_search_ranks_by_planner_beside_potential_and_states_both_rhos(page, ser
         if r is not None:
             expect(rho).to_contain_text(f"ρ = {r:.2f}")
     expect(page.locator("#search-summary")).to_contain_text(PLANNER_KNOWS)
+    # the scatter's horizontal axis: the potential, then on request the planner score of the same points
+    page.wait_for_selector("#search-scatter .main-svg")
+
+    def plotted():
+        xs = page.evaluate("[...document.querySelector('#search-scatter').data].flatMap((t) => t.x)")
+        ys = page.evaluate("[...document.querySelector('#search-scatter').data].flatMap((t) => t.y)")
+        return sorted(zip(ys, xs, strict=True))
+
+    pts = sc["points"]
+    assert plotted() == sorted((q["score"], q["potential"]) for q in pts)
+    page.select_option("#search-scatter-x", "planner")
+    expect(page.locator("#search-scatter")).to_have_attribute("data-x", "planner")
+    assert plotted() == sorted((q["score"], q["planner"]) for q in pts)
+    expect(page.locator("#search-scatter .xtitle")).to_contain_text("planner score")
 
 
 def test_search_labels_a_heuristic_planner(page, tiny_search):
