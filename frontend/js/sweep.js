@@ -148,6 +148,10 @@ function gridCards(id, res, sub) {
     "mean across seeds, over the trials that completed");
   const frac = chartCard("Share of the potential", "sweep-fraction", "score", id, "Download the scores and potential fractions as CSV",
     FRACTION_HELP);
+  // the share of the way from random to the planner (sweeps from before the planner have none)
+  const withPlanner = (g.z.planner_fraction || []).flat().some(Number.isFinite);
+  const pfrac = withPlanner ? chartCard("Share of the planner", "sweep-planner-fraction", "score", id,
+    "Download the scores and planner fractions as CSV", PLANNER_FRACTION_HELP) : null;
   // the score's colours span random to the optimum (the baselines' means over the points), so a colour says
   // where a point sits between them, not how far from its neighbours; the share of the potential spans 0..1
   const bases = (k) => res.points.map((p) => (p.baselines && p.baselines[k] ? p.baselines[k].mean : null)).filter(Number.isFinite);
@@ -160,8 +164,11 @@ function gridCards(id, res, sub) {
     heat(failure.el, g.z.failure_rate, g, ".1%", { zmin: 0, zmax: 1 });
     heat(completion.el, g.z.completion_step, g, ".1f");
     heat(frac.el, g.z.potential_fraction, g, ".1%", span(g.z.potential_fraction, 0, 1));
+    if (pfrac) heat(pfrac.el, g.z.planner_fraction, g, ".1%", span(g.z.planner_fraction, 0, 1));
   });
-  return [h("div", { class: "grid two" }, score.card, frac.card), h("div", { class: "grid two" }, failure.card, completion.card)];
+  return [h("div", { class: "grid two" }, score.card, frac.card),
+    pfrac ? h("div", { class: "grid two" }, pfrac.card, failure.card) : h("div", { class: "grid two" }, failure.card, completion.card),
+    pfrac ? h("div", { class: "grid two" }, completion.card) : null].filter(Boolean);
 }
 
 function curvesCard(id, res) {

@@ -134,6 +134,11 @@ def test_a_grid_sweep_draws_heatmaps(page, tiny_sweep):
     z = page.evaluate("document.querySelector('#sweep-score').data[0].z")
     res = page.context.request.get(f"{page.base}/api/sweeps/{tiny_sweep}").json()["results"]
     assert z == res["grid"]["z"]["score"] and len(z) == 2 and len(z[0]) == 2
+    # the share of the planner beside the share of the potential, the server's grid drawn as it is
+    page.wait_for_selector("#sweep-planner-fraction .main-svg")
+    pf = page.evaluate("document.querySelector('#sweep-planner-fraction').data[0].z")
+    assert pf == res["grid"]["z"]["planner_fraction"] and any(v is not None for row in pf for v in row)
+    expect(page.locator("#sweep-planner-fraction-card, #sweep-planner-fraction").first).to_be_visible()
     expect(page.locator("#sweep-table tbody tr")).to_have_count(4)
     shot(page, "sweep-grid")
     page.goto(f"{page.base}/#/sweep")
