@@ -189,32 +189,48 @@ def house_max_numpy(v: np.ndarray, agent: np.ndarray, can: np.ndarray) -> np.nda
     return np.where(can[agent], v[:, None, :], -np.inf).max(-1)
 
 
-def _leaf_values_py(ea, ep, kidx, first, slot, const, has_ep):  # compiled by numba: leaf_values_numpy
+def _leaf_values_py(eat, ept, kidx, first, slot, const, has_ep):  # compiled by numba: leaf_values_numpy
     """The same sums, the leaves in lexicographic order of kidx so each shares its prefix of houses with the
     one before (a trie walked in order): leaf l recomputes its running sum and product from house first[l] on
-    (1121 house products instead of 2640 for Fig. 5's 330 leaves) and is written to column slot[l]."""
-    R, q = ea.shape[0], kidx.shape[1]
-    Lf, tau = kidx.shape[0], ep.shape[3]
-    v = np.empty((R, Lf))
-    add = np.empty(q)
-    pr = np.empty((q, tau))
-    for r in range(R):
-        for lf in range(Lf):
-            for h in range(first[lf], q):
-                x = ea[r, h, kidx[lf, h]]
-                add[h] = x if h == 0 else add[h - 1] + x
+    (1121 house products instead of 2640 for Fig. 5's 330 leaves) and is written to row slot[l] of the
+    [leaves, R] result. The tables come rows last (eat [q, V, R], ept [q, V, tau, R]) so every step is one
+    loop over the rows, which the compiler vectorises (2x the rows-outer loop on Fig. 5's tables); each row's
+    operations are those of leaf_values_numpy in the same order."""
+    q, _, R = eat.shape
+    Lf, tau = kidx.shape[0], ept.shape[2]
+    out = np.empty((Lf, R))
+    add = np.empty((q, R))
+    pr = np.empty((q, tau, R))
+    c = np.empty(R)
+    for lf in range(Lf):
+        for h in range(first[lf], q):
+            j = kidx[lf, h]
+            if h == 0:
+                for r in range(R):
+                    add[0, r] = eat[0, j, r]
                 if has_ep:
                     for k in range(tau):
-                        y = ep[r, h, kidx[lf, h], k]
-                        pr[h, k] = y if h == 0 else pr[h - 1, k] * y
-            s = add[q - 1] + const
-            if has_ep:
-                c = 0.0
-                for k in range(tau):
-                    c += pr[q - 1, k]
-                s += c
-            v[r, slot[lf]] = s
-    return v
+                        for r in range(R):
+                            pr[0, k, r] = ept[0, j, k, r]
+            else:
+                for r in range(R):
+                    add[h, r] = add[h - 1, r] + eat[h, j, r]
+                if has_ep:
+                    for k in range(tau):
+                        for r in range(R):
+                            pr[h, k, r] = pr[h - 1, k, r] * ept[h, j, k, r]
+        o = slot[lf]
+        for r in range(R):
+            out[o, r] = add[q - 1, r] + const
+        if has_ep:
+            for r in range(R):
+                c[r] = 0.0
+            for k in range(tau):
+                for r in range(R):
+                    c[r] += pr[q - 1, k, r]
+            for r in range(R):
+                out[o, r] += c[r]
+    return out
 
 
 def _house_max_py(v, agent, can):  # compiled by numba: house_max_numpy without the [R, p, leaves] temporary
@@ -246,8 +262,9 @@ def _jitted(name: str):
 def _leaf_values(ea, ep, lex, const):
     """leaf_values_numpy by the kernel; lex = (kidx in lexicographic order, first differing house, column)."""
     has = ep is not None
-    ep = ep if has else np.zeros((1, 1, 1, 1))
-    return _jitted("_leaf_values_py")(ea, np.ascontiguousarray(ep), *lex, float(const), has)
+    ept = np.ascontiguousarray(ep.transpose(1, 2, 3, 0)) if has else np.zeros((1, 1, 1, ea.shape[0]))
+    eat = np.ascontiguousarray(ea.transpose(1, 2, 0))
+    return np.ascontiguousarray(_jitted("_leaf_values_py")(eat, ept, *lex, float(const), has).T)
 
 
 def lexicographic(kidx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
