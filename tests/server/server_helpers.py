@@ -194,20 +194,9 @@ class Serve:
 
 
 # ---------------------------------------------------------------------------------------------- executors
-class LocalApp:
-    """The app with a local executor of `workers` real worker processes on its own database, like
-    `htlab serve --workers N`, with short intervals so stops and recoveries happen within seconds."""
-
-    def __init__(self, tmp_path, name="local", workers: int = 2, settings=None):
-        from server.executors.local import LocalExecutor
-
-        (tmp_path / name).mkdir(exist_ok=True)
-        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=2.0,
-                                 kill_grace=2.0, heartbeat_every=0.25, poll_interval=0.1, workers=workers,
-                                 **(settings or {}))
-        self.storage = Storage(self.settings.db_path)
-        self.ex = LocalExecutor(self.storage, self.settings, workers=workers, tick=0.1)
-        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
+class _App:
+    """An app on its own database and executor (`client`, `storage`), entered as its lifespan: submit, read
+    and wait for jobs."""
 
     def __enter__(self):
         self.client.__enter__()  # lifespan: executor.start()
@@ -229,7 +218,23 @@ class LocalApp:
         return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
 
 
-class RayApp:
+class LocalApp(_App):
+    """The app with a local executor of `workers` real worker processes on its own database, like
+    `htlab serve --workers N`, with short intervals so stops and recoveries happen within seconds."""
+
+    def __init__(self, tmp_path, name="local", workers: int = 2, settings=None):
+        from server.executors.local import LocalExecutor
+
+        (tmp_path / name).mkdir(exist_ok=True)
+        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=2.0,
+                                 kill_grace=2.0, heartbeat_every=0.25, poll_interval=0.1, workers=workers,
+                                 **(settings or {}))
+        self.storage = Storage(self.settings.db_path)
+        self.ex = LocalExecutor(self.storage, self.settings, workers=workers, tick=0.1)
+        self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
+
+
+class RayApp(_App):
     """The app with a ray executor on its own database, like `htlab serve --executor ray`."""
 
     def __init__(self, tmp_path, name="ray", settings=None, **opts):
@@ -242,24 +247,8 @@ class RayApp:
         self.ex = RayExecutor(self.storage, self.settings, workers=1, **opts)
         self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))
 
-    def __enter__(self):
-        self.client.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        self.client.__exit__(*exc)  # lifespan: executor.stop()
-        self.storage.close()
-
-    def submit(self, body) -> dict:
-        r = self.client.post("/api/jobs", json=body)
-        assert r.status_code == 201, r.text
-        return r.json()
-
-    def job(self, job_id) -> dict:
-        return self.client.get(f"/api/jobs/{job_id}").json()
-
     def wait(self, job_id, timeout=60) -> dict:
-        return wait_for(lambda: (j := self.job(job_id))["status"] in FINAL and j, timeout, 0.1, f"job {job_id}")
+        return super().wait(job_id, timeout)
 
 
 def differences(a, b, path: str = "") -> list[str]:

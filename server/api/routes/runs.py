@@ -3,9 +3,10 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Path, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response
 
 from storage import RunBusy
 
@@ -42,41 +43,45 @@ def get_or_404(storage, run_id: int) -> dict:
     return found(storage.get_run(run_id), "run", run_id)
 
 
+@dataclass
+class RunFilters:
+    """The filters GET /api/runs and GET /api/runs/ids share: one list of names, bounds and descriptions."""
+
+    status: StatusParam = None
+    preset: Annotated[PresetName, Query(description="the preset the run was made from")] = None
+    team: TeamKey = None
+    scenario: ScenarioKey = None
+    tag: Annotated[Tag, Query(description="runs carrying this tag")] = None
+    job_id: Annotated[IntIn(1, MAX_ID), Query(description="runs of this job")] = None
+    q: Search = None
+
+    def storage_args(self) -> dict:
+        return {"status": parse_statuses(self.status), "preset": self.preset, "team": self.team,
+                "scenario": self.scenario, "tag": self.tag, "job_id": self.job_id, "q": self.q}
+
+
+Filters = Annotated[RunFilters, Depends()]
+
+
 @router.get("", response_model=RunsPublic, responses=ERRORS)
-def list_runs(storage: StorageDep,
-              status: StatusParam = None,
-              preset: Annotated[PresetName, Query(description="the preset the run was made from")] = None,
-              team: TeamKey = None,
-              scenario: ScenarioKey = None,
-              tag: Annotated[Tag, Query(description="runs carrying this tag")] = None,
-              job_id: Annotated[IntIn(1, MAX_ID), Query(description="runs of this job")] = None,
-              q: Search = None,
+def list_runs(storage: StorageDep, filters: Filters,
               sort: Annotated[Literal[tuple(SORT_VALUES)],
                               Query(description=f"one of {', '.join(RUN_SORTS)}; prefix - for descending")] = "-id",
               limit: Annotated[IntIn(1, LIMIT_MAX), Query(description="runs per page")] = 100,
               offset: Annotated[IntIn(0, 10**9), Query(description="runs skipped before the page")] = 0):
     """A page of runs, each with its team and scenario in short form, its seed, reward, status and latest
     evaluation score: one query, no config. `total` counts every run that matches the filters."""
-    items, total = storage.list_runs(status=parse_statuses(status), preset=preset, team=team, scenario=scenario,
-                                     tag=tag, job_id=job_id, q=q, sort=sort, limit=limit, offset=offset, brief=True)
+    items, total = storage.list_runs(**filters.storage_args(), sort=sort, limit=limit, offset=offset, brief=True)
     return {"items": [run_list_item(r) for r in items], "count": total, "total": total, "limit": limit,
             "offset": offset}
 
 
 @router.get("/ids", response_model=RunIds, responses=ERRORS)
-def list_run_ids(storage: StorageDep,
-                 status: StatusParam = None,
-                 preset: Annotated[PresetName, Query(description="the preset the run was made from")] = None,
-                 team: TeamKey = None,
-                 scenario: ScenarioKey = None,
-                 tag: Annotated[Tag, Query(description="runs carrying this tag")] = None,
-                 job_id: Annotated[IntIn(1, MAX_ID), Query(description="runs of this job")] = None,
-                 q: Search = None,
+def list_run_ids(storage: StorageDep, filters: Filters,
                  limit: Annotated[IntIn(1, IDS_MAX), Query(description="at most this many ids")] = IDS_MAX):
     """The ids of every run that matches the same filters as GET /api/runs, newest first (at most `limit`),
     and `total`, the count of all that match: the Runs page's "select every match"."""
-    ids, total = storage.run_ids(status=parse_statuses(status), preset=preset, team=team, scenario=scenario,
-                                 tag=tag, job_id=job_id, q=q, limit=limit)
+    ids, total = storage.run_ids(**filters.storage_args(), limit=limit)
     return {"ids": ids, "total": total, "complete": len(ids) == total}
 
 
