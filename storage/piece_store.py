@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-from . import curves, jobs, pieces, runs
+from . import jobs, pieces, runs
 from .jobs import JobLost
 from .rows import to_dict
 
@@ -104,11 +104,7 @@ class PieceStore:
         now = time.time()
         with self.db.write() as c:
             p = pieces.fence(c, piece_id, worker)
-            for rid, rows in (curves_new or {}).items():
-                if rows:
-                    curves.upsert(c, rid, rows)
-            for rid, n in (run_episodes or {}).items():
-                runs.update(c, rid, now, episodes_done=n)
+            runs.record_round(c, now, curves_new, run_episodes)
             fields: dict = {"heartbeat": now}
             if done is not None:
                 fields["done"] = int(done)

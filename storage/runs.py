@@ -6,6 +6,7 @@ import json
 import sqlite3
 from typing import Any
 
+from . import curves
 from .rows import dumps, to_dict
 
 JSON_FIELDS = ("tags", "config", "summary")
@@ -194,3 +195,14 @@ def set_status(c: sqlite3.Connection, run_ids: list[int], status: str, now: floa
 
 def delete(c: sqlite3.Connection, run_id: int) -> bool:
     return c.execute("DELETE FROM runs WHERE id = ?", (run_id,)).rowcount > 0
+
+
+def record_round(c: sqlite3.Connection, now: float, curves_new: dict[int, list[dict]] | None,
+                 run_episodes: dict[int, int] | None) -> None:
+    """One training round's writes to its runs, inside the caller's fenced transaction (a job's or a
+    piece's): the new curve points, and each run's episodes done."""
+    for rid, rows in (curves_new or {}).items():
+        if rows:
+            curves.upsert(c, rid, rows)
+    for rid, n in (run_episodes or {}).items():
+        update(c, rid, now, episodes_done=n)

@@ -114,11 +114,7 @@ class Storage(PieceStore):
         now = time.time()
         with self.db.write() as c:
             job = jobs.fence(c, job_id, attempt)
-            for rid, rows in (curves_new or {}).items():
-                if rows:
-                    curves.upsert(c, rid, rows)
-            for rid, n in (run_episodes or {}).items():
-                runs.update(c, rid, now, episodes_done=n)
+            runs.record_round(c, now, curves_new, run_episodes)
             fields: dict = {"heartbeat": now}
             if progress is not None:
                 fields["progress"] = max(0.0, min(1.0, float(progress)))
