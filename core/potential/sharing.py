@@ -24,7 +24,10 @@ class Sharing:
         np.add.at(count, (np.arange(N)[:, None], actions), 1)
         crowded = count >= 2
         worst = np.asarray(levels).max(-1)  # [N, p]
-        self.shared += float(w @ crowded.any(1))
+        # both sums by np.sum over arrays of one shape, so the same summation order: the crowded mass is then
+        # never above the whole (fl(+) is monotone), and shared stays a probability (a BLAS dot of w with the
+        # mask summed in another order and gave 1.0000000000000107 on an AMD EPYC)
+        self.shared += float((w * crowded.any(1)).sum())
         self.mass += float(w.sum())
         for lv in range(len(self.by_num)):
             at = worst == lv

@@ -224,6 +224,25 @@ def test_sharing_counts_houses_with_two_or_more_agents():
     assert s["by_level"] == [0.0, None, 0.0, 1.0, 0.0]
 
 
+@given(st.integers(1, 20000), st.integers(0, 2**32 - 1))
+def test_sharing_is_a_probability_whatever_the_weights_sum_to(n, seed):
+    """Weighted by a distribution over states (b0, tens of thousands of tiny weights), the shared mass is at
+    most the whole: with every decision crowded it is exactly 1 (a dot product summed in another order
+    than the total gave 1.0000000000000107 on one CPU), and every level's share is within [0, 1]."""
+    rng = np.random.default_rng(seed)
+    w = rng.random(n) ** 8
+    w /= w.sum()
+    levels = rng.integers(0, 5, (n, 3, 2))
+    for actions in (np.zeros((n, 2), dtype=np.int64), rng.integers(0, 3, (n, 2))):
+        counter = Sharing(3, 5)
+        counter.add(levels, actions, w)
+        s = counter.result()
+        assert 0.0 <= s["shared"] <= 1.0
+        assert all(v is None or 0.0 <= v <= 1.0 for v in s["by_level"])
+        if not actions.any():
+            assert s["shared"] == 1.0
+
+
 def test_first_decision_shares_only_when_every_optimal_action_does():
     # One agent: never two at a house. Two agents on an all-0 start: nothing to do, so no sharing.
     sc = dataclasses.replace(SMALL, horizon=3)
