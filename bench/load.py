@@ -286,11 +286,12 @@ def own_server(workers: int, token: str | None = None, executor: str = "local"):
 
 
 def measure(url: str, *, clients: int = 50, seconds: float | None = 40.0, requests: int = 40, busy: str = "all",
-            workers: int = 2, token: str | None = None, validators: bool = True) -> dict:
-    """The whole measurement against `url`: prepare, load, then the writers' end. One summary dict."""
+            workers: int = 2, token: str | None = None, validators: bool = True, margin: float = 30.0) -> dict:
+    """The whole measurement against `url`: prepare, load, then the writers' end. One summary dict. The
+    writers' study is sized to last `margin` seconds beyond the load (from the first run's rate)."""
     headers = {"Authorization": f"Bearer {token}"} if token else {}
     with httpx.Client(base_url=url, timeout=30, headers=headers) as c:
-        w = prepare(c, busy=busy, workers=workers, lasting=(seconds or 40.0) + 30)
+        w = prepare(c, busy=busy, workers=workers, lasting=(seconds or 40.0) + margin)
         try:
             res = run_load(url, w, clients, requests, token, seconds=seconds, validators=validators)
         finally:

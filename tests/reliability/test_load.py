@@ -37,7 +37,8 @@ def test_with_every_worker_busy_nothing_fails_and_every_job_finishes(tmp_path):
     from bench.load import measure
 
     with Serve(tmp_path, workers=2, checkpoint_every=400) as s:
-        summary = measure(s.url, clients=8, seconds=3.0, busy="all", workers=2)
+        # the study outlasts the 3 s of load by about 6 s (the bench keeps 30 s: a full measurement)
+        summary = measure(s.url, clients=8, seconds=3.0, busy="all", workers=2, margin=6.0)
         print("\n" + report(summary, 8, 2))
         assert summary["failures"] == 0, summary["failure_samples"]
         assert summary["every_job_finished"] and [w["status"] for w in summary["writers"]] == ["succeeded"]
