@@ -166,9 +166,9 @@ function gridCards(id, res, sub) {
     heat(frac.el, g.z.potential_fraction, g, ".1%", span(g.z.potential_fraction, 0, 1));
     if (pfrac) heat(pfrac.el, g.z.planner_fraction, g, ".1%", span(g.z.planner_fraction, 0, 1));
   });
-  return [h("div", { class: "grid two" }, score.card, frac.card),
-    pfrac ? h("div", { class: "grid two" }, pfrac.card, failure.card) : h("div", { class: "grid two" }, failure.card, completion.card),
-    pfrac ? h("div", { class: "grid two" }, completion.card) : null].filter(Boolean);
+  // two cards a row, in this order
+  const cards = [score.card, frac.card, ...(pfrac ? [pfrac.card] : []), failure.card, completion.card];
+  return cards.filter((_, i) => i % 2 === 0).map((c, i) => h("div", { class: "grid two" }, c, cards[2 * i + 1] || null));
 }
 
 function curvesCard(id, res) {

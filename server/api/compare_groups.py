@@ -111,20 +111,20 @@ SUMMARY_COLUMNS = ["group", "runs", "seeds", "trials", "mean_score", "ci95_low",
                    "planner_means"]
 
 
-def _per_run(groups_runs: list[int], evaluations: dict[int, dict], part: str, key: str) -> str:
-    """One value per evaluated run of a group, space-separated in run order, as the Compare page shows them
-    (a potential or planner fraction is each seed's own: never pooled across seeds)."""
-    out = []
-    for rid in groups_runs:
-        ev = evaluations.get(rid)
-        summary = (ev or {}).get("summary") or {}
-        if part == "team":
-            v = (summary.get("team") or {}).get(key)
-        else:
-            v = ((summary.get("baselines") or {}).get(key) or {}).get("mean")
-        if v is not None:
-            out.append(f"{float(v):.6g}")
-    return " ".join(out)
+def _per_run(run_ids: list[int], evaluations: dict[int, dict], pick) -> str:
+    """One value per evaluated run of a group (`pick`: its evaluation summary -> the value or None),
+    space-separated in run order, as the Compare page shows them (a potential or planner fraction is each
+    seed's own: never pooled across seeds)."""
+    values = [pick((evaluations.get(rid) or {}).get("summary") or {}) for rid in run_ids]
+    return " ".join(f"{float(v):.6g}" for v in values if v is not None)
+
+
+def _team(key: str):
+    return lambda summary: (summary.get("team") or {}).get(key)
+
+
+def _baseline_mean(name: str):
+    return lambda summary: ((summary.get("baselines") or {}).get(name) or {}).get("mean")
 
 
 def summary_rows(groups: list[dict], evaluations: dict[int, dict] | None = None) -> list[dict]:
@@ -147,9 +147,9 @@ def summary_rows(groups: list[dict], evaluations: dict[int, dict] | None = None)
             "completion_ci95_high": ci(s["completion_step"], 1), "seed_mean_score": s["seed_score"]["mean"],
             "seed_ci95_low": ci(s["seed_score"], 0), "seed_ci95_high": ci(s["seed_score"], 1),
             "training_score_last20": s["training_score_last20"],
-            "potential_fractions": _per_run(g["run_ids"], evaluations, "team", "potential_fraction"),
-            "optimum_means": _per_run(g["run_ids"], evaluations, "baselines", "optimum"),
-            "planner_fractions": _per_run(g["run_ids"], evaluations, "team", "planner_fraction"),
-            "planner_means": _per_run(g["run_ids"], evaluations, "baselines", "planner"),
+            "potential_fractions": _per_run(g["run_ids"], evaluations, _team("potential_fraction")),
+            "optimum_means": _per_run(g["run_ids"], evaluations, _baseline_mean("optimum")),
+            "planner_fractions": _per_run(g["run_ids"], evaluations, _team("planner_fraction")),
+            "planner_means": _per_run(g["run_ids"], evaluations, _baseline_mean("planner")),
         })
     return rows
