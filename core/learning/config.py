@@ -70,6 +70,11 @@ class LearnerParams:
     # the TD loss of the training reward, plus guide_anchor times the guidance loss.
     guide_fraction: float = 0.5  # the best of 0.2-0.8 on the tuning set (docs/model.md)
     guide_anchor: float = 0.0
+    # guided only: epsilon at the start of the TD phase, annealed linearly back to eps_end over eps_fraction
+    # of the TD phase's episodes (the guidance leaves a greedy policy near the planner's, which never values
+    # looking; the TD phase needs exploration to find what the training reward pays beyond it). 0: epsilon
+    # follows the paper's schedule throughout.
+    eps_restart: float = 0.0
     # guided only: the target of each agent's Q. "state": the potential's values at the TRUE state (the
     # regression learns their mean given what the agent knows); "belief": their mean over guide_samples
     # states drawn from the agent's own belief (the planner's values, estimated; core/learning/guided.py).
@@ -106,6 +111,7 @@ class LearnerParams:
             algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
             guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
             guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),
+            eps_restart=_float(f"{prefix}.eps_restart", self.eps_restart, 0.0, 1.0),
             guide_target=_choice(f"{prefix}.guide_target", self.guide_target, GUIDE_TARGETS),
             guide_samples=_int(f"{prefix}.guide_samples", self.guide_samples, 1, 1024),
             guide_loss=_choice(f"{prefix}.guide_loss", self.guide_loss, GUIDE_LOSSES),

@@ -59,6 +59,17 @@ class GuidedDQN(Trainer):
         """In the guidance phase: the first guide_fraction of the episodes, on the guidance loss alone."""
         return self.qstar is not None and self.progress < self.lp.guide_fraction
 
+    def epsilon(self) -> float:
+        """The paper's schedule, or, with eps_restart, from eps_restart at the TD phase's start back down to
+        eps_end over eps_fraction of the TD phase's episodes."""
+        if self.lp.eps_restart == 0.0 or self.qstar is None or self.guiding():
+            return super().epsilon()
+        total = self.configs[0].episodes
+        start = self.lp.guide_fraction * total
+        span = max(1.0, self.lp.eps_fraction * (total - start))
+        frac = min(1.0, (self.episodes_done - start) / span)
+        return self.lp.eps_restart + frac * (self.lp.eps_end - self.lp.eps_restart)
+
     def run_round(self) -> list[list[dict]]:
         was = self.guiding()
         rows = super().run_round()

@@ -122,6 +122,10 @@ class Trainer:
         """The share of this run's episodes done, 0..1 (schedules read it)."""
         return min(1.0, self.episodes_done / self.configs[0].episodes)
 
+    def epsilon(self) -> float:
+        """The exploration rate of this round's episodes (ε-greedy; a learner may reschedule it)."""
+        return epsilon_at(self.lp, self.episodes_done, self.configs[0].episodes)
+
     def episode_keys(self, round_idx: int) -> np.ndarray:
         ids = round_idx * self.E + np.arange(self.E)
         return np.concatenate([rng.seed_keys(c.seed, ids) for c in self.configs])
@@ -130,7 +134,7 @@ class Trainer:
         """Algorithm 1, lines 3-11, for E episodes of every run. Returns the new curve rows per run."""
         h = self.scenario.horizon
         state = env.reset(self.episode_keys(self.rounds_done), self.params)
-        eps = epsilon_at(self.lp, self.episodes_done, self.configs[0].episodes)
+        eps = self.epsilon()
         B = self.params.batch
         belief_r = np.zeros((B, self.n, h))
         system_r = np.zeros((B, h))

@@ -67,11 +67,33 @@ def test_configs_stored_before_learners_had_names_keep_their_learner():
                                        ({"guide_anchor": -1.0}, "learner.guide_anchor"),
                                        ({"guide_target": "truth"}, "learner.guide_target"),
                                        ({"guide_fraction": 2.0}, "learner.guide_fraction"),
-                                       ({"guide_loss": "some"}, "learner.guide_loss")])
+                                       ({"guide_loss": "some"}, "learner.guide_loss"),
+                                       ({"eps_restart": 1.5}, "learner.eps_restart")])
 def test_a_bad_learner_names_the_field(bad, field):
     with pytest.raises(SpecError) as e:
         learner_from_dict(bad).validate()
     assert e.value.field == field
+
+
+def test_guided_eps_restart_reschedules_only_the_td_phase():
+    """With eps_restart, ε follows the paper's schedule through the guidance phase, jumps to eps_restart at
+    the TD phase's first episode and anneals linearly back to eps_end over eps_fraction of the TD phase;
+    without it the schedule is the paper's throughout (the curve's epsilon column, round by round)."""
+    lp = dataclasses.replace(GUIDED, eps_restart=0.4, eps_end=0.1, eps_fraction=0.5)
+    tr = make_trainer([cfg(lp=lp, episodes=32)])  # 8 rounds of 4 episodes; the TD phase from episode 16
+    seen = []
+    for _ in range(tr.total_rounds):
+        seen.append(tr.epsilon())
+        tr.run_round()
+    # guidance: 1.0 -> 0.1 over the first 16 episodes (the paper's, eps_fraction of all 32)
+    assert seen[:4] == pytest.approx([1.0 + e / 16 * (0.1 - 1.0) for e in (0, 4, 8, 12)])
+    # TD phase: 0.4 -> 0.1 over eps_fraction * 16 = 8 episodes, then 0.1
+    assert seen[4:] == pytest.approx([0.4, 0.25, 0.1, 0.1])
+    plain = make_trainer([cfg(lp=dataclasses.replace(lp, eps_restart=0.0), episodes=32)])
+    assert plain.epsilon() == 1.0
+    for _ in range(4):
+        plain.run_round()
+    assert plain.episodes_done == 16 and plain.epsilon() == pytest.approx(0.1)
 
 
 def test_guided_stacked_matches_alone():
