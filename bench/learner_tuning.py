@@ -5,6 +5,7 @@ one JSON row per team (the learner, each seed's mean, their mean, the planner's,
 
     python -m bench.learner_tuning --learner '{"algorithm": "guided", "guide_fraction": 0.5}' --tag P2-0.5
     python -m bench.learner_tuning --learner paper --teams two,4h --jsonl tuning.jsonl
+    python -m bench.learner_tuning --learner guided --seeds 103,104,105   # more seeds where a decision is at the edge
 
 Torch runs on one thread, so CPU seconds compare across learners measured the same way (criterion 2).
 """
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--learner", default="paper", help="a learner's name or a JSON object of its fields")
     ap.add_argument("--teams", default=",".join(TUNING), help=f"comma-separated among {', '.join(TUNING)}")
     ap.add_argument("--episodes", type=int, default=3000)
+    ap.add_argument("--seeds", default=",".join(map(str, SEEDS)),
+                    help="comma-separated training seeds (default the tuning set's 100,101,102; never 0-4, the fig4 seeds)")
     ap.add_argument("--tag", default="", help="a name for the rows")
     ap.add_argument("--jsonl", default="", help="append one JSON row per team to this file")
     a = ap.parse_args(argv)
@@ -69,13 +72,21 @@ def main(argv: list[str] | None = None) -> int:
     except (SpecError, json.JSONDecodeError) as e:
         print(f"htlab: --learner: {e}", file=sys.stderr)
         return 2
+    try:
+        seeds = tuple(int(x) for x in a.seeds.split(","))
+    except ValueError:
+        seeds = ()
+    if not seeds or any(s < 5 for s in seeds):
+        print(f"htlab: --seeds: comma-separated integers >= 5 (0-4 are the held-out fig4 seeds), got {a.seeds!r}",
+              file=sys.stderr)
+        return 2
     teams = a.teams.split(",")
     bad = [t for t in teams if t not in TUNING]
     if bad:
         print(f"htlab: --teams: unknown {', '.join(bad)}; among {', '.join(TUNING)}", file=sys.stderr)
         return 2
     for name in teams:
-        row = {"tag": a.tag, **run_team(name, learner, a.episodes)}
+        row = {"tag": a.tag, **run_team(name, learner, a.episodes, seeds=seeds)}
         print(f"{a.tag or learner.algorithm} {name}: {' '.join(f'{s:.3f}' for s in row['scores'])} mean "
               f"{row['mean']:.3f}, planner {row['planner']:.3f}, margin {row['margin']:+.3f}, "
               f"cpu {row['cpu_seconds']:.0f} s", flush=True)

@@ -29,3 +29,6 @@ def test_bad_arguments_are_one_line_errors(capsys):
     assert "learner.lr" in capsys.readouterr().err
     assert T.main(["--teams", "mixA,fig4-nh1"]) == 2
     assert "fig4-nh1" in capsys.readouterr().err
+    for bad in ("0,100", "x", ""):  # the held-out seeds are refused, and what is not a list of integers
+        assert T.main(["--seeds", bad]) == 2
+        assert "--seeds" in capsys.readouterr().err
