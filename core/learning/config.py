@@ -32,7 +32,7 @@ from core.spec.specs import (
 
 REWARDS = ("belief", "system", "completion")  # completion: the system reward with system_w = 0
 TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's Q_target(b', argmax Q_online)
-LOSSES = ("mse", "huber")
+LOSSES = ("mse", "huber", "hysteretic")
 HORIZONS = ("infinite", "finite")
 # One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
 ALGORITHMS = ("paper", "vdn", "guided")
@@ -60,7 +60,11 @@ class LearnerParams:
     # "finite": no bootstrap from the horizon's last step (the objective sums to h); needs "clock".
     horizon: str = "infinite"
     target: str = "max"  # "max" (Eq. 5) or "double" (Double DQN)
-    loss: str = "mse"  # "mse" (Eq. 5) or "huber" (smooth L1, beta 1)
+    loss: str = "mse"  # "mse" (Eq. 5), "huber" (smooth L1, beta 1) or "hysteretic" (below)
+    # "hysteretic" only: the weight of a squared TD error whose target lies BELOW the current Q (1 above):
+    # hysteretic Q-learning (Matignon et al. 2007; Omidshafiei et al. 2017's DQN form), which keeps an
+    # independent learner from unlearning a good action because a teammate explored when it took it.
+    hysteretic_beta: float = 0.2
     # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
@@ -108,6 +112,7 @@ class LearnerParams:
             horizon=_choice(f"{prefix}.horizon", self.horizon, HORIZONS),
             target=_choice(f"{prefix}.target", self.target, TARGETS),
             loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
+            hysteretic_beta=_float(f"{prefix}.hysteretic_beta", self.hysteretic_beta, 0.0, 1.0),
             algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
             guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
             guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),

@@ -100,6 +100,8 @@ class Trainer:
     def td_error(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         if self.lp.loss == "huber":
             return torch.nn.functional.smooth_l1_loss(q, target, reduction="none")
+        if self.lp.loss == "hysteretic":  # an error toward a lower value counts hysteretic_beta of one toward a higher
+            return torch.where(target < q, self.lp.hysteretic_beta, 1.0) * (q - target) ** 2
         return (q - target) ** 2
 
     # -- the loop

@@ -242,11 +242,14 @@ def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
             pairs = [(t[0], t[1] + tr.gamma * t[2]) for ts in terms.values() for t in ts]
         for q, y in pairs:
             err = torch.nn.functional.smooth_l1_loss(q, y) if lp.loss == "huber" else (q - y) ** 2
+            if lp.loss == "hysteretic" and y < q:
+                err = lp.hysteretic_beta * err
             total = total + err / bs
     return total
 
 
 @pytest.mark.parametrize("opts", [{}, {"algorithm": "vdn"}, {"target": "double", "loss": "huber"},
+                                  {"loss": "hysteretic", "hysteretic_beta": 0.3},
                                   {"algorithm": "vdn", "inputs": ("clock",), "horizon": "finite"}])
 def test_update_gradient_equals_loop_reference(opts):
     configs = [option_config(s, opts, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
