@@ -73,6 +73,25 @@ def fresh(request: Request, tag: str | None) -> bool:
     return asked.strip() == "*" or _strip(tag) in {_strip(t) for t in asked.split(",")}
 
 
+class NotModified(Exception):
+    """Raised by `check` when the client already holds the current body; the app answers 304
+    (server.api.errors.install), so a route reads no rows past its check."""
+
+    def __init__(self, tag: str):
+        super().__init__(tag)
+        self.tag = tag
+
+
+def check(request: Request, tag: str | None, response: Response | None = None) -> None:
+    """A cached route's one line: raise NotModified when If-None-Match names `tag`, else give `response`
+    (the route's, for a body FastAPI serialises) its validator. A route returning its own Response (a CSV)
+    marks that one with `mark`."""
+    if fresh(request, tag):
+        raise NotModified(tag)
+    if response is not None:
+        mark(response, tag)
+
+
 def not_modified(tag: str) -> Response:
     return Response(status_code=304, headers={"ETag": tag, "Cache-Control": CACHE_CONTROL})
 

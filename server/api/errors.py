@@ -23,6 +23,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from core.spec.specs import SpecError
 from storage import KINDS, StorageError
 
+from . import caching
 from .schemas.common import FORM_TAGS, PATTERN_TEXT
 
 log = logging.getLogger("htlab.api")
@@ -180,6 +181,10 @@ def install(app: FastAPI) -> None:
         elif exc.status_code == 405:
             detail = f"method {request.method} not allowed on {request.url.path}"
         return _json(exc.status_code, detail, None, getattr(exc, "headers", None))
+
+    @app.exception_handler(caching.NotModified)
+    async def _not_modified(request: Request, exc: caching.NotModified):
+        return caching.not_modified(exc.tag)
 
     @app.exception_handler(StorageError)
     async def _storage(request: Request, exc: StorageError):

@@ -72,9 +72,7 @@ def compare(storage: StorageDep, runs: RunsParam, request: Request, response: Re
     ids = parse_ids(runs)
     found_runs = _runs(storage, ids)
     tag = caching.runs_tag(request, found_runs)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     rows, episodes, cols = _load(storage, found_runs, window)
     groups, evs = _groups(storage, rows, episodes, cols, group)
     evals = {}
@@ -99,8 +97,7 @@ def compare_csv(storage: StorageDep, runs: RunsParam, request: Request, window: 
     ids = parse_ids(runs)
     found_runs = _runs(storage, ids)
     tag = caching.runs_tag(request, found_runs)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     rows, episodes, cols = _load(storage, found_runs, window)
     groups, evs = _groups(storage, rows, episodes, cols, group)
     if table == "summary":

@@ -96,9 +96,7 @@ def get_run(storage: StorageDep, run_id: Id, request: Request, response: Respons
     """A run with its config and evaluations. A finished run's answer has an ETag (304 when it is unchanged)."""
     run = get_or_404(storage, run_id)
     tag = caching.run_tag(request, run)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     return run_detail(run, storage.evaluations_for_run(run_id))
 
 
@@ -143,9 +141,7 @@ def get_curve(storage: StorageDep, run_id: Id, request: Request, response: Respo
     Poll with ?after=<last_episode> to get only the points written since; page with ?after=&limit=.
     A finished run's curve has an ETag (304 when it is unchanged)."""
     tag = caching.run_tag(request, get_or_404(storage, run_id))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     run, pts = _curve(storage, run_id, window, after, limit)
     last = pts[-1]["episode"] if pts else after
     return {"run_id": run_id, "status": run["status"], "episodes_done": run["episodes_done"],
@@ -158,8 +154,7 @@ def get_curve_csv(storage: StorageDep, run_id: Id, request: Request, window: Win
     """Columns: episode, system_score, belief_reward, belief_reward_a<i> per agent, epsilon, and the rolling
     system_score_mean<w>, system_score_std<w>, belief_reward_mean<w>, belief_reward_std<w>."""
     tag = caching.run_tag(request, get_or_404(storage, run_id))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     run, pts = storage.run_with_curve(run_id)
     if run is None:
         raise ApiError(404, f"run {run_id} not found", "run_id")
@@ -194,9 +189,7 @@ def get_evaluation(storage: StorageDep, run_id: Id, request: Request, response: 
     With `trial`, only that trial's rows: what the replay view reads (the count is `protocol.trials`).
     A finished run's has an ETag (304 when it is unchanged)."""
     tag = caching.run_tag(request, get_or_404(storage, run_id))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     ev = _evaluation(storage, run_id, eval_id, trial)
     trials = ev["trials"]
     return {"run_id": run_id, "eval_id": ev["id"], "job_id": ev["job_id"], "protocol": ev["protocol"],
@@ -209,8 +202,7 @@ def get_evaluation_csv(storage: StorageDep, run_id: Id, request: Request, eval_i
     """One row per trial and policy: policy (team or a baseline), trial, score, completion_step, failed,
     completion_score (the score with system_w = 0; empty for evaluations stored before it was recorded)."""
     tag = caching.run_tag(request, get_or_404(storage, run_id))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     ev = _evaluation(storage, run_id, eval_id)
     order = ["team", *sorted(k for k in ev["trials"] if k != "team")]
     rows = [{"policy": p, **r} for p in order for r in ev["trials"].get(p, [])]

@@ -40,9 +40,7 @@ def get_search(storage: StorageDep, job_id: Id, request: Request, response: Resp
     A finished job's answer has an ETag (304 when it is unchanged)."""
     job = job_of_kind(storage, job_id, "search")
     tag = caching.job_tag(request, job)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     st = storage.get_study(job_id)
     return {"job_id": job_id, "status": job["status"], "progress": job["progress"], "phase": job["phase"],
             "request": job["request"], "results": st["results"] if st else None}
@@ -58,8 +56,7 @@ def _results(storage, job_id: int) -> dict:
 
 def _csv(storage, job_id: int, name: str, request: Request):
     tag = caching.job_tag(request, job_of_kind(storage, job_id, "search"))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     rows_of, cols = search_csv.TABLES[name]
     return caching.mark(csv_response(rows_of(_results(storage, job_id)), f"htlab-search-job{job_id}-{name}.csv",
                                      cols), tag)

@@ -39,9 +39,7 @@ def get_study(storage: StorageDep, job_id: Id, request: Request, response: Respo
     A finished job's answer has an ETag (304 when it is unchanged)."""
     job = job_of_kind(storage, job_id, "study")
     tag = caching.job_tag(request, job)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     st = storage.get_study(job_id)
     req = job["request"]
     return {"job_id": job_id, "name": st["name"] if st else (req.get("study") or req.get("name") or "custom"),
@@ -74,8 +72,7 @@ def study_summary_csv(storage: StorageDep, job_id: Id, request: Request):
     """One row per study and variant: its x value, mean score with 95% CI, std, failure rate with CI,
     completion step, seeds and trials."""
     tag = caching.job_tag(request, job_of_kind(storage, job_id, "study"))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     _, st = _results(storage, job_id)
     rows = []
     for name, study in st["results"].get("studies", {}).items():
@@ -93,8 +90,7 @@ def study_claims_csv(storage: StorageDep, job_id: Id, request: Request):
     """One row per claim of the paper: id, statement, metric, the three-valued verdict, whether
     the point estimates agree, and a note."""
     tag = caching.job_tag(request, job_of_kind(storage, job_id, "study"))
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     _, st = _results(storage, job_id)
     rows = [{"id": c.get("id"), "statement": c.get("statement"), "metric": c.get("metric"),
              "verdict": c.get("verdict"), "agrees": c.get("agrees"), "note": c.get("note")}

@@ -31,9 +31,7 @@ def get_sweep(storage: StorageDep, job_id: Id, request: Request, response: Respo
     bands, and the grid of a two-field sweep. A finished job's answer has an ETag (304 when it is unchanged)."""
     job = job_of_kind(storage, job_id, "sweep")
     tag = caching.job_tag(request, job)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
-    caching.mark(response, tag)
+    caching.check(request, tag, response)
     st = storage.get_study(job_id)
     req = job["request"]
     return {"job_id": job_id, "name": req.get("name") or "sweep", "status": job["status"], "progress": job["progress"],
@@ -45,8 +43,7 @@ def sweep_csv(storage: StorageDep, job_id: Id, chart: Chart, request: Request):
     """One chart's numbers as CSV: one row per point (per point and episode for curves)."""
     job = job_of_kind(storage, job_id, "sweep")
     tag = caching.job_tag(request, job)
-    if caching.fresh(request, tag):
-        return caching.not_modified(tag)
+    caching.check(request, tag)
     st = storage.get_study(job_id)
     if st is None:
         raise ApiError(404, f"sweep {job_id} has no results yet (job {job['status']})", "job_id")
