@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--teams", default=",".join(TUNING), help=f"comma-separated among {', '.join(TUNING)}")
     ap.add_argument("--episodes", type=int, default=3000)
     ap.add_argument("--seeds", default=",".join(map(str, SEEDS)),
-                    help="comma-separated training seeds (default the tuning set's 100,101,102; never 0-4, the fig4 seeds)")
+                    help="comma-separated training seeds (default the tuning set's 100,101,102; never 0-4: fig4's)")
     ap.add_argument("--tag", default="", help="a name for the rows")
     ap.add_argument("--jsonl", default="", help="append one JSON row per team to this file")
     a = ap.parse_args(argv)

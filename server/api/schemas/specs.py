@@ -40,7 +40,7 @@ TEXT = {
               "w": "partial-credit weight"},
     "learner": {"num_envs": "parallel episodes per run", "gamma": "null: the scenario's discount",
                 "inputs": "network inputs besides the belief", "horizon": "'finite' needs 'clock' in inputs",
-                "eps_restart": "guided: epsilon at the TD phase's start, annealed back to eps_end (0: the paper's schedule)",
+                "eps_restart": "guided: epsilon at the TD phase's start, annealed to eps_end (0: the paper's schedule)",
                 "hysteretic_beta": "loss 'hysteretic': the weight of a TD error toward a lower target"},
     "evaluation": {"trials": "evaluation trials", "sudden_event": "step at which every fire jumps to the top level",
                    "deadline": "failure if not all demands are 0 by this step",
