@@ -1,7 +1,8 @@
 """What every learner shares: K runs (teams x seeds) stacked, Algorithm 1's episode loop, each agent's
 own networks, memory and Adam state, the learning curve and the checkpointed state. A learner
 algorithm (core/learning/paper.py, vdn.py, guided.py) subclasses `Trainer` and says how a minibatch
-becomes a loss (`loss`), and, if it keeps something beside each transition, what (`extras`).
+becomes a loss (`loss`), and, if it keeps something beside each transition, what (`extras`), and may
+reschedule exploration (`epsilon`).
 
 Layout: the env batch is run-major [B = K*E, n, ...] (run k owns rows k*E..k*E+E-1); the networks
 are [G = K*n, E, ...]. Every agent has its own Q-network, target network, replay memory and Adam
