@@ -24,9 +24,12 @@ the budget trains on the TD loss alone (`guided` is False for it: `guidance()` s
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
+from core.learning.config import epsilon_at
 from core.learning.memory import Batch
 from core.learning.trainer import Trainer
 from core.model import env, rng
@@ -65,10 +68,9 @@ class GuidedDQN(Trainer):
         if self.lp.eps_restart == 0.0 or self.qstar is None or self.guiding():
             return super().epsilon()
         total = self.configs[0].episodes
-        start = self.lp.guide_fraction * total
-        span = max(1.0, self.lp.eps_fraction * (total - start))
-        frac = min(1.0, (self.episodes_done - start) / span)
-        return self.lp.eps_restart + frac * (self.lp.eps_end - self.lp.eps_restart)
+        start = self.lp.guide_fraction * total  # the paper's schedule again, over the TD phase's episodes
+        return epsilon_at(dataclasses.replace(self.lp, eps_start=self.lp.eps_restart), self.episodes_done - start,
+                          total - start)
 
     def run_round(self) -> list[list[dict]]:
         was = self.guiding()
