@@ -24,9 +24,9 @@ from server.executors.worker import Worker
 from server.settings import Settings
 from storage import FINAL, Storage
 
-__all__ = ["FAST", "LocalApp", "RayApp", "Serve", "TestClient", "differences", "drain", "free_port", "local_outcome",
-           "num", "outcome", "parse_csv", "pid_alive", "same_results", "study_body", "train_body", "wait_for",
-           "wait_gone"]
+__all__ = ["FAST", "LocalApp", "RayApp", "Serve", "TestClient", "assert_revalidated", "differences", "drain",
+           "free_port", "local_outcome", "num", "outcome", "parse_csv", "pid_alive", "same_results", "study_body",
+           "train_body", "wait_for", "wait_gone"]
 
 # A learner small enough that a few dozen episodes train in a second, with gradient updates.
 FAST = {"learner": {"learning_starts": 64, "batch_size": 16, "hidden": [16], "buffer_size": 2000}}
@@ -61,6 +61,13 @@ def wait_for(fn, timeout: float = 90.0, interval: float = 0.2, what: str = "cond
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
         time.sleep(interval)
+
+
+def assert_revalidated(client, *paths: str) -> None:
+    """Each path (a finished run's or job's) carries an ETag, and asking again with it is a 304."""
+    for path in paths:
+        tag = client.get(path).headers["etag"]
+        assert client.get(path, headers={"If-None-Match": tag}).status_code == 304, path
 
 
 def parse_csv(text: str) -> list[dict]:

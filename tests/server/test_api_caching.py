@@ -8,7 +8,7 @@ from __future__ import annotations
 import gzip
 
 import pytest
-from server_helpers import drain, study_body, train_body
+from server_helpers import assert_revalidated, drain, study_body, train_body
 
 FINISHED = ["/api/runs/{r}", "/api/runs/{r}/curve", "/api/runs/{r}/curve?after=10", "/api/runs/{r}/curve.csv",
             "/api/runs/{r}/evaluation", "/api/runs/{r}/evaluation?trial=3", "/api/runs/{r}/evaluation.csv",
@@ -63,10 +63,8 @@ def test_a_finished_studys_summary_and_csvs_have_tags(client, settings):
     job = client.post("/api/jobs", json=study_body(episodes=16)).json()
     assert client.get(f"/api/studies/{job['id']}").headers.get("etag") is None  # queued
     assert drain(settings) == ["succeeded"]
-    for path in (f"/api/studies/{job['id']}", f"/api/studies/{job['id']}/summary.csv",
-                 f"/api/studies/{job['id']}/claims.csv"):
-        tag = client.get(path).headers["etag"]
-        assert client.get(path, headers={"If-None-Match": tag}).status_code == 304, path
+    assert_revalidated(client, f"/api/studies/{job['id']}", f"/api/studies/{job['id']}/summary.csv",
+                       f"/api/studies/{job['id']}/claims.csv")
 
 
 def test_large_json_and_csv_are_compressed_for_a_client_that_accepts_gzip(client, done_run):

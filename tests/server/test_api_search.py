@@ -4,7 +4,7 @@ the preview, and bad input answered with a 4xx naming the field."""
 from __future__ import annotations
 
 import pytest
-from server_helpers import FAST, drain, parse_csv
+from server_helpers import FAST, assert_revalidated, drain, parse_csv
 
 from core.experiments.search_space import SearchSpace
 
@@ -54,9 +54,7 @@ def test_small_search_runs_to_the_end(client, settings):
     assert len(parse_csv(client.get(f"/api/searches/{jid}/scatter.csv").text)) == 3
     pareto = parse_csv(client.get(f"/api/searches/{jid}/pareto.csv").text)
     assert {int(x["rank"]) for x in pareto if x["pareto"] == "true"} == set(res["pareto"]["front"])
-    for path in (f"/api/searches/{jid}", f"/api/searches/{jid}/ranked.csv"):  # finished: 304 on its tag
-        tag = client.get(path).headers["etag"]
-        assert client.get(path, headers={"If-None-Match": tag}).status_code == 304, path
+    assert_revalidated(client, f"/api/searches/{jid}", f"/api/searches/{jid}/ranked.csv")
 
 
 @pytest.mark.parametrize("change,field", [

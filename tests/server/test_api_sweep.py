@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from server_helpers import FAST, drain, num, parse_csv
+from server_helpers import FAST, assert_revalidated, drain, num, parse_csv
 
 from core.experiments import sweep
 from server.cli import main
@@ -54,9 +54,7 @@ def test_a_small_sweep_runs_to_the_end(client, done_sweep, tmp_path):
             assert len(rows) == sum(len(pt["curve"]["system_score"]["episode"]) for pt in res["points"])
         else:
             assert [row["point"] for row in rows] == [pt["label"] for pt in res["points"]]
-    for path in (f"/api/sweeps/{done_sweep}", f"/api/sweeps/{done_sweep}/score.csv"):  # finished: 304 on its tag
-        tag = client.get(path).headers["etag"]
-        assert client.get(path, headers={"If-None-Match": tag}).status_code == 304, path
+    assert_revalidated(client, f"/api/sweeps/{done_sweep}", f"/api/sweeps/{done_sweep}/score.csv")
     rows = parse_csv(client.get(f"/api/sweeps/{done_sweep}/score.csv").text)
     assert [num(row["score_mean"]) for row in rows] == [pt["score"]["mean"] for pt in res["points"]]
     # the same plan in this process (htlab sweep) gives the same numbers
