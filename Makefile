@@ -39,9 +39,11 @@ $(AXE): package.json package-lock.json
 	touch $@
 
 # HTLAB_FULL_SUITE=1: a skipped test is a failure (tests/conftest.py); by hand, pytest skips what is missing.
+# TEST_JOBS pytest-xdist processes (tests/conftest.py groups what must share one); TEST_JOBS=0: one process.
+TEST_JOBS ?= 2
 test: $(STAMP) browser-deps node-deps
 	$(BIN)/ruff check .
-	HTLAB_FULL_SUITE=1 HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest
+	HTLAB_FULL_SUITE=1 HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadgroup
 
 serve: $(STAMP)
 	$(BIN)/htlab serve

@@ -7,7 +7,13 @@ instance per process, so the dashboard and the reliability browser tests share i
 Under `make test` (which sets HTLAB_FULL_SUITE=1) a skipped test or module is a failure: what the suite
 needs (Chromium at /usr/bin/chromium, Playwright, axe-core, Ray) is put there by the Makefile's install
 steps, so a skip there hides a broken install. Run by hand without HTLAB_FULL_SUITE, a test whose piece is
-missing (a developer without Chromium: the browser tests) is skipped, saying what installs it."""
+missing (a developer without Chromium: the browser tests) is skipped, saying what installs it.
+
+`make test` runs the suite in two pytest-xdist processes (`--dist loadgroup`). Each module is one group, so
+its module fixtures (a server, a study) are made once; every browser test is one group, since they share
+the session's Chromium and dashboard server; every Ray test is one group, since one local Ray instance at
+a time is what a 2-core machine holds. In a worker process torch gets one intra-op thread: two processes
+on two cores, each spinning two threads, only contend."""
 
 from __future__ import annotations
 
@@ -44,6 +50,21 @@ def pytest_runtest_makereport(item, call):
 def pytest_make_collect_report(collector):
     outcome = yield  # a module-level importorskip
     _skip_fails(outcome.get_result())
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            group = ("browser" if item.get_closest_marker("browser") or "/frontend/" in item.nodeid
+                     else "ray" if item.get_closest_marker("ray") else item.nodeid.split("::")[0])
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import torch
+
+        torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")

@@ -19,15 +19,16 @@ PLANTED = {"test_skip_in_test.py": "import pytest\n\ndef test_x():\n    pytest.s
 CODES = {"test_skip_in_test.py": (0, 1), "test_skip_at_import.py": (5, 2)}
 
 
-def run(tmp_path: Path, name: str, full: bool) -> subprocess.CompletedProcess:
+def run(tmp_path: Path, name: str, full: bool, workers: int = 0) -> subprocess.CompletedProcess:
     (tmp_path / name).write_text(PLANTED[name])
     (tmp_path / "pytest.ini").write_text("[pytest]\n")
     env = {k: v for k, v in os.environ.items() if k != "HTLAB_FULL_SUITE"}
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
     if full:
         env["HTLAB_FULL_SUITE"] = "1"
+    xdist = ["-n", str(workers), "--dist", "loadgroup"] if workers else []
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "conftest",
-                           "-c", str(tmp_path / "pytest.ini"), str(tmp_path / name)],
+                           "-c", str(tmp_path / "pytest.ini"), *xdist, str(tmp_path / name)],
                           capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
 
 
@@ -39,3 +40,8 @@ def test_a_skip_fails_under_make_test_and_skips_by_hand(tmp_path, name):
     strict = run(tmp_path, name, full=True)
     assert strict.returncode == strict_code and "HTLAB_FULL_SUITE=1" in strict.stdout, strict.stdout + strict.stderr
     assert "skipped" not in strict.stdout.splitlines()[-1]
+    # as make test runs it: in pytest-xdist worker processes, whose reports the hook rewrites the same way
+    # (xdist ends a worker's collection error with exit code 1, not 2: a failure either way)
+    xdist = run(tmp_path, name, full=True, workers=2)
+    assert xdist.returncode == min(strict_code, 1) and "HTLAB_FULL_SUITE=1" in xdist.stdout, xdist.stdout + xdist.stderr
+    assert "skipped" not in xdist.stdout.splitlines()[-1]
