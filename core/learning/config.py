@@ -65,6 +65,11 @@ class LearnerParams:
     # hysteretic Q-learning (Matignon et al. 2007; Omidshafiei et al. 2017's DQN form), which keeps an
     # independent learner from unlearning a good action because a teammate explored when it took it.
     hysteretic_beta: float = 0.2
+    # Steps of reward in each TD target: n_step m stores (x_t, a_t, r_t + γ r_{t+1} + ... + γ^(m-1) r_{t+m-1},
+    # x_{t+m}) and bootstraps with γ^m (shorter at the horizon's end). 1 is Eq. 4-5. An uncorrected n-step
+    # return (Rainbow's): a reward that arrives steps after the action that earned it (sensing first, acting
+    # later) reaches that action's value without waiting for m bootstraps to carry it back.
+    n_step: int = 1
     # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
@@ -113,6 +118,7 @@ class LearnerParams:
             target=_choice(f"{prefix}.target", self.target, TARGETS),
             loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
             hysteretic_beta=_float(f"{prefix}.hysteretic_beta", self.hysteretic_beta, 0.0, 1.0),
+            n_step=_int(f"{prefix}.n_step", self.n_step, 1, 50),
             algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
             guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
             guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),

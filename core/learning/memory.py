@@ -1,8 +1,10 @@
 """Every agent's own replay memory, stored stacked: one ring buffer row per transition, so a minibatch
 of every network is one gather.
 
-A row is [obs (F), next obs (F), action, reward, cont, extra (X)]: cont is 0 where the target must not
-bootstrap (a finite horizon's last step); the action is stored as a float (exact: houses < 2^24);
+A row is [obs (F), next obs (F), action, reward, cont, extra (X)]: cont multiplies the discounted
+bootstrap, 1 for a one-step transition, γ^(m-1) for an m-step one (its reward the m rewards' discounted
+sum, next obs m steps on), 0 where the target must not bootstrap (a finite horizon's last step); the
+action is stored as a float (exact: houses < 2^24);
 `extra` holds what an algorithm records beside the transition (the guided learner: the potential's
 values of every house at the true state, X = p). Network g only ever samples its own rows."""
 

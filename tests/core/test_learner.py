@@ -140,6 +140,7 @@ OPTIONS = {
     "inputs+finite": dict(inputs=("heard", "clock"), horizon="finite"),
     "double+huber": dict(target="double", loss="huber"),
     "vdn": dict(algorithm="vdn", inputs=("heard",)),
+    "n_step": dict(n_step=3),
 }
 
 
@@ -249,7 +250,8 @@ def reference_loss(tr: Trainer, idx: np.ndarray) -> torch.Tensor:
 
 
 @pytest.mark.parametrize("opts", [{}, {"algorithm": "vdn"}, {"target": "double", "loss": "huber"},
-                                  {"loss": "hysteretic", "hysteretic_beta": 0.3},
+                                  {"loss": "hysteretic", "hysteretic_beta": 0.3}, {"n_step": 3},
+                                  {"algorithm": "vdn", "n_step": 2},
                                   {"algorithm": "vdn", "inputs": ("clock",), "horizon": "finite"}])
 def test_update_gradient_equals_loop_reference(opts):
     configs = [option_config(s, opts, episodes=16, reward=r) for s, r in ((0, "belief"), (1, "system"))]
@@ -268,10 +270,41 @@ def test_update_gradient_equals_loop_reference(opts):
         torch.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("n_step", [2, 3, 20])
+@pytest.mark.parametrize("opts", [{}, {"inputs": ("clock",), "horizon": "finite"}])
+def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
+    """Loop reference: with no update in the round (learning_starts beyond it) both learners play the same
+    episodes, so each n-step row is the one-step rows t0..t0+m-1 of the same network and episode summed with
+    γ^k, its next inputs those m steps on, cont γ^(m-1), or 0 where a finite horizon's last step is in it
+    (m = min(n_step, h - t0): shorter at the end; 20 > h: every row runs to the end)."""
+    def one_round(n):
+        lp = dataclasses.replace(SMALL, learning_starts=10**6, n_step=n, **opts)
+        return train([dataclasses.replace(small_config(s, reward=r), learner=lp, episodes=SMALL.num_envs).validate()
+                      for s, r in ((0, "belief"), (1, "system"))])
+
+    one, many = one_round(1), one_round(n_step)
+    h, E, g = one.scenario.horizon, one.E, one.gamma
+    assert many.memory.size == one.memory.size == h * E
+    for t0 in range(h):
+        m = min(n_step, h - t0)
+        rows = slice(t0 * E, (t0 + 1) * E)  # stored in step order in both: the window's first step first
+        want = sum(g**k * one.memory.rew[:, (t0 + k) * E:(t0 + k + 1) * E].double() for k in range(m))
+        torch.testing.assert_close(many.memory.rew[:, rows].double(), want, rtol=1e-6, atol=1e-6)
+        end = t0 + m - 1
+        assert torch.equal(many.memory.obs[:, rows], one.memory.obs[:, rows])
+        assert torch.equal(many.memory.act[:, rows], one.memory.act[:, rows])
+        assert torch.equal(many.memory.nxt[:, rows], one.memory.nxt[:, end * E:(end + 1) * E])
+        cont = 0.0 if opts.get("horizon") == "finite" and end == h - 1 else g ** (m - 1)
+        assert torch.allclose(many.memory.cont[:, rows], torch.full_like(many.memory.cont[:, rows], cont))
+    assert [c["episode"] for c in many.curves[0]] == [c["episode"] for c in one.curves[0]]
+    assert many.curves == one.curves  # the episodes themselves are the same
+
+
 @pytest.mark.parametrize("field,value,name", [
     ("inputs", ("bogus",), "learner.inputs[0]"), ("inputs", "heard", "learner.inputs"),
     ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
-    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm")])
+    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm"),
+    ("n_step", 0, "learner.n_step"), ("n_step", 51, "learner.n_step")])
 def test_bad_learner_option_names_the_field(field, value, name):
     with pytest.raises(SpecError) as e:
         dataclasses.replace(SMALL, **{field: value}).validate()
