@@ -34,6 +34,7 @@ REWARDS = ("belief", "system", "completion")  # completion: the system reward wi
 TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's Q_target(b', argmax Q_online)
 LOSSES = ("mse", "huber", "hysteretic")
 HORIZONS = ("infinite", "finite")
+LR_SCHEDULES = ("constant", "linear")
 # One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
 ALGORITHMS = ("paper", "vdn", "guided")
 GUIDE_TARGETS = ("state", "belief")
@@ -70,6 +71,10 @@ class LearnerParams:
     # return (Rainbow's): a reward that arrives steps after the action that earned it (sensing first, acting
     # later) reaches that action's value without waiting for m bootstraps to carry it back.
     n_step: int = 1
+    # "linear": Adam's step size lr x (1 - the share of the episodes done), to near 0 at the end (CleanRL's
+    # anneal_lr): the greedy policy read at the last episode is then a settled network, not one snapshot of
+    # a TD learner still moving with every minibatch.
+    lr_schedule: str = "constant"
     # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
@@ -119,6 +124,7 @@ class LearnerParams:
             loss=_choice(f"{prefix}.loss", self.loss, LOSSES),
             hysteretic_beta=_float(f"{prefix}.hysteretic_beta", self.hysteretic_beta, 0.0, 1.0),
             n_step=_int(f"{prefix}.n_step", self.n_step, 1, 50),
+            lr_schedule=_choice(f"{prefix}.lr_schedule", self.lr_schedule, LR_SCHEDULES),
             algorithm=_choice(f"{prefix}.algorithm", self.algorithm, ALGORITHMS),
             guide_fraction=_float(f"{prefix}.guide_fraction", self.guide_fraction, 0.0, 1.0),
             guide_anchor=_float(f"{prefix}.guide_anchor", self.guide_anchor, 0.0, 1000.0),

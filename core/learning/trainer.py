@@ -129,6 +129,10 @@ class Trainer:
         """The exploration rate of this round's episodes (ε-greedy; a learner may reschedule it)."""
         return epsilon_at(self.lp, self.episodes_done, self.configs[0].episodes)
 
+    def learning_rate(self) -> float:
+        """Adam's step size for this round's updates (lr_schedule)."""
+        return self.lp.lr * (1.0 - self.progress) if self.lp.lr_schedule == "linear" else self.lp.lr
+
     def episode_keys(self, round_idx: int) -> np.ndarray:
         ids = round_idx * self.E + np.arange(self.E)
         return np.concatenate([rng.seed_keys(c.seed, ids) for c in self.configs])
@@ -138,6 +142,7 @@ class Trainer:
         h = self.scenario.horizon
         state = env.reset(self.episode_keys(self.rounds_done), self.params)
         eps = self.epsilon()
+        self.opt.lr = self.learning_rate()
         B = self.params.batch
         belief_r = np.zeros((B, self.n, h))
         system_r = np.zeros((B, h))

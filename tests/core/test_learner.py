@@ -141,6 +141,7 @@ OPTIONS = {
     "double+huber": dict(target="double", loss="huber"),
     "vdn": dict(algorithm="vdn", inputs=("heard",)),
     "n_step": dict(n_step=3),
+    "lr_schedule": dict(lr_schedule="linear"),
 }
 
 
@@ -270,6 +271,20 @@ def test_update_gradient_equals_loop_reference(opts):
         torch.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-6)
 
 
+def test_linear_lr_schedule_reaches_adam_round_by_round():
+    cfg = option_config(0, {"lr_schedule": "linear"}, episodes=16)  # 4 rounds of 4 episodes
+    tr, seen = make_trainer([cfg]), []
+    step = tr.opt.step
+    tr.opt.step = lambda: (seen.append((tr.rounds_done, tr.opt.lr)), step())[1]
+    tr.run()
+    by_round = dict(seen)
+    assert set(by_round) == {1, 2, 3}  # round 0's 32 transitions per agent are before learning_starts (64)
+    assert by_round == {r: pytest.approx(SMALL.lr * (1 - r / 4)) for r in (1, 2, 3)}
+    assert all(lr == by_round[r] for r, lr in seen)  # one step size per round
+    const = make_trainer([option_config(0, {}, episodes=16)])
+    assert const.learning_rate() == SMALL.lr
+
+
 @pytest.mark.parametrize("n_step", [2, 3, 20])
 @pytest.mark.parametrize("opts", [{}, {"inputs": ("clock",), "horizon": "finite"}])
 def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
@@ -304,7 +319,8 @@ def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
     ("inputs", ("bogus",), "learner.inputs[0]"), ("inputs", "heard", "learner.inputs"),
     ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
     ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm"),
-    ("n_step", 0, "learner.n_step"), ("n_step", 51, "learner.n_step")])
+    ("n_step", 0, "learner.n_step"), ("n_step", 51, "learner.n_step"),
+    ("lr_schedule", "cosine", "learner.lr_schedule")])
 def test_bad_learner_option_names_the_field(field, value, name):
     with pytest.raises(SpecError) as e:
         dataclasses.replace(SMALL, **{field: value}).validate()
