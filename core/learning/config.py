@@ -49,6 +49,7 @@ class LearnerParams:
     buffer_size: int = 20_000  # transitions per agent
     learning_starts: int = 1_000  # transitions per agent before the first update
     train_every: int = 1  # environment steps per gradient update
+    updates_per_step: int = 1  # gradient updates (minibatches) each time one is due
     target_every: int = 100  # gradient updates between target-network copies
     eps_start: float = 1.0
     eps_end: float = 0.05
@@ -112,6 +113,7 @@ class LearnerParams:
             buffer_size=_int(f"{prefix}.buffer_size", self.buffer_size, 1, 1_000_000),
             learning_starts=_int(f"{prefix}.learning_starts", self.learning_starts, 0, 1_000_000),
             train_every=_int(f"{prefix}.train_every", self.train_every, 1, 1000),
+            updates_per_step=_int(f"{prefix}.updates_per_step", self.updates_per_step, 1, 16),
             target_every=_int(f"{prefix}.target_every", self.target_every, 1, 1_000_000),
             eps_start=_float(f"{prefix}.eps_start", self.eps_start, 0.0, 1.0),
             eps_end=_float(f"{prefix}.eps_end", self.eps_end, 0.0, 1.0),

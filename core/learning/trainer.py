@@ -170,7 +170,8 @@ class Trainer:
             x = x_next
             self.env_steps += 1
             if self.memory.size >= self.lp.learning_starts and self.env_steps % self.lp.train_every == 0:
-                self.update()
+                for _ in range(self.lp.updates_per_step):
+                    self.update()
             belief_r[:, :, t] = info.belief_reward
             system_r[:, t] = info.system_reward
         new_rows = self.record(belief_r, system_r, eps)

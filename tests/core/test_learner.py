@@ -142,6 +142,7 @@ OPTIONS = {
     "vdn": dict(algorithm="vdn", inputs=("heard",)),
     "n_step": dict(n_step=3),
     "lr_schedule": dict(lr_schedule="linear"),
+    "updates_per_step": dict(updates_per_step=3),
 }
 
 
@@ -285,6 +286,14 @@ def test_linear_lr_schedule_reaches_adam_round_by_round():
     assert const.learning_rate() == SMALL.lr
 
 
+def test_updates_per_step_multiplies_the_minibatches_not_the_episodes():
+    one, three = (train([option_config(0, {"updates_per_step": u}, episodes=16)]) for u in (1, 3))
+    assert one.updates > 0 and three.updates == 3 * one.updates
+    assert three.env_steps == one.env_steps and len(three.curves[0]) == len(one.curves[0]) == 16
+    assert three.curves[0][:8] == one.curves[0][:8]  # rounds 0-1 act before the first update (learning_starts)
+    assert not all(torch.equal(a, b) for a, b in zip(one.online.parameters(), three.online.parameters(), strict=True))
+
+
 @pytest.mark.parametrize("n_step", [2, 3, 20])
 @pytest.mark.parametrize("opts", [{}, {"inputs": ("clock",), "horizon": "finite"}])
 def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
@@ -320,7 +329,7 @@ def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
     ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
     ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm"),
     ("n_step", 0, "learner.n_step"), ("n_step", 51, "learner.n_step"),
-    ("lr_schedule", "cosine", "learner.lr_schedule")])
+    ("lr_schedule", "cosine", "learner.lr_schedule"), ("updates_per_step", 0, "learner.updates_per_step")])
 def test_bad_learner_option_names_the_field(field, value, name):
     with pytest.raises(SpecError) as e:
         dataclasses.replace(SMALL, **{field: value}).validate()
