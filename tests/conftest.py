@@ -10,10 +10,11 @@ steps, so a skip there hides a broken install. Run by hand without HTLAB_FULL_SU
 missing (a developer without Chromium: the browser tests) is skipped, saying what installs it.
 
 `make test` runs the suite in two pytest-xdist processes (`--dist loadgroup`). Each module is one group, so
-its module fixtures (a server, a study) are made once; every browser test is one group, since they share
-the session's Chromium and dashboard server; every Ray test is one group, since one local Ray instance at
-a time is what a 2-core machine holds. In a worker process torch gets one intra-op thread: two processes
-on two cores, each spinning two threads, only contend."""
+its module fixtures (a server, a study) are made once per run (the session's Chromium and dashboard server
+once per process); every Ray test is one group, since one local Ray instance at a time is what a 2-core
+machine holds. The Ray and browser groups are dealt first: the longest work starts at once and the short
+modules fill in around it. In a worker process torch gets one intra-op thread: two processes on two
+cores, each spinning two threads, only contend."""
 
 from __future__ import annotations
 
@@ -52,12 +53,18 @@ def pytest_make_collect_report(collector):
     _skip_fails(outcome.get_result())
 
 
+def _heavy(item) -> int:
+    """0 for the Ray tests, 1 for the browser tests, 2 for the rest: the order xdist deals the groups in."""
+    return 0 if item.get_closest_marker("ray") else 1 if item.get_closest_marker("browser") else 2
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
-            group = ("browser" if item.get_closest_marker("browser") or "/frontend/" in item.nodeid
-                     else "ray" if item.get_closest_marker("ray") else item.nodeid.split("::")[0])
-            item.add_marker(pytest.mark.xdist_group(group))
+            ray = item.get_closest_marker("ray") is not None
+            item.add_marker(pytest.mark.xdist_group("ray" if ray else item.nodeid.split("::")[0]))
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # the long groups first, so the short ones fill in around them
+        items.sort(key=_heavy)
 
 
 def pytest_configure(config):
