@@ -155,7 +155,9 @@ def check_error(r, body_is_object: bool = True) -> None:
     if r.status_code < 400:
         return
     err = r.json()
-    assert set(err) == {"detail", "field"} and isinstance(err["detail"], str) and err["detail"], err
+    # a valid request beyond one request's work also names the job kind that computes it (docs/api.md)
+    assert set(err) - {"as_job"} == {"detail", "field"} and isinstance(err["detail"], str) and err["detail"], err
+    assert err.get("as_job", "potential") == "potential" and (r.status_code == 422 or "as_job" not in err), err
     assert "\n" not in err["detail"] and "Traceback" not in err["detail"]
     if r.status_code == 404 and err["detail"].startswith("not found: /"):
         return  # no such route (a %2F in an id makes two path segments): there is no field to name
@@ -359,3 +361,10 @@ def test_the_queue_bound_holds_under_concurrent_submissions(storage, settings):
             t.join()
     assert sorted(codes) == [201] * 5 + [429] * 19
     assert storage.job_counts()["queued"] == 5
+
+
+def test_a_request_beyond_one_requests_work_is_a_422_naming_the_field_and_the_job_kind(api):
+    """The example hypothesis found (a preset beyond the exact solver's budget): check_error's shape, plus as_job."""
+    r = api.get("/api/potential", params={"preset": "disaster-relief-aux"})
+    assert r.status_code == 422 and r.json()["as_job"] == "potential" and r.json()["field"] == "preset", r.text
+    check_error(r)
