@@ -147,7 +147,7 @@ class Trainer:
         belief_r = np.zeros((B, self.n, h))
         system_r = np.zeros((B, h))
         x = self.inputs(state)  # the networks' inputs, made once per step
-        window: list[tuple] = []  # n_step > 1: the steps whose m-step transition is not complete yet
+        window: list[tuple] = []  # the steps whose n_step-step transition is not complete yet
         for t in range(h):
             extra = self.extras(state, t)
             u = rng.uniform(rng.derive(state.keys, S_ACT, t), 0, (self.n, 3))
@@ -157,16 +157,11 @@ class Trainer:
             sys_r = np.where(self.on_completion, (info.system_reward >= 1.0).astype(float), info.system_reward)
             reward = np.where(self.use_system[:, None], sys_r[:, None], info.belief_reward)
             x_next = self.inputs(state)
-            step = (x, to_groups(actions, self.K, self.n), to_groups(reward, self.K, self.n),
-                    None if extra is None else to_groups(extra, self.K, self.n))
-            if self.lp.n_step == 1:  # Eq. 4-5 as it always was (bit for bit)
-                self.memory.store(step[0], step[1], step[2], x_next, 0.0 if self.finite and t == h - 1 else 1.0,
-                                  step[3])
-            else:
-                window.append(step)
-                while len(window) == self.lp.n_step or (t == h - 1 and window):
-                    self.store_window(window, x_next, t == h - 1)
-                    window.pop(0)
+            window.append((x, to_groups(actions, self.K, self.n), to_groups(reward, self.K, self.n),
+                           None if extra is None else to_groups(extra, self.K, self.n)))
+            while len(window) == self.lp.n_step or (t == h - 1 and window):  # n_step 1: every step, Eq. 4-5
+                self.store_window(window, x_next, t == h - 1)
+                window.pop(0)
             x = x_next
             self.env_steps += 1
             if self.memory.size >= self.lp.learning_starts and self.env_steps % self.lp.train_every == 0:
@@ -180,9 +175,10 @@ class Trainer:
 
     def store_window(self, window: list[tuple], x_next: torch.Tensor, at_end: bool) -> None:
         """Store the transition of window[0]: its m = len(window) rewards' discounted sum, the inputs m steps on,
-        and cont γ^(m-1) (the target's γ makes it γ^m), 0 if the window reaches a finite horizon's last step."""
+        and cont γ^(m-1) (the target's γ makes it γ^m), 0 if the window reaches a finite horizon's last step.
+        m = 1 stores the step's own reward and cont 1 (or 0): Eq. 4-5's transition exactly."""
         m = len(window)
-        ret = sum(self.gamma**k * w[2] for k, w in enumerate(window))
+        ret = window[0][2] if m == 1 else sum(self.gamma**k * w[2] for k, w in enumerate(window))
         cont = 0.0 if self.finite and at_end else self.gamma ** (m - 1)
         x, act, _, extra = window[0]
         self.memory.store(x, act, ret, x_next, cont, extra)
