@@ -56,6 +56,15 @@ def run_team(name: str, learner, episodes: int = 3000, trials: int = 2000, seeds
             "seeds": list(seeds), "learner": to_dict(learner)}
 
 
+def learner_arg(text: str):
+    """--learner: a learner's name or a JSON object of its fields; None after a one-line error on stderr."""
+    try:
+        return learner_from_dict(json.loads(text) if text.lstrip().startswith("{") else text)
+    except (SpecError, json.JSONDecodeError) as e:
+        print(f"htlab: --learner: {e}", file=sys.stderr)
+        return None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.learner_tuning", description=__doc__.split("\n\n")[0])
     ap.add_argument("--learner", default="paper", help="a learner's name or a JSON object of its fields")
@@ -67,10 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jsonl", default="", help="append one JSON row per team to this file")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    try:
-        learner = learner_from_dict(json.loads(a.learner) if a.learner.lstrip().startswith("{") else a.learner)
-    except (SpecError, json.JSONDecodeError) as e:
-        print(f"htlab: --learner: {e}", file=sys.stderr)
+    learner = learner_arg(a.learner)
+    if learner is None:
         return 2
     try:
         seeds = tuple(int(x) for x in a.seeds.split(","))

@@ -13,21 +13,19 @@ house. A diagnostic for the learner work: it reads the networks, it changes noth
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 
 import numpy as np
 import torch
 
-from bench.learner_tuning import TUNING
+from bench.learner_tuning import TUNING, learner_arg
 from core.evaluation import evaluate as ev
-from core.learning.config import TrainConfig, learner_from_dict
+from core.learning.config import TrainConfig
 from core.learning.inputs import q_values
 from core.learning.learner import make_trainer
 from core.model import env
 from core.potential.planner import planner_values
-from core.spec.specs import SpecError
 
 
 def agreement(values: Callable[[env.EnvState], np.ndarray], scenario, team, trials: int = 2000) -> dict:
@@ -75,10 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.seed < 5:
         print(f"htlab: --seed: an integer >= 5 (0-4 are the held-out fig4 seeds), got {a.seed}", file=sys.stderr)
         return 2
-    try:
-        learner = learner_from_dict(json.loads(a.learner) if a.learner.lstrip().startswith("{") else a.learner)
-    except (SpecError, json.JSONDecodeError) as e:
-        print(f"htlab: --learner: {e}", file=sys.stderr)
+    learner = learner_arg(a.learner)
+    if learner is None:
         return 2
     sc, tm = TUNING[a.team]
     out = agreement(trained_values(a.team, learner, a.seed, a.episodes), sc, tm, a.trials)

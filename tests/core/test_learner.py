@@ -320,7 +320,6 @@ def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
         assert torch.equal(many.memory.nxt[:, rows], one.memory.nxt[:, end * E:(end + 1) * E])
         cont = 0.0 if opts.get("horizon") == "finite" and end == h - 1 else g ** (m - 1)
         assert torch.allclose(many.memory.cont[:, rows], torch.full_like(many.memory.cont[:, rows], cont))
-    assert [c["episode"] for c in many.curves[0]] == [c["episode"] for c in one.curves[0]]
     assert many.curves == one.curves  # the episodes themselves are the same
 
 
