@@ -35,8 +35,9 @@ TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's 
 LOSSES = ("mse", "huber", "hysteretic")
 HORIZONS = ("infinite", "finite")
 LR_SCHEDULES = ("constant", "linear")
-# One module per algorithm (core/learning/paper.py, vdn.py, guided.py; core.learning.learner maps the names).
-ALGORITHMS = ("paper", "vdn", "guided")
+# One module per algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py; core.learning.learner maps
+# the names).
+ALGORITHMS = ("paper", "vdn", "guided", "qmix")
 GUIDE_TARGETS = ("state", "belief")
 GUIDE_LOSSES = ("all", "centered")
 
@@ -79,7 +80,8 @@ class LearnerParams:
     # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
-    # (core/learning/guided.py). Execution is decentralised in all three: each agent on its own network.
+    # (core/learning/guided.py). "qmix": centralised training through a monotonic mixer per run on the true
+    # state (core/learning/qmix.py). Execution is decentralised in all four: each agent on its own network.
     algorithm: str = "paper"
     # guided only: the first guide_fraction of the episodes train on the guidance loss alone; the rest on
     # the TD loss of the training reward, plus guide_anchor times the guidance loss.
@@ -100,6 +102,8 @@ class LearnerParams:
     # reads, so the TD phase can move the values' level to the training reward's scale without the guidance
     # holding it at the potential's.
     guide_loss: str = "all"
+    # qmix only: the mixing network's width (pymarl's default 32).
+    mixer_embed: int = 32
 
     def validate(self, prefix: str = "learner") -> LearnerParams:
         hidden = self.hidden
@@ -134,6 +138,7 @@ class LearnerParams:
             guide_target=_choice(f"{prefix}.guide_target", self.guide_target, GUIDE_TARGETS),
             guide_samples=_int(f"{prefix}.guide_samples", self.guide_samples, 1, 1024),
             guide_loss=_choice(f"{prefix}.guide_loss", self.guide_loss, GUIDE_LOSSES),
+            mixer_embed=_int(f"{prefix}.mixer_embed", self.mixer_embed, 1, 1024),
         ).check(prefix)
 
     def _inputs(self, prefix: str) -> tuple[str, ...]:
@@ -165,6 +170,7 @@ LEARNERS: dict[str, LearnerParams] = {
     "paper": LearnerParams(),
     "vdn": LearnerParams(algorithm="vdn"),
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
+    "qmix": LearnerParams(algorithm="qmix"),
 }
 DEFAULT_LEARNER = "paper"  # issue 22's criterion kept it (docs/model.md)
 # One line each, for the composer's choice and GET /api/presets.
@@ -173,6 +179,8 @@ LEARNER_DESCRIPTIONS: dict[str, str] = {
     "vdn": "centralised training on the sum of the team's Q (VDN); each agent acts alone",
     "guided": "each agent's Q first regressed on the exact potential's values (training only), then TD on "
               "its own training reward; each agent acts alone",
+    "qmix": "centralised training through a monotonic mixer of the team's Q on the true state (QMIX); each "
+            "agent acts alone",
 }
 assert set(LEARNER_DESCRIPTIONS) == set(LEARNERS)
 

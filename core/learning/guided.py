@@ -77,7 +77,7 @@ class GuidedDQN(Trainer):
         rows = super().run_round()
         if was and not self.guiding():
             # the TD phase bootstraps from the network the guidance made, not from a stale copy
-            self.target.load_state_dict(self.online.state_dict())
+            self.sync_target()
         return rows
 
     def extras(self, state: env.EnvState, t: int) -> np.ndarray:

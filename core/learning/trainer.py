@@ -1,8 +1,8 @@
 """What every learner shares: K runs (teams x seeds) stacked, Algorithm 1's episode loop, each agent's
 own networks, memory and Adam state, the learning curve and the checkpointed state. A learner
-algorithm (core/learning/paper.py, vdn.py, guided.py) subclasses `Trainer` and says how a minibatch
-becomes a loss (`loss`), and, if it keeps something beside each transition, what (`extras`), and may
-reschedule exploration (`epsilon`).
+algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py) subclasses `Trainer` and says how a
+minibatch becomes a loss (`loss`), and, if it keeps something beside each transition, what (`extras` of the
+state it leaves, `next_extras` of the state it reaches), and may reschedule exploration (`epsilon`).
 
 Layout: the env batch is run-major [B = K*E, n, ...] (run k owns rows k*E..k*E+E-1); the networks
 are [G = K*n, E, ...]. Every agent has its own Q-network, target network, replay memory and Adam
@@ -75,10 +75,14 @@ class Trainer:
         self.curves: list[list[dict]] = [[] for _ in configs]
 
     # -- what an algorithm provides
-    extra_width = 0  # numbers it keeps beside each transition, per agent
+    extra_width = 0  # numbers it keeps beside each transition, per agent (extras, then next_extras)
 
     def extras(self, state: env.EnvState, t: int) -> np.ndarray | None:
-        """[B, n, extra_width] kept beside the transition about to be taken from `state` at step t."""
+        """[B, n, X] kept beside the transition about to be taken from `state` at step t."""
+        return None
+
+    def next_extras(self, state: env.EnvState) -> np.ndarray | None:
+        """[B, n, Y] kept beside a transition, of the `state` it reaches (n_step steps on); X + Y = extra_width."""
         return None
 
     def loss(self, batch: Batch) -> torch.Tensor:
@@ -87,6 +91,11 @@ class Trainer:
     # -- shared pieces an algorithm's loss uses
     def td_target(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(Q_online(x) [G, bs, p], max_a' Q_target(x', a') [G, bs] or Double DQN's, times cont)."""
+        q_all, v_next = self.next_values(batch)
+        return q_all, batch.cont * v_next
+
+    def next_values(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Q_online(x) [G, bs, p], max_a' Q_target(x', a') [G, bs] or Double DQN's; not yet times cont)."""
         with torch.no_grad():
             q_next = self.target(batch.nxt)
         if self.lp.target == "double":  # the online network picks, on both halves in one forward
@@ -95,8 +104,8 @@ class Trainer:
             with torch.no_grad():
                 best = q_both[:, bs:].detach().argmax(-1, keepdim=True)
                 v_next = q_next.gather(-1, best).squeeze(-1)
-            return q_both[:, :bs], batch.cont * v_next
-        return self.online(batch.obs), batch.cont * q_next.max(-1).values
+            return q_both[:, :bs], v_next
+        return self.online(batch.obs), q_next.max(-1).values
 
     def td_error(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         if self.lp.loss == "huber":
@@ -160,7 +169,7 @@ class Trainer:
             window.append((x, to_groups(actions, self.K, self.n), to_groups(reward, self.K, self.n),
                            None if extra is None else to_groups(extra, self.K, self.n)))
             while len(window) == self.lp.n_step or (t == h - 1 and window):  # n_step 1: every step, Eq. 4-5
-                self.store_window(window, x_next, t == h - 1)
+                self.store_window(window, x_next, t == h - 1, state)
                 window.pop(0)
             x = x_next
             self.env_steps += 1
@@ -173,14 +182,19 @@ class Trainer:
         self.rounds_done += 1
         return new_rows
 
-    def store_window(self, window: list[tuple], x_next: torch.Tensor, at_end: bool) -> None:
-        """Store the transition of window[0]: its m = len(window) rewards' discounted sum, the inputs m steps on,
-        and cont γ^(m-1) (the target's γ makes it γ^m), 0 if the window reaches a finite horizon's last step.
-        m = 1 stores the step's own reward and cont 1 (or 0): Eq. 4-5's transition exactly."""
+    def store_window(self, window: list[tuple], x_next: torch.Tensor, at_end: bool,
+                     state_next: env.EnvState | None = None) -> None:
+        """Store the transition of window[0]: its m = len(window) rewards' discounted sum, the inputs m steps on
+        (of `state_next`), and cont γ^(m-1) (the target's γ makes it γ^m), 0 if the window reaches a finite
+        horizon's last step. m = 1 stores the step's own reward and cont 1 (or 0): Eq. 4-5's transition exactly."""
         m = len(window)
         ret = window[0][2] if m == 1 else sum(self.gamma**k * w[2] for k, w in enumerate(window))
         cont = 0.0 if self.finite and at_end else self.gamma ** (m - 1)
         x, act, _, extra = window[0]
+        nxt = None if state_next is None else self.next_extras(state_next)
+        if nxt is not None:
+            nxt = to_groups(nxt, self.K, self.n)
+            extra = nxt if extra is None else np.concatenate([extra, nxt], axis=-1)
         self.memory.store(x, act, ret, x_next, cont, extra)
 
     def update(self) -> None:
@@ -192,7 +206,11 @@ class Trainer:
         self.opt.step()
         self.updates += 1
         if self.updates % self.lp.target_every == 0:
-            self.target.load_state_dict(self.online.state_dict())
+            self.sync_target()
+
+    def sync_target(self) -> None:
+        """Copy the online networks into the target networks (and whatever else an algorithm keeps a target of)."""
+        self.target.load_state_dict(self.online.state_dict())
 
     def record(self, belief_r: np.ndarray, system_r: np.ndarray, eps: float) -> list[list[dict]]:
         g = self.scenario.discount
