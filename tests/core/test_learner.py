@@ -134,7 +134,7 @@ def test_bad_train_config_names_the_field(field, value):
     assert field in str(e.value)
 
 
-# -- options of issue 12: extra inputs, finite horizon, Double DQN / Huber, VDN
+# -- options of issue 12: extra inputs, finite horizon, Double DQN / Huber, VDN (and later ones)
 
 OPTIONS = {
     "inputs+finite": dict(inputs=("heard", "clock"), horizon="finite"),
@@ -143,6 +143,7 @@ OPTIONS = {
     "n_step": dict(n_step=3),
     "lr_schedule": dict(lr_schedule="linear"),
     "updates_per_step": dict(updates_per_step=3),
+    "qmix": dict(algorithm="qmix", inputs=("heard",), mixer_embed=8),  # its mixers: tests/core/test_qmix.py
 }
 
 
@@ -326,7 +327,7 @@ def test_n_step_transitions_equal_their_one_step_sums(opts, n_step):
 @pytest.mark.parametrize("field,value,name", [
     ("inputs", ("bogus",), "learner.inputs[0]"), ("inputs", "heard", "learner.inputs"),
     ("horizon", "finite", "learner.horizon"), ("horizon", "forever", "learner.horizon"),
-    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "qmix", "learner.algorithm"),
+    ("target", "triple", "learner.target"), ("loss", "l1", "learner.loss"), ("algorithm", "mappo", "learner.algorithm"),
     ("n_step", 0, "learner.n_step"), ("n_step", 51, "learner.n_step"),
     ("lr_schedule", "cosine", "learner.lr_schedule"), ("updates_per_step", 0, "learner.updates_per_step")])
 def test_bad_learner_option_names_the_field(field, value, name):

@@ -63,7 +63,8 @@ def test_configs_stored_before_learners_had_names_keep_their_learner():
     assert e.value.field == "learner.mixer"
 
 
-@pytest.mark.parametrize("bad,field", [({"algorithm": "qmix"}, "learner.algorithm"), (3, "learner"),
+@pytest.mark.parametrize("bad,field", [({"algorithm": "mappo"}, "learner.algorithm"), (3, "learner"),
+                                       ({"mixer_embed": 0}, "learner.mixer_embed"),
                                        ({"guide_anchor": -1.0}, "learner.guide_anchor"),
                                        ({"guide_target": "truth"}, "learner.guide_target"),
                                        ({"guide_fraction": 2.0}, "learner.guide_fraction"),
