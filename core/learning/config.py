@@ -35,9 +35,9 @@ TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's 
 LOSSES = ("mse", "huber", "hysteretic")
 HORIZONS = ("infinite", "finite")
 LR_SCHEDULES = ("constant", "linear")
-# One module per algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py; core.learning.learner maps
-# the names).
-ALGORITHMS = ("paper", "vdn", "guided", "qmix")
+# One module per algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py, guided_qmix.py;
+# core.learning.learner maps the names).
+ALGORITHMS = ("paper", "vdn", "guided", "qmix", "guided_qmix")
 GUIDE_TARGETS = ("state", "belief")
 GUIDE_LOSSES = ("all", "centered")
 
@@ -81,10 +81,12 @@ class LearnerParams:
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
     # (core/learning/guided.py). "qmix": centralised training through a monotonic mixer per run on the true
-    # state (core/learning/qmix.py). Execution is decentralised in all four: each agent on its own network.
+    # state (core/learning/qmix.py). "guided_qmix": guided's guidance phase, then qmix's TD phase
+    # (core/learning/guided_qmix.py). Execution is decentralised in all: each agent on its own network.
     algorithm: str = "paper"
-    # guided only: the first guide_fraction of the episodes train on the guidance loss alone; the rest on
-    # the TD loss of the training reward, plus guide_anchor times the guidance loss.
+    # guided and guided_qmix (the guide_* fields and eps_restart): the first guide_fraction of the episodes
+    # train on the guidance loss alone; the rest on the TD loss of the training reward (guided_qmix: QMIX's),
+    # plus guide_anchor times the guidance loss.
     guide_fraction: float = 0.5  # the best of 0.2-0.8 on the tuning set (docs/model.md)
     guide_anchor: float = 0.0
     # guided only: epsilon at the start of the TD phase, annealed linearly back to eps_end over eps_fraction
@@ -102,7 +104,7 @@ class LearnerParams:
     # reads, so the TD phase can move the values' level to the training reward's scale without the guidance
     # holding it at the potential's.
     guide_loss: str = "all"
-    # qmix only: the mixing network's width (pymarl's default 32).
+    # qmix and guided_qmix: the mixing network's width (pymarl's default 32).
     mixer_embed: int = 32
 
     def validate(self, prefix: str = "learner") -> LearnerParams:
@@ -171,6 +173,7 @@ LEARNERS: dict[str, LearnerParams] = {
     "vdn": LearnerParams(algorithm="vdn"),
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
     "qmix": LearnerParams(algorithm="qmix"),
+    "guided_qmix": LearnerParams(algorithm="guided_qmix"),
 }
 DEFAULT_LEARNER = "paper"  # issue 22's criterion kept it (docs/model.md)
 # One line each, for the composer's choice and GET /api/presets.
@@ -181,6 +184,8 @@ LEARNER_DESCRIPTIONS: dict[str, str] = {
               "its own training reward; each agent acts alone",
     "qmix": "centralised training through a monotonic mixer of the team's Q on the true state (QMIX); each "
             "agent acts alone",
+    "guided_qmix": "each agent's Q first regressed on the exact potential's values (training only), then QMIX's "
+                   "TD on the team's training reward; each agent acts alone",
 }
 assert set(LEARNER_DESCRIPTIONS) == set(LEARNERS)
 

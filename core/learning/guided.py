@@ -127,7 +127,7 @@ class GuidedDQN(Trainer):
     def guide_loss(self, q_all: torch.Tensor, batch: Batch) -> torch.Tensor:
         """[G] each network's squared error against the potential's values of every house, not only the one
         taken ("centered": of the differences between its houses only)."""
-        d = q_all - batch.extra
+        d = q_all - batch.extra[..., :self.p]  # the guidance's columns come first (guided_qmix.py keeps more)
         if self.lp.guide_loss == "centered":
             d = d - d.mean(dim=-1, keepdim=True)
         return (d**2).mean(dim=(1, 2))

@@ -70,7 +70,9 @@ class QMIX(Trainer):
     def __init__(self, configs):
         sc = configs[0].scenario
         self.state_dim = sc.houses * sc.demands * sc.levels + sc.horizon
-        self.extra_width = 2 * self.state_dim  # s, then s' (before the memory is made)
+        # s, then s' (before the memory is made), after the columns a subclass keeps first (guided_qmix.py)
+        self.state_at = getattr(self, "extra_width", 0)
+        self.extra_width = self.state_at + 2 * self.state_dim
         super().__init__(configs)
         self.sample_keys = np.repeat(self.net_keys[::self.n], self.n)  # joint minibatches per run
         gens = [torch.Generator().manual_seed(int(rng.derive(rng.seed_keys(c.seed, 1)[0], S_MIXER)))
@@ -91,17 +93,21 @@ class QMIX(Trainer):
         return self._features(state)
 
     def loss(self, batch: Batch) -> torch.Tensor:
+        return self.run_losses(batch).sum()  # the sum over runs keeps their gradients apart
+
+    def run_losses(self, batch: Batch) -> torch.Tensor:
+        """[K] each run's TD loss of its mixed Q_tot."""
         K, n, bs, S = self.K, self.n, batch.obs.shape[1], self.state_dim
         q_all, v_next = self.next_values(batch)
         per_run = lambda x: x.view(K, n, bs).transpose(1, 2)  # noqa: E731 - [G, bs] -> [K, bs, n]
         q = per_run(q_all.gather(-1, batch.act[..., None]).squeeze(-1))
-        s = batch.extra.view(K, n, bs, 2 * S)[:, 0]  # the run's joint sample: every agent's row holds s, s'
+        s = batch.extra[..., self.state_at:].reshape(K, n, bs, 2 * S)[:, 0]  # the joint sample: every row holds s, s'
         q_tot = self.mixer(q, s[..., :S])
         with torch.no_grad():
             v_tot = self.target_mixer(per_run(v_next), s[..., S:])
         cont = batch.cont.view(K, n, bs)[:, 0]
         target = batch.rew.view(K, n, bs).mean(1) + self.gamma * cont * v_tot
-        return self.td_error(q_tot, target).mean(dim=1).sum()  # the sum over runs keeps their gradients apart
+        return self.td_error(q_tot, target).mean(dim=1)
 
     def sync_target(self) -> None:
         super().sync_target()
