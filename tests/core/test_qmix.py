@@ -1,6 +1,7 @@
 """QMIX (core/learning/qmix.py): the mixer's state, its monotonicity (each agent's argmax is the mixer's), the
 transitions' states, the loss's gradient against a loop reference that writes every run's mixer out with
-plain matrices, stacked == alone with the mixers, and an exact resume."""
+plain matrices, stacked == alone with the mixers, and an exact resume; and guidance-then-QMIX
+(core/learning/guided_qmix.py) held to the same, its columns those of the two learners it joins."""
 
 import dataclasses
 import itertools
@@ -12,6 +13,8 @@ import torch
 from core.evaluation.evaluate import EvalConfig, evaluate_nets
 from core.learning import checkpoint
 from core.learning.config import LearnerParams, TrainConfig, learner_from_dict
+from core.learning.guided import GuidedDQN
+from core.learning.guided_qmix import GuidedQMIX
 from core.learning.learner import make_trainer
 from core.learning.qmix import QMIX, Mixer, state_features
 from core.model import env, rng
@@ -99,6 +102,7 @@ def test_every_transition_keeps_its_state_and_the_state_it_reaches(opts):
 def reference_loss(tr: QMIX, idx: np.ndarray) -> torch.Tensor:
     """The QMIX loss of one minibatch written out per run and sample with plain matrices: no stacking."""
     n, S, e, total = tr.n, tr.state_dim, tr.lp.mixer_embed, torch.zeros(())
+    at = tr.state_at
     mem = tr.memory
 
     def mix(mixer, k, q, s):
@@ -126,7 +130,7 @@ def reference_loss(tr: QMIX, idx: np.ndarray) -> torch.Tensor:
                     best = net(tr.online, g, mem.nxt[g, row]).argmax() if tr.lp.target == "double" else qn.argmax()
                     vs.append(qn[best])
                 rs.append(mem.rew[g, row])
-            s, s_next = mem.extra[k * n, row, :S], mem.extra[k * n, row, S:]
+            s, s_next = mem.extra[k * n, row, at:at + S], mem.extra[k * n, row, at + S:]
             q_tot = mix(tr.mixer, k, torch.stack(qs), s)
             with torch.no_grad():
                 y = sum(rs) / n + tr.gamma * mem.cont[k * n, row] * mix(tr.target_mixer, k, torch.stack(vs), s_next)
@@ -134,26 +138,56 @@ def reference_loss(tr: QMIX, idx: np.ndarray) -> torch.Tensor:
     return total
 
 
-@pytest.mark.parametrize("opts", [{}, {"target": "double"}, {"n_step": 2, "inputs": ("clock",), "horizon": "finite"}])
-def test_update_gradient_equals_loop_reference(opts):
-    tr = train([cfg(s, reward=r, **opts) for s, r in ((0, "belief"), (1, "system"))])
+def reference_guide_loss(tr: GuidedQMIX, idx: np.ndarray) -> torch.Tensor:
+    """The guidance loss per network and sample: every house's Q against the potential's value of it."""
+    total, m = torch.zeros(()), tr.memory
+    for g in range(tr.G):
+        for j in idx[g]:
+            q = tr.online(m.obs[None, None, g, j].expand(tr.G, 1, -1))[g, 0]
+            total = total + ((q - m.extra[g, j, :tr.p]) ** 2).mean() / len(idx[g])
+    return total
+
+
+GUIDED_QMIX = dict(algorithm="guided_qmix", inputs=("clock",), horizon="finite", guide_anchor=0.5)
+
+
+@pytest.mark.parametrize("opts,guiding", [({}, False), ({"target": "double"}, False),
+                                          ({"n_step": 2, "inputs": ("clock",), "horizon": "finite"}, False),
+                                          (GUIDED_QMIX, False), (GUIDED_QMIX, True)])
+def test_update_gradient_equals_loop_reference(opts, guiding):
+    """guided_qmix after its guidance phase (16 of 16 episodes done): QMIX's loss plus guide_anchor times the
+    guidance; in it (a run of 48 stopped at 16): the guidance alone."""
+    tr = make_trainer([cfg(s, reward=r, episodes=48 if guiding else 16, **opts)
+                       for s, r in ((0, "belief"), (1, "system"))])
+    while tr.episodes_done < 16:
+        tr.run_round()
+    assert (isinstance(tr, GuidedQMIX) and tr.guiding()) is guiding
     u = rng.uniform(rng.derive(np.repeat(tr.net_keys[::tr.n], tr.n), tr.updates), 0, (tr.lp.batch_size,))
     idx = np.minimum((u * tr.memory.size).astype(np.int64), tr.memory.size - 1)
     tr.opt.step = lambda: None
     tr.update()
     params = [*tr.online.parameters(), *tr.mixer.parameters()]
-    got = [p.grad.clone() for p in params]
-    assert all(g.abs().sum() > 0 for g in got)
+    got = [None if p.grad is None else p.grad.clone() for p in params]
+    assert all(g.abs().sum() > 0 for g in got[:len(list(tr.online.parameters()))])
     for p in params:
         p.grad = None
-    reference_loss(tr, idx).backward()
+    guided = isinstance(tr, GuidedQMIX)
+    if guided and tr.guiding():
+        ref = reference_guide_loss(tr, idx)
+    else:
+        ref = reference_loss(tr, idx) + (tr.lp.guide_anchor * reference_guide_loss(tr, idx) if guided else 0)
+    ref.backward()
+    if guided and tr.guiding():  # the mixer has no part in the guidance
+        assert all(p.grad is None for p in tr.mixer.parameters())
+        params, got = params[:len(list(tr.online.parameters()))], got[:len(list(tr.online.parameters()))]
     for g, p in zip(got, params, strict=True):
         torch.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-6)
 
 
-def test_stacked_runs_match_runs_trained_alone_with_their_mixers():
-    configs = [cfg(0, presets.fig4_team(1)), cfg(1, presets.fig4_team(2, noisy=True)),
-               cfg(2, presets.fig4_team(0), reward="system")]
+@pytest.mark.parametrize("opts", [{}, GUIDED_QMIX])
+def test_stacked_runs_match_runs_trained_alone_with_their_mixers(opts):
+    configs = [cfg(0, presets.fig4_team(1), **opts), cfg(1, presets.fig4_team(2, noisy=True), **opts),
+               cfg(2, presets.fig4_team(0), reward="system", **opts)]
     stacked = train(configs)
     for k, c in enumerate(configs):
         alone = train([c])
@@ -166,14 +200,16 @@ def test_stacked_runs_match_runs_trained_alone_with_their_mixers():
                 torch.testing.assert_close(ps[k:k + 1], pa, rtol=1e-5, atol=1e-6)
 
 
-def test_resumes_exactly_with_its_mixer_and_evaluates_decentralised(tmp_path):
-    c = cfg(5, episodes=32, target_every=7)
+@pytest.mark.parametrize("opts", [{}, GUIDED_QMIX])
+def test_resumes_exactly_with_its_mixer_and_evaluates_decentralised(tmp_path, opts):
+    c = cfg(5, episodes=32, target_every=7, **opts)
     straight = train([c])
     part = make_trainer([c])
     for _ in range(4):
         part.run_round()
     checkpoint.save(part, 0, tmp_path / "run")
     resumed = checkpoint.resume([tmp_path / "run"])
+    assert type(resumed) is type(straight)
     resumed.run()
     assert resumed.curves[0] == straight.curves[0]
     for net in ("online", "target", "mixer", "target_mixer"):
@@ -190,3 +226,19 @@ def test_a_checkpoint_without_a_mixer_is_refused(tmp_path):
     tr = train([paper])
     with pytest.raises(ValueError, match="mixer"):
         make_trainer([cfg(0)]).load_run_state(0, tr.run_state(0))
+
+
+def test_guided_qmix_keeps_the_guidance_targets_then_the_states():
+    """One round without updates plays the same episodes in all three learners (the same networks act), so
+    guided_qmix's columns are the guided learner's targets, then QMIX's s and s'."""
+    def one_round(algorithm):
+        tr = make_trainer([cfg(s, episodes=4, learning_starts=10**6, **{**GUIDED_QMIX, "algorithm": algorithm})
+                           for s in (0, 1)])
+        tr.run_round()
+        return tr
+    both, guided, qmix = one_round("guided_qmix"), one_round("guided"), one_round("qmix")
+    assert isinstance(both, GuidedDQN) and both.state_at == both.p and qmix.state_at == 0
+    assert both.memory.extra.shape[-1] == both.p + 2 * both.state_dim
+    assert both.curves == guided.curves == qmix.curves
+    assert torch.equal(both.memory.extra[..., :both.p], guided.memory.extra)
+    assert torch.equal(both.memory.extra[..., both.p:], qmix.memory.extra)
