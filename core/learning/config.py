@@ -35,7 +35,7 @@ TARGETS = ("max", "double")  # max_a' Q_target(b', a') (Eq. 5), or Double DQN's 
 LOSSES = ("mse", "huber", "hysteretic")
 HORIZONS = ("infinite", "finite")
 LR_SCHEDULES = ("constant", "linear")
-# One module per algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py, guided_qmix.py;
+# One module per algorithm (core/learning/algorithms/paper.py, vdn.py, guided.py, qmix.py, guided_qmix.py;
 # core.learning.learner maps the names).
 ALGORITHMS = ("paper", "vdn", "guided", "qmix", "guided_qmix")
 GUIDE_TARGETS = ("state", "belief")
@@ -80,9 +80,9 @@ class LearnerParams:
     # "paper": independent learners (Algorithm 1). "vdn": centralised training, the loss on the sum of
     # the run's agents' Q against the mean of their rewards (VDN). "guided": each agent's Q also
     # regressed, in training only, toward the exact potential's Q-values of its houses at the true state
-    # (core/learning/guided.py). "qmix": centralised training through a monotonic mixer per run on the true
-    # state (core/learning/qmix.py). "guided_qmix": guided's guidance phase, then qmix's TD phase
-    # (core/learning/guided_qmix.py). Execution is decentralised in all: each agent on its own network.
+    # (core/learning/algorithms/guided.py). "qmix": centralised training through a monotonic mixer per run
+    # on the true state (algorithms/qmix.py). "guided_qmix": guided's guidance phase, then qmix's TD phase
+    # (algorithms/guided_qmix.py). Execution is decentralised in all: each agent on its own network.
     algorithm: str = "paper"
     # guided and guided_qmix (the guide_* fields and eps_restart): the first guide_fraction of the episodes
     # train on the guidance loss alone; the rest on the TD loss of the training reward (guided_qmix: QMIX's),
@@ -96,7 +96,7 @@ class LearnerParams:
     eps_restart: float = 0.0
     # guided only: the target of each agent's Q. "state": the potential's values at the TRUE state (the
     # regression learns their mean given what the agent knows); "belief": their mean over guide_samples
-    # states drawn from the agent's own belief (the planner's values, estimated; core/learning/guided.py).
+    # states drawn from the agent's own belief (the planner's values, estimated; core/learning/algorithms/guided.py).
     guide_target: str = "state"
     guide_samples: int = 16
     # guided only: "all": the squared error of every house's Q against its target; "centered": of the

@@ -1,17 +1,17 @@
-"""The learners by name. Each algorithm is one module (core/learning/paper.py: Algorithm 1, the
+"""The learners by name. Each algorithm is one module (core/learning/algorithms/paper.py: Algorithm 1, the
 paper's; vdn.py; guided.py, potential-guided; qmix.py; guided_qmix.py, the last two in turn) subclassing
 core.learning.trainer.Trainer, which holds what they share (the stacked runs, the episode loop, memories,
 curves, checkpoints). `make_trainer` builds the one a stack of configs names (`LearnerParams.algorithm`)."""
 
 from __future__ import annotations
 
+from core.learning.algorithms.guided import GuidedDQN
+from core.learning.algorithms.guided_qmix import GuidedQMIX
+from core.learning.algorithms.paper import PaperDQN
+from core.learning.algorithms.qmix import QMIX
+from core.learning.algorithms.vdn import VDN
 from core.learning.config import ALGORITHMS, TrainConfig
-from core.learning.guided import GuidedDQN
-from core.learning.guided_qmix import GuidedQMIX
-from core.learning.paper import PaperDQN
-from core.learning.qmix import QMIX
 from core.learning.trainer import Trainer
-from core.learning.vdn import VDN
 
 TRAINERS: dict[str, type[Trainer]] = {"paper": PaperDQN, "vdn": VDN, "guided": GuidedDQN, "qmix": QMIX,
                                    "guided_qmix": GuidedQMIX}

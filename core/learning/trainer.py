@@ -1,6 +1,6 @@
 """What every learner shares: K runs (teams x seeds) stacked, Algorithm 1's episode loop, each agent's
 own networks, memory and Adam state, the learning curve and the checkpointed state. A learner
-algorithm (core/learning/paper.py, vdn.py, guided.py, qmix.py) subclasses `Trainer` and says how a
+algorithm (core/learning/algorithms/paper.py, vdn.py, guided.py, qmix.py) subclasses `Trainer` and says how a
 minibatch becomes a loss (`loss`), and, if it keeps something beside each transition, what (`extras` of the
 state it leaves, `next_extras` of the state it reaches), and may reschedule exploration (`epsilon`).
 

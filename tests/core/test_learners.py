@@ -1,5 +1,5 @@
 """The learners by name (core.learning.learner): the named learners and their dict forms, old configs,
-and the guided learner (core/learning/guided.py) held to the properties every learner has (stacked ==
+and the guided learner (core/learning/algorithms/guided.py) held to the properties every learner has (stacked ==
 alone, exact resume) and to a loop reference of its loss and of the targets it stores."""
 
 import dataclasses
@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from core.learning import checkpoint
+from core.learning.algorithms.guided import GuidedDQN
 from core.learning.config import (
     DEFAULT_LEARNER,
     LEARNERS,
@@ -17,7 +18,6 @@ from core.learning.config import (
     config_from_dict,
     learner_from_dict,
 )
-from core.learning.guided import GuidedDQN
 from core.learning.learner import TRAINERS, make_trainer
 from core.model import env
 from core.potential.exact import problem_for, solve

@@ -1,7 +1,7 @@
-"""QMIX (core/learning/qmix.py): the mixer's state, its monotonicity (each agent's argmax is the mixer's), the
-transitions' states, the loss's gradient against a loop reference that writes every run's mixer out with
+"""QMIX (core/learning/algorithms/qmix.py): the mixer's state, its monotonicity (each agent's argmax is the
+mixer's), the transitions' states, the loss's gradient against a loop reference that writes every run's mixer out with
 plain matrices, stacked == alone with the mixers, and an exact resume; and guidance-then-QMIX
-(core/learning/guided_qmix.py) held to the same, its columns those of the two learners it joins."""
+(core/learning/algorithms/guided_qmix.py) held to the same, its columns those of the two learners it joins."""
 
 import dataclasses
 import itertools
@@ -12,11 +12,11 @@ import torch
 
 from core.evaluation.evaluate import EvalConfig, evaluate_nets
 from core.learning import checkpoint
+from core.learning.algorithms.guided import GuidedDQN
+from core.learning.algorithms.guided_qmix import GuidedQMIX
+from core.learning.algorithms.qmix import QMIX, Mixer, state_features
 from core.learning.config import LearnerParams, TrainConfig, learner_from_dict
-from core.learning.guided import GuidedDQN
-from core.learning.guided_qmix import GuidedQMIX
 from core.learning.learner import make_trainer
-from core.learning.qmix import QMIX, Mixer, state_features
 from core.model import env, rng
 from core.spec import presets
 

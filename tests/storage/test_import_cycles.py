@@ -226,9 +226,10 @@ def test_every_module_keeps_to_its_layer():
 
 
 def test_the_folders_stay_small():
-    """docs/architecture.md's aims: no folder of core/ beyond 12 modules, no module of core/ over 400 lines."""
+    """docs/architecture.md's aims: no folder of core/ (at any depth) beyond 12 modules, no module of core/ over
+    400 lines."""
     core = ROOT / "core"
-    for pkg in [core, *(d for d in core.iterdir() if (d / "__init__.py").is_file())]:
+    for pkg in [core, *(d for d in core.rglob("*") if d.is_dir() and (d / "__init__.py").is_file())]:
         mods = [p for p in pkg.glob("*.py") if p.name != "__init__.py"]
         assert len(mods) <= 12, f"{pkg.relative_to(ROOT)} holds {len(mods)} modules: split it"
         for p in mods:
@@ -238,24 +239,31 @@ def test_the_folders_stay_small():
 
 def test_the_architecture_page_draws_core_as_it_is_on_disk():
     """docs/architecture.md's core/ tree names every module of every core/ folder, and no module that is not
-    there (the folders are the parts: a module moved or added without the page fails here)."""
+    there (the folders are the parts: a module moved or added without the page fails here). A folder inside a
+    folder (`    algorithms/`) holds the names drawn after it up to the next entry of its parent."""
     import re
 
     text = (ROOT / "docs" / "architecture.md").read_text()
     block = text[text.index("core/          "):text.index("\nstorage/")]
     drawn: dict[str, set[str]] = {}
-    folder = ""
+    folder = sub = ""
     for line in block.splitlines():
         m = re.match(r"^  (\w+)/ ", line)
         if m:
-            folder = m.group(1)
+            folder, sub = m.group(1), ""
+        m = re.match(r"^    (\w+)/", line)
+        if m:
+            sub = m.group(1)
+        elif re.match(r"^    \S", line):  # the parent folder's next entry ends its subfolder
+            sub = ""
         names = set(re.findall(r"(?<![/\w])(\w+)\.py\b", line))  # not a path (tests/storage/...)
         if names:
-            drawn.setdefault(folder if line.startswith("    ") else "", set()).update(names)
+            key = (f"{folder}/{sub}" if sub else folder) if line.startswith("    ") else ""
+            drawn.setdefault(key, set()).update(names)
     disk: dict[str, set[str]] = {}
     for p in (ROOT / "core").rglob("*.py"):
         if p.name != "__init__.py":
-            disk.setdefault("" if p.parent.name == "core" else p.parent.name, set()).add(p.stem)
+            disk.setdefault(p.parent.relative_to(ROOT / "core").as_posix().replace(".", ""), set()).add(p.stem)
     assert disk and drawn == disk, {k: (sorted(drawn.get(k, set()) - disk.get(k, set())),
                                            sorted(disk.get(k, set()) - drawn.get(k, set())))
                                        for k in set(drawn) | set(disk) if drawn.get(k) != disk.get(k)}

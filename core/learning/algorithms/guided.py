@@ -119,7 +119,7 @@ class GuidedDQN(Trainer):
         return (td + self.lp.guide_anchor * self._mask * self.guide_loss(self.online(batch.obs), batch)).sum()
 
     def td_loss(self, batch: Batch) -> torch.Tensor:
-        """[G] each network's TD loss on its own training reward (the paper's, core/learning/paper.py)."""
+        """[G] each network's TD loss on its own training reward (the paper's, core/learning/algorithms/paper.py)."""
         q_all, v_next = self.td_target(batch)
         q = q_all.gather(-1, batch.act[..., None]).squeeze(-1)
         return self.td_error(q, batch.rew + self.gamma * v_next).mean(dim=1)

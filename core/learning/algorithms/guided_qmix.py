@@ -1,6 +1,6 @@
-"""Guidance, then QMIX: the guided learner's guidance phase (core/learning/guided.py: for the first
+"""Guidance, then QMIX: the guided learner's guidance phase (core/learning/algorithms/guided.py: for the first
 `guide_fraction` of the episodes each agent's Q regressed toward the exact potential's values of its houses
-at the true state, training only), then QMIX's TD phase (core/learning/qmix.py: one loss per run on a
+at the true state, training only), then QMIX's TD phase (core/learning/algorithms/qmix.py: one loss per run on a
 monotonic mixer of the agents' Q on the true state, against the mean of their training rewards) in place of
 each agent's own TD loss, plus `guide_anchor` times the guidance loss. Everything else is the two learners':
 the guided learner's phases, ε restart and target copy at the phase's end; QMIX's joint samples, mixers and
@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from core.learning.guided import GuidedDQN
+from core.learning.algorithms.guided import GuidedDQN
+from core.learning.algorithms.qmix import QMIX
 from core.learning.memory import Batch
-from core.learning.qmix import QMIX
 from core.model import env
 
 
