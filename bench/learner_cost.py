@@ -1,6 +1,6 @@
 """`htlab bench`'s learners section: the process CPU seconds per episode of each named learner
 (core.learning.config.LEARNERS) on the same runs, fig4-nh1 with three seeds stacked, one torch thread, the
-guided learner's guidance phase and TD phase both included (the first `guide_fraction` of the episodes is
+guided learners' guidance phase and TD phase both included (the first `guide_fraction` of the episodes is
 guidance; the exact solve its targets need is timed too, as a run pays for it). Issue 22, item 4: the cost
 per episode of a learner beside the paper learner's (criterion 2 of docs/model.md: at most 3x)."""
 
@@ -45,6 +45,7 @@ def run(episodes: int) -> dict:
 
 
 def lines(r: dict) -> list[str]:
+    w = max(map(len, r["learners"]))
     return [f"learners ({r['preset']}, {len(SEEDS)} seeds stacked, one thread), CPU per episode of one run:",
-            *(f"  {k:<7} {1000 * v['cpu_s_per_episode']:.2f} ms  ({r['vs_paper'][k]:.2f}x paper; "
+            *(f"  {k:<{w}} {1000 * v['cpu_s_per_episode']:.2f} ms  ({r['vs_paper'][k]:.2f}x paper; "
               f"{v['episodes']} episodes x {v['runs']} runs in {v['cpu_s']:.1f} s)" for k, v in r["learners"].items())]
