@@ -244,3 +244,19 @@ def test_belief_targets_converge_to_the_expectation_under_the_product_of_the_bel
             mean = (w[:, None] * every[:, i]).sum(0)
             sd = np.sqrt((w[:, None] * (every[:, i] - mean) ** 2).sum(0) / 1024)
             assert (np.abs(got[b, i] - mean) <= 5 * sd + 1e-9).all(), (b, i, got[b, i], mean, sd)
+
+
+@pytest.mark.parametrize("anchor", [0.0, 0.5])
+def test_the_targets_are_kept_while_a_loss_reads_them(anchor):
+    """Past the guidance phase only guide_anchor > 0 reads the targets: with 0 the rows after it keep zeros (the
+    potential is not evaluated for nothing), with 0.5 every row keeps the potential's values."""
+    tr = make_trainer([cfg(0, episodes=16, lp=dataclasses.replace(GUIDED, guide_anchor=anchor))])
+    E, h, guided_rows = tr.E, tr.scenario.horizon, 0
+    while not tr.finished:
+        guiding = tr.guiding()
+        tr.run_round()
+        start = (tr.rounds_done - 1) * E * h
+        rows = tr.memory.extra[:, start:start + E * h]
+        assert bool((rows != 0).any()) is (guiding or anchor > 0)
+        guided_rows += guiding
+    assert 0 < guided_rows < tr.rounds_done

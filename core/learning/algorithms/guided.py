@@ -83,8 +83,8 @@ class GuidedDQN(Trainer):
     def extras(self, state: env.EnvState, t: int) -> np.ndarray:
         y = np.zeros((self.params.batch, self.n, self.p))
         on = self.guided[self._rows]
-        if not on.any():
-            return y
+        if not on.any() or not (self.guiding() or self.lp.guide_anchor > 0.0):
+            return y  # past the guidance phase with no anchor no loss reads them: zeros, not half the run's CPU
         if self.lp.guide_target == "state":
             y[on] = self.qstar.deviation(t, state.levels[on], self._slot[on])
         else:
