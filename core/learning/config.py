@@ -167,13 +167,15 @@ class LearnerParams:
 
 # The named learners. "paper" is Algorithm 1 as docs/model.md's table gives it; "guided" the best
 # potential-guided candidate on the tuning set (docs/model.md, "A learner that reaches the planner"), which
-# met issue 22's criterion on three teams of four, so the paper's stays the default.
+# met issue 22's criterion on three teams of four; "qmix" QMIX with the paper's settings; "guided_qmix" the
+# guidance then QMIX with the guided learner's settings, the candidate measured in docs/model.md ("Guidance,
+# then QMIX").
 LEARNERS: dict[str, LearnerParams] = {
     "paper": LearnerParams(),
     "vdn": LearnerParams(algorithm="vdn"),
     "guided": LearnerParams(algorithm="guided", inputs=("clock",), horizon="finite"),
     "qmix": LearnerParams(algorithm="qmix"),
-    "guided_qmix": LearnerParams(algorithm="guided_qmix"),
+    "guided_qmix": LearnerParams(algorithm="guided_qmix", inputs=("clock",), horizon="finite"),
 }
 DEFAULT_LEARNER = "paper"  # issue 22's criterion kept it (docs/model.md)
 # One line each, for the composer's choice and GET /api/presets.
