@@ -177,7 +177,7 @@ LEARNERS: dict[str, LearnerParams] = {
     "qmix": LearnerParams(algorithm="qmix"),
     "guided_qmix": LearnerParams(algorithm="guided_qmix", inputs=("clock",), horizon="finite"),
 }
-DEFAULT_LEARNER = "paper"  # issue 22's criterion kept it (docs/model.md)
+DEFAULT_LEARNER = "guided_qmix"  # issue 22's criterion chose it (docs/model.md, "Guidance, then QMIX")
 # One line each, for the composer's choice and GET /api/presets.
 LEARNER_DESCRIPTIONS: dict[str, str] = {
     "paper": "the paper's Algorithm 1: independent DQN on each agent's own belief",
