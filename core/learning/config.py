@@ -178,6 +178,11 @@ LEARNERS: dict[str, LearnerParams] = {
     "guided_qmix": LearnerParams(algorithm="guided_qmix", inputs=("clock",), horizon="finite"),
 }
 DEFAULT_LEARNER = "guided_qmix"  # issue 22's criterion chose it (docs/model.md, "Guidance, then QMIX")
+# CPU per training episode relative to the paper learner (`htlab bench`'s learners section, bench/learner_cost.py:
+# fig4-nh1, three runs stacked, 400 episodes, one torch thread; measured 2026-12-24 at a1238e9, beside other
+# work, every learner alike; docs/performance.md). The composer's time estimate scales by it.
+LEARNER_COSTS: dict[str, float] = {"paper": 1.0, "vdn": 0.98, "guided": 1.38, "qmix": 1.63, "guided_qmix": 1.68}
+assert set(LEARNER_COSTS) == set(LEARNERS)
 # One line each, for the composer's choice and GET /api/presets.
 LEARNER_DESCRIPTIONS: dict[str, str] = {
     "paper": "the paper's Algorithm 1: independent DQN on each agent's own belief",

@@ -9,6 +9,8 @@ import re
 import pytest
 from dash_helpers import shot
 
+from core.learning.config import DEFAULT_LEARNER, LEARNER_COSTS
+
 pytestmark = pytest.mark.browser
 expect = pytest.importorskip("playwright.sync_api").expect
 
@@ -34,6 +36,8 @@ def test_a_theta_sweep_from_the_composer_runs_as_one_job_and_shows_its_chart(pag
     expect(page.locator("#vary-rows .hint")).to_have_text("4 values: 0.5, 1, 2, 5")
     expect(page.locator("#sweep-runs")).to_have_text("4 points × 2 seeds = 8 runs, one job")
     expect(page.locator("#sweep-eta")).to_have_text(re.compile(r"^about \d+ (s|min)$"))
+    cost = f"{DEFAULT_LEARNER} costs {LEARNER_COSTS[DEFAULT_LEARNER]:g}x"  # the estimate scales by the learner's cost
+    expect(page.locator("#sweep-eta")).to_have_attribute("title", re.compile(re.escape(cost)))
     expect(page.locator("#launch-train")).to_have_text("Launch sweep (8 runs)")
     # the team table marks the input the sweep replaces: agent 1's theta, not agent 2's
     expect(page.locator('[data-field="team.agents[0].theta"]')).to_have_class(re.compile(r"\bvaried\b"))

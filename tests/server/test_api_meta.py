@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from core.learning.config import DEFAULT_LEARNER, LEARNER_COSTS, LEARNERS
 from core.model.table_views import model_json
 from core.spec.presets import PRESETS
 from storage import SCHEMA_VERSION
@@ -27,6 +28,10 @@ def test_presets_list_teams_scenarios_studies_and_limits(client):
     assert "fig4a" in studies and studies["fig4a"]["title"]
     assert body["limits"]["capability"] == [0, 5] and body["limits"]["episodes"][1] == 100_000
     assert body["defaults"]["learner"]["num_envs"] >= 1
+    learners = {x["name"]: x for x in body["learners"]}
+    assert set(learners) == set(LEARNERS) and [k for k, x in learners.items() if x["default"]] == [DEFAULT_LEARNER]
+    assert body["defaults"]["learner_name"] == DEFAULT_LEARNER
+    assert {k: x["cost"] for k, x in learners.items()} == LEARNER_COSTS and learners["paper"]["cost"] == 1.0
 
 
 def test_model_tables_of_a_preset(client):

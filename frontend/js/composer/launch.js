@@ -8,18 +8,20 @@ import { CAPS, teamStats } from "./state.js";
 import { markVaried, sweepSize, varyBody } from "./vary.js";
 
 // A sweep's time estimate: training episodes over a measured throughput, plus the evaluations. Measured on the
-// 2-core development machine (shared, nice'd), fig4-nh1 (3 agents, 3 houses, horizon 30), default learner,
+// 2-core development machine (shared, nice'd), fig4-nh1 (3 agents, 3 houses, horizon 30), the paper learner,
 // one torch thread: 8 runs stacked trained 1600 episodes in 12.4 s wall (129 episodes/s; a single run 34/s);
 // 12 runs x 400 episodes took 23.1 s of CPU (208 episodes/s) but 90 s wall under a load of 13 on 2 cores.
 // Evaluating a run beside its baselines and the optimum took ~2 ms per trial. 120 episodes/s is the stacked
 // rate of a quiet machine, rounded down; a busy one is slower. Episodes cost in proportion to the horizon
-// and the agents; a worker trains one sweep at a time, so more workers do not shorten one sweep.
-export const EPISODES_PER_SECOND = 120; // stacked, 3 agents, horizon 30
+// and the agents, and by the learner's cost per episode relative to the paper learner's (GET /api/presets'
+// learners[].cost, measured by `htlab bench`); a worker trains one sweep at a time, so more workers do not
+// shorten one sweep.
+export const EPISODES_PER_SECOND = 120; // stacked, 3 agents, horizon 30, the paper learner
 export const EVAL_SECONDS_PER_TRIAL = 0.002; // per run: the team, random, stay, worst and the optimum
 
 /** Seconds a sweep of `runs` runs should take on that machine (a rough guide, not a promise). */
-export function sweepSeconds(runs, { episodes, trials, horizon, agents }) {
-  const scale = (Math.max(1, horizon || 30) / 30) * (Math.max(1, agents || 3) / 3);
+export function sweepSeconds(runs, { episodes, trials, horizon, agents, cost }) {
+  const scale = (Math.max(1, horizon || 30) / 30) * (Math.max(1, agents || 3) / 3) * (cost > 0 ? cost : 1);
   return (runs * episodes * scale) / EPISODES_PER_SECOND + runs * (trials || 0) * EVAL_SECONDS_PER_TRIAL;
 }
 
@@ -86,6 +88,13 @@ function learnerName(ctx, tr) {
   return def ? def.name : "default";
 }
 
+/** That learner's CPU per episode relative to the paper learner's (1 when the server does not say). */
+function learnerCost(ctx, tr) {
+  const name = learnerName(ctx, tr);
+  const known = ((ctx.presets && ctx.presets.learners) || []).find((l) => l.name === name);
+  return known && known.cost > 0 ? known.cost : 1;
+}
+
 export function launchCard(ctx) {
   const topTrain = h("button", { type: "button", class: "btn primary", id: "launch-train-top" }, icon("play"), "Train");
   const launchBtn = h("button", { type: "button", class: "btn primary", id: "launch-train" }, icon("play"), "Train");
@@ -128,12 +137,13 @@ export function launchCard(ctx) {
     const tr = state.training;
     const seeds = Number.isInteger(tr.seeds) ? tr.seeds : 1;
     const runs = size.points * seeds;
+    const cost = learnerCost(ctx, tr);
     const sec = sweepSeconds(runs, { episodes: Number(tr.episodes) || 0, trials: Number(tr.trials) || 0,
-      horizon: Number(state.scenario.horizon), agents: state.agents.length });
+      horizon: Number(state.scenario.horizon), agents: state.agents.length, cost });
     return [h("dt", {}, "Sweep"), h("dd", { id: "sweep-runs" }, `${size.points} point${size.points === 1 ? "" : "s"} × ${seeds} seed${seeds === 1 ? "" : "s"}`
       + ` = ${runs} run${runs === 1 ? "" : "s"}, one job`),
     h("dt", {}, "Estimated time"), h("dd", { id: "sweep-eta", title: `${runs} runs × ${tr.episodes} episodes at about ${EPISODES_PER_SECOND} `
-      + `episodes/s (measured, horizon 30, 3 agents), plus ${EVAL_SECONDS_PER_TRIAL * 1000} ms per evaluation trial per run` },
+      + `episodes/s (measured, horizon 30, 3 agents, the paper learner; ${learnerName(ctx, tr)} costs ${cost}x), plus ${EVAL_SECONDS_PER_TRIAL * 1000} ms per evaluation trial per run` },
     aboutText(sec))];
   }
 

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Request
 
-from core.learning.config import DEFAULT_LEARNER, LEARNER_DESCRIPTIONS, LEARNERS, default_learner
+from core.learning.config import DEFAULT_LEARNER, LEARNER_COSTS, LEARNER_DESCRIPTIONS, LEARNERS, default_learner
 from core.model.table_views import model_json
 from core.spec.presets import PRESETS, SCENARIOS
 from core.spec.specs import to_dict
@@ -52,7 +52,7 @@ def presets():
     limits = {**bounds.limits(), "study_configs": [1, MAX_STUDY_CONFIGS]}
     return {"teams": teams, "scenarios": scenarios, "studies": _studies(), "limits": limits,
             "learners": [{"name": k, "description": LEARNER_DESCRIPTIONS[k], "default": k == DEFAULT_LEARNER,
-                          "learner": to_dict(v)} for k, v in LEARNERS.items()],
+                          "learner": to_dict(v), "cost": LEARNER_COSTS[k]} for k, v in LEARNERS.items()],
             "defaults": {"learner": to_dict(default_learner()), "learner_name": DEFAULT_LEARNER}}
 
 

@@ -20,6 +20,8 @@ class LearnerBrief(BaseModel):
     description: str
     default: bool = Field(description="the learner a config gets when it names none")
     learner: dict[str, Any] = Field(description="its fields")
+    cost: float = Field(gt=0, description="CPU per training episode relative to the paper learner (measured by "
+                                          "`htlab bench`; the composer's time estimate scales by it)")
 
 
 class PresetsPublic(BaseModel):
