@@ -12,6 +12,7 @@ import torch
 from plotly.offline import get_plotlyjs
 
 from bench.cli import table
+from core.learning.config import LEARNERS
 from server.cli import main
 
 SHAPE = {
@@ -34,7 +35,7 @@ def test_tiny_bench_prints_one_json_object_of_the_documented_shape(capsys, tmp_p
     assert set(result) == set(SHAPE) | {"evaluation_2000_s", "machine", "potential", "planner", "learners", "stacking",
                                         "scaling"}
     lc = result["learners"]  # every named learner on the same three runs, its CPU per episode beside the paper's
-    assert set(lc["learners"]) == {"paper", "vdn", "guided", "qmix"} and lc["vs_paper"]["paper"] == 1.0
+    assert set(lc["learners"]) == set(LEARNERS) and lc["vs_paper"]["paper"] == 1.0
     for v in lc["learners"].values():
         assert v["runs"] == 3 and v["episodes"] == 16 and v["cpu_s_per_episode"] == pytest.approx(v["cpu_s"] / 48)
     pl = result["planner"]  # cold in a fresh process (the solve with its tables, the rollout), then warm
