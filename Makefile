@@ -40,7 +40,9 @@ $(AXE): package.json package-lock.json
 
 # HTLAB_FULL_SUITE=1: a skipped test is a failure (tests/conftest.py); by hand, pytest skips what is missing.
 # TEST_JOBS pytest-xdist processes (tests/conftest.py groups what must share one); TEST_JOBS=0: one process.
-TEST_JOBS ?= 2
+# 3 on 2 cores: the processes wait on the servers and workers their tests start (1511 tests: 969 s at 3, 1098 s
+# at 2, the same clone on an idle 2-core EPYC).
+TEST_JOBS ?= 3
 test: $(STAMP) browser-deps node-deps
 	$(BIN)/ruff check .
 	HTLAB_FULL_SUITE=1 HTLAB_AXE=$(CURDIR)/$(AXE) $(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadgroup
