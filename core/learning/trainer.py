@@ -247,14 +247,28 @@ class Trainer:
         return {
             "online": [p.detach()[sl].clone() for p in self.online.parameters()],
             "target": [p.detach()[sl].clone() for p in self.target.parameters()],
-            "adam": [
-                {key: (v[sl].clone() if v.dim() > 0 else v.clone()) for key, v in self.opt.state[p].items()}
-                for p in self.online.parameters() if p in self.opt.state
-            ],
+            "adam": self.adam_state(self.online.parameters(), sl),
             "buffer": self.memory.state(sl),
             "counters": {"rounds_done": self.rounds_done, "updates": self.updates, "env_steps": self.env_steps},
             "curve": self.curves[k],
         }
+
+    def adam_state(self, params, sl: slice) -> list[dict]:
+        """The Adam state of rows `sl` of `params` (stacked parameters), for a checkpoint."""
+        return [{key: (v[sl].clone() if v.dim() > 0 else v.clone()) for key, v in self.opt.state[p].items()}
+                for p in params if p in self.opt.state]
+
+    def load_adam_state(self, params, states: list[dict], sl: slice) -> None:
+        """Write a checkpoint's Adam state (adam_state) into rows `sl` of `params`; none saved, none written."""
+        if not states:
+            return
+        for p, s in zip(list(params), states, strict=True):
+            state = self.opt._state(p)  # materialised, so it can be sliced into
+            for key, v in s.items():
+                if v.dim() > 0:
+                    state[key][sl] = v
+                else:
+                    state[key] = v.clone()
 
     def load_run_state(self, k: int, st: dict) -> None:
         sl = slice(k * self.n, (k + 1) * self.n)
@@ -266,14 +280,7 @@ class Trainer:
                 p[sl] = v
             for p, v in zip(self.target.parameters(), st["target"], strict=True):
                 p[sl] = v
-        if st["adam"]:
-            for p, s in zip(list(self.online.parameters()), st["adam"], strict=True):
-                state = self.opt._state(p)  # materialised, so it can be sliced into
-                for key, v in s.items():
-                    if v.dim() > 0:
-                        state[key][sl] = v
-                    else:
-                        state[key] = v.clone()
+        self.load_adam_state(self.online.parameters(), st["adam"], sl)
         self.memory.load(sl, st["buffer"])
         self.rounds_done, self.updates, self.env_steps = c["rounds_done"], c["updates"], c["env_steps"]
         self.curves[k] = list(st["curve"])

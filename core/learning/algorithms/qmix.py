@@ -119,10 +119,7 @@ class QMIX(Trainer):
         sl = slice(k, k + 1)
         st["mixer"] = [p.detach()[sl].clone() for p in self.mixer.parameters()]
         st["target_mixer"] = [p.detach()[sl].clone() for p in self.target_mixer.parameters()]
-        st["mixer_adam"] = [
-            {key: (v[sl].clone() if v.dim() > 0 else v.clone()) for key, v in self.opt.state[p].items()}
-            for p in self.mixer.parameters() if p in self.opt.state
-        ]
+        st["mixer_adam"] = self.adam_state(self.mixer.parameters(), sl)
         return st
 
     def load_run_state(self, k: int, st: dict) -> None:
@@ -134,10 +131,4 @@ class QMIX(Trainer):
             for net, key in ((self.mixer, "mixer"), (self.target_mixer, "target_mixer")):
                 for p, v in zip(net.parameters(), st[key], strict=True):
                     p[sl] = v
-        for p, s in zip(list(self.mixer.parameters()) if st["mixer_adam"] else [], st["mixer_adam"], strict=True):
-            state = self.opt._state(p)
-            for key, v in s.items():
-                if v.dim() > 0:
-                    state[key][sl] = v
-                else:
-                    state[key] = v.clone()
+        self.load_adam_state(self.mixer.parameters(), st["mixer_adam"], sl)
