@@ -30,7 +30,7 @@ class Settings:
     cancel_grace: float = 5.0  # seconds a worker has to honour a cancel before SIGTERM
     kill_grace: float = 5.0  # seconds after SIGTERM before SIGKILL
     poll_interval: float = 0.5  # idle workers look for queued jobs this often
-    worker_nice: int = 10  # workers run this much nicer than the server: the API answers first (os.nice)
+    worker_nice: int = 10  # workers run this much nicer than the server, Ray tasks at least this: the API first
     # -- limits and security of the web process (server/api/limits.py, server/api/security.py)
     max_queued: int = 100  # POST /api/jobs answers 429 while this many jobs are queued
     queue_retry_after: int = 30  # seconds, the Retry-After of that 429

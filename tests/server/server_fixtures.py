@@ -32,6 +32,12 @@ def storage(settings):
     s.close()
 
 
+# Ray starts its worker processes at nice 15, far below the suite's other pytest processes (nice 0): with
+# two of those busy on 2 cores a 14 s Ray test took minutes and timed out (CI at 6121a2a, TEST_JOBS=3).
+# The tests' tasks compete as equals; a task still lowers itself to Settings.worker_nice (RayApp: 0).
+SAME_PRIORITY = {"worker_niceness": 0}
+
+
 @pytest.fixture(scope="module")
 def ray_instance():
     """A local Ray instance for one test module (its own: address "local" never joins another's)."""
@@ -39,6 +45,6 @@ def ray_instance():
     if ray.is_initialized():
         ray.shutdown()
     ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=200 * 1024**2,
-             log_to_driver=False)
+             log_to_driver=False, _system_config=SAME_PRIORITY)
     yield ray
     ray.shutdown()

@@ -248,8 +248,11 @@ class RayApp(_App):
         from server.executors.ray import RayExecutor
 
         (tmp_path / name).mkdir(exist_ok=True)
-        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", checkpoint_every=8, cancel_grace=1.0,
-                                 kill_grace=1.0, heartbeat_every=0.5, **(settings or {}))
+        # worker_nice 0: tasks compete with the suite's other processes as equals (server_fixtures.SAME_PRIORITY);
+        # test_ray_tasks_run_at_the_worker_nice checks the knob
+        opts_ = {"checkpoint_every": 8, "cancel_grace": 1.0, "kill_grace": 1.0, "heartbeat_every": 0.5,
+                 "worker_nice": 0, **(settings or {})}
+        self.settings = Settings(db_path=tmp_path / name / "h.sqlite", **opts_)
         self.storage = Storage(self.settings.db_path)
         self.ex = RayExecutor(self.storage, self.settings, workers=1, **opts)
         self.client = TestClient(create_app(storage=self.storage, settings=self.settings, executor=self.ex))

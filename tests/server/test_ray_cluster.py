@@ -6,6 +6,7 @@ on the local executor."""
 from __future__ import annotations
 
 import pytest
+from server_fixtures import SAME_PRIORITY
 from server_helpers import RayApp, differences, local_outcome, outcome, study_body, wait_for
 
 pytestmark = [pytest.mark.ray, pytest.mark.timeout(240)]
@@ -20,7 +21,8 @@ def cluster():
     if ray.is_initialized():
         ray.shutdown()
     # a lost node is noticed in about 2 s instead of Ray's default 30 s
-    fast = {"health_check_initial_delay_ms": 0, "health_check_period_ms": 500, "health_check_failure_threshold": 4}
+    fast = {"health_check_initial_delay_ms": 0, "health_check_period_ms": 500, "health_check_failure_threshold": 4,
+            **SAME_PRIORITY}
     c = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False,
                                                       "object_store_memory": 100 * MB, "_system_config": fast})
     try:

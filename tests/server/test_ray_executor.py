@@ -205,6 +205,7 @@ def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, clie
     assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
+@pytest.mark.timeout(300)  # its tasks run at the served default worker_nice 10, behind the suite's processes
 def test_htlab_serve_executor_ray_with_an_address(ray_instance, tmp_path):
     import httpx
 
@@ -227,7 +228,7 @@ def test_htlab_serve_executor_ray_with_an_address(ray_instance, tmp_path):
             h = wait_for(health, 60, 0.2, "htlab serve --executor ray")
             assert h["executor"]["executor"] == "ray" and h["executor"]["address"] == address
             job = c.post("/api/jobs", json=train_body(16)).json()
-            done = wait_for(lambda: (j := c.get(f"/api/jobs/{job['id']}").json())["status"] in FINAL and j, 90,
+            done = wait_for(lambda: (j := c.get(f"/api/jobs/{job['id']}").json())["status"] in FINAL and j, 200,
                             0.2, "the job")
             assert done["status"] == "succeeded" and done["episodes_done"] == 16
         proc.send_signal(signal.SIGINT)
@@ -329,3 +330,14 @@ def test_a_potential_job_runs_as_one_ray_task_with_the_local_answer(ray_instance
     want = near({k: v for k, v in ref.items() if k not in volatile})
     assert {k: v for k, v in got.items() if k not in volatile} == want
     assert got["method"] == "exact" and got["simulated"]["trials"] == 40
+
+
+def test_ray_tasks_run_at_the_worker_nice(ray_instance, tmp_path):
+    """A Ray task lowers its process to Settings.worker_nice, as a local worker does (the API answers first).
+    Last in the module: the Ray worker process it lowers stays lowered (nicer_than_the_server only raises)."""
+    body = {"kind": "potential", "preset": "fig4-nh1", "horizon": 4, "evaluation": {"trials": 10}}
+    with RayApp(tmp_path, settings={"worker_nice": 7}) as app:
+        done = app.wait(app.submit(body)["id"])
+        assert done["status"] == "succeeded", done["error"]
+        [task] = app.ex.tasks(done["id"])
+        assert task["pid"] != os.getpid() and os.getpriority(os.PRIO_PROCESS, task["pid"]) >= 7

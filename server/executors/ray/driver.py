@@ -167,7 +167,7 @@ class JobDriver:
         return {"job": job, "job_key": self.job_key, "task_key": s.key,
                 "runs": {rid: self.runs[rid] for rid in s.run_ids}, "checkpoints": checkpoints,
                 "evals_done": {rid: self.eval_ids[rid] for rid in s.run_ids if rid in self.eval_ids},
-                "checkpoint_every": self.ctx.checkpoint_every}
+                "checkpoint_every": self.ctx.checkpoint_every, "nice": self.settings.worker_nice}
 
     def _submit(self, s: Share) -> None:
         self.by_key.pop(s.key, None)

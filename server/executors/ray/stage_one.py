@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 TASKS_PER_CPU = 4
 
 
-def solve_chunk(space: dict, comps: list) -> list[dict]:
+def solve_chunk(space: dict, comps: list, nice: int) -> list[dict]:
     """One task: the potential and planner of each composition (core.experiments.search.Scorer), on one
     thread."""
     import torch
@@ -39,7 +39,7 @@ def solve_chunk(space: dict, comps: list) -> list[dict]:
     from core.experiments.search_space import SearchSpace
 
     torch.set_num_threads(1)
-    nicer_than_the_server()
+    nicer_than_the_server(nice)
     score = search.Scorer(SearchSpace.from_dict(space))
     return [score(tuple(tuple(a) for a in c)) for c in comps]
 
@@ -57,7 +57,8 @@ def solve(driver: JobDriver, space, comps: list, on_progress=None, check_stop=No
 
     def submit(i: int) -> None:
         name = f"htlab-job{driver.jid}-stage-one-{i}"
-        refs[_task.options(name=name).remote(spec, [list(map(list, c)) for c in chunks[i]])] = i
+        chunk = [list(map(list, c)) for c in chunks[i]]
+        refs[_task.options(name=name).remote(spec, chunk, driver.settings.worker_nice)] = i
 
     for i in range(len(chunks)):
         submit(i)

@@ -102,7 +102,7 @@ def run_share(spec: dict, mailbox) -> dict:
     import torch
 
     torch.set_num_threads(1)  # tiny networks: parallelism comes from the tasks (as with local workers)
-    nicer_than_the_server()
+    nicer_than_the_server(spec["nice"])
     base = Path(tempfile.mkdtemp(prefix="htlab-ray-task-"))
     ctx = TaskContext(spec, mailbox, base)
     try:
@@ -128,15 +128,13 @@ def run_share(spec: dict, mailbox) -> dict:
     return {"status": status, "unacked": ctx.poster.settle(), "resent": ctx.poster.resent}
 
 
-TASK_NICE = 10  # as the local workers (Settings.worker_nice): on the server's node the API answers first
-
-
-def nicer_than_the_server() -> None:
-    """At least TASK_NICE: a Ray worker process runs many tasks, and os.nice would add up."""
+def nicer_than_the_server(nice: int) -> None:
+    """At least `nice` (the server's Settings.worker_nice, as the local workers: on the server's node the API
+    answers first). Set, not added: a Ray worker process runs many tasks, and os.nice would add up."""
     with contextlib.suppress(OSError, AttributeError):
         now = os.getpriority(os.PRIO_PROCESS, 0)
-        if now < TASK_NICE:
-            os.setpriority(os.PRIO_PROCESS, 0, TASK_NICE)
+        if now < nice:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
 
 
 share_task = ray.remote(num_cpus=1, max_retries=0)(run_share)  # retries are the driver's: visible, resumed
