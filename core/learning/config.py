@@ -249,6 +249,32 @@ class TrainConfig:
     def rounds(self) -> int:
         return math.ceil(self.episodes / self.learner.num_envs)
 
+    @property
+    def gradient_updates(self) -> int:
+        """The gradient updates training makes (the Trainer's `updates` at the end), known before it starts:
+        updates_per_step every train_every steps from the step at which the replay memory first holds
+        learning_starts transitions per agent. A round stores num_envs transitions a step once its n_step
+        window is full (from step n_step) and the window's rest at its last step. 0: never trained."""
+        lp, h = self.learner, self.scenario.horizon
+        starts = max(lp.learning_starts, 1)  # never from an empty memory
+        steps, need = self.rounds * h, math.ceil(starts / lp.num_envs)  # stores of num_envs transitions each
+        if lp.buffer_size < starts or need > steps:
+            return 0
+        r = (need - 1) // h  # the round in which the memory reaches it, with k of that round's h stores
+        k = need - r * h
+        first = r * h + min(k + lp.n_step - 1, h)
+        return (steps // lp.train_every - (first - 1) // lp.train_every) * lp.updates_per_step
+
+    def untrained(self) -> str | None:
+        """Why training would leave the networks at their initial weights, in one line; None if it updates."""
+        if self.gradient_updates:
+            return None
+        lp = self.learner
+        stored = min(self.rounds * self.scenario.horizon * lp.num_envs, lp.buffer_size)
+        return (f"learner.learning_starts {lp.learning_starts} is more than the {stored} transitions per agent "
+                f"that {self.episodes} episodes of horizon {self.scenario.horizon} store: no gradient update, "
+                "the networks keep their initial weights (train more episodes or lower learner.learning_starts)")
+
     def to_dict(self) -> dict:
         return to_dict(self)
 

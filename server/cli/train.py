@@ -120,6 +120,8 @@ def run_train(args: argparse.Namespace) -> int:
             ec = EvalConfig(trials=args.trials).validate(cfgs[0].scenario, "--trials")
         except SpecError as e:
             return _fail(str(e))
+    if (why := cfgs[0].untrained()) is not None:  # trained anyway: a smoke run may mean it; said before it starts
+        print(f"htlab train: warning: {why}", file=sys.stderr)
     labels = [f"seed{c.seed}" for c in cfgs]
     variant = cfgs[0].preset or "config"
     plan = pipeline.make_plan(variant, cfgs, ec, labels=labels, variants=[variant] * len(cfgs), baselines_once=True)

@@ -83,6 +83,8 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     """Train the runs stacked, from their checkpoints if any; curve points after every round."""
     configs = [config_from_dict(ctx.run(rid)["config"]) for rid in run_ids]
     dirs = [ctx.run_dir(rid) for rid in run_ids]
+    if (why := configs[0].untrained()) is not None:  # stacked runs share the budget and the learner
+        ctx.note(f"never trained: {why}")
 
     def on_round(tr: Trainer, rows: list[list[dict]]) -> None:
         progress.done += sum(len(r) for r in rows)

@@ -5,8 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from core.evaluation.evaluate import EvalConfig, evaluate_baselines, evaluate_nets
+from core.experiments.configs import build_config
 from core.learning import checkpoint
 from core.learning import inputs as agent_inputs
 from core.learning.config import LearnerParams, TrainConfig, epsilon_at
@@ -344,3 +347,34 @@ def test_inputs_are_canonical_and_a_belief_alone_is_refused():
     with pytest.raises(ValueError, match="EnvState"):
         tr.q_values(state.belief)
     assert tr.q_values(state).shape == (4, 3, 3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(num_envs=st.sampled_from([1, 2, 3, 8]), n_step=st.integers(1, 4), train_every=st.sampled_from([1, 2, 3, 5]),
+       updates_per_step=st.integers(1, 2), learning_starts=st.sampled_from([0, 1, 5, 7, 13, 40, 100]),
+       buffer_size=st.sampled_from([5, 50, 1000]), horizon=st.sampled_from([2, 3, 5]), episodes=st.integers(1, 12))
+def test_gradient_updates_is_what_the_trainer_makes(num_envs, n_step, train_every, updates_per_step,
+                                                    learning_starts, buffer_size, horizon, episodes):
+    """TrainConfig.gradient_updates (known before training, behind `untrained()`'s warning) equals the Trainer's
+    count at the end, whatever the n_step window, memory size and schedule; learning_starts 0 never samples an
+    empty memory."""
+    lp = LearnerParams(hidden=(4,), batch_size=4, target_every=10, num_envs=num_envs, n_step=n_step,
+                       train_every=train_every, updates_per_step=updates_per_step,
+                       learning_starts=learning_starts, buffer_size=buffer_size)
+    cfg = dataclasses.replace(build_config("firefighting-classic", horizon=horizon), learner=lp,
+                              episodes=episodes)
+    t = make_trainer([cfg])
+    while not t.finished:
+        t.run_round()
+    assert t.updates == cfg.gradient_updates
+    assert (cfg.untrained() is None) == (t.updates > 0)
+
+
+def test_a_budget_that_never_trains_says_so():
+    cfg = build_config("firefighting-classic", horizon=2)  # the preset's 300 episodes
+    assert cfg.gradient_updates == 0
+    assert cfg.untrained() == (
+        "learner.learning_starts 1000 is more than the 608 transitions per agent that 300 episodes of horizon 2 "
+        "store: no gradient update, the networks keep their initial weights (train more episodes or lower "
+        "learner.learning_starts)")
+    assert dataclasses.replace(cfg, episodes=3000).untrained() is None

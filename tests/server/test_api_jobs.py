@@ -270,6 +270,17 @@ def test_failing_job_reports_a_one_line_error(client, settings, monkeypatch):
     assert client.get(f"/api/runs/{job['run_id']}").json()["status"] == "failed"
 
 
+def test_a_job_that_never_trains_says_so_in_its_note(client, settings):
+    body = {**train_body(16), "config": {"learner": {"learning_starts": 1000}}}  # 16 x 30 steps: 480 stored
+    job = client.post("/api/jobs", json=body).json()
+    assert drain(settings) == ["succeeded"]
+    note = client.get(f"/api/jobs/{job['id']}").json()["note"]
+    assert note.startswith("never trained: learner.learning_starts 1000 is more than the 480 transitions"), note
+    trained = client.post("/api/jobs", json=train_body(16)).json()  # FAST: learning_starts 64
+    assert drain(settings) == ["succeeded"]
+    assert not (client.get(f"/api/jobs/{trained['id']}").json()["note"] or "").startswith("never trained")
+
+
 def test_study_from_a_config_list(client, settings):
     body = {"kind": "study", "name": "two-teams", "evaluation": {"trials": 20}, "tags": ["s"], "configs": [
         {"preset": "fig4-nh0", "episodes": 16, "num_envs": 8, "config": FAST_CFG, "label": "homog", "seed": 0},

@@ -27,6 +27,11 @@ def test_train_then_evaluate(tmp_path, capsys):
     assert cfg["config"]["seed"] == 0 and cfg["config"]["preset"] == "fig4-nh1" and cfg["code_version"]
     curve = read_csv(out / "curve.csv")
     assert len(curve) == 16 and "system_score_mean20" in curve[0]
+    # 16 episodes of 10 steps store 160 transitions, under the default learner's learning_starts: said, not refused
+    assert capsys.readouterr().err.splitlines()[0] == (
+        "htlab train: warning: learner.learning_starts 1000 is more than the 160 transitions per agent that 16 "
+        "episodes of horizon 10 store: no gradient update, the networks keep their initial weights (train more "
+        "episodes or lower learner.learning_starts)")
     assert main(["evaluate", str(out), "--trials", "50", "--sudden-event", "5", "--deadline", "10"]) == 0
     printed = capsys.readouterr().out
     assert "team" in printed and "random" in printed and "stay" in printed
