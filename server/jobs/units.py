@@ -84,7 +84,9 @@ def train_unit(ctx: JobContext, run_ids: list[int], progress: Progress) -> tuple
     configs = [config_from_dict(ctx.run(rid)["config"]) for rid in run_ids]
     dirs = [ctx.run_dir(rid) for rid in run_ids]
     if (why := configs[0].untrained()) is not None:  # stacked runs share the budget and the learner
-        ctx.note(f"never trained: {why}")
+        prior = ctx.job.get("note") or ""  # a requeue's note (what happened to the last attempt) stays first
+        if "never trained" not in prior:
+            ctx.note(f"{prior}; never trained: {why}" if prior else f"never trained: {why}")
 
     def on_round(tr: Trainer, rows: list[list[dict]]) -> None:
         progress.done += sum(len(r) for r in rows)

@@ -114,7 +114,7 @@ def test_replay_from_the_trials_control_play_step_scrub_switch_and_reload(page, 
 
     # play, then pause: the live region says "Playing", then where it paused, and nothing on the ticks between
     page.evaluate(RECORD_ANNOUNCER)
-    page.select_option("#rp-speed", "8")
+    page.select_option("#rp-speed", "1")  # 10 s to the end: a loaded machine still pauses it midway
     page.click("#rp-play")
     expect(page.locator("#rp-play")).to_have_text("Pause")
     page.wait_for_function("Number(document.querySelector('[data-view=replay]').dataset.t) >= 3", timeout=20000)

@@ -87,7 +87,9 @@ def test_run_plan_on_ray_equals_studies_run(ray_instance):
 
 def test_cancel_reaches_the_ray_tasks(ray_instance, tmp_path):
     body = study_body(episodes=4000, seeds=(0, 1), checkpoint_every=400)  # 4 tasks on 2 CPUs: 2 run, 2 wait
-    with RayApp(tmp_path, runs_per_task=1) as app:
+    # cancel_grace 5 s: a running task sees the flag in the reply to its next round's post, which on a loaded
+    # machine can take longer than the 1 s the other tests give it (then it is ray.cancel-ed and "flag" is missing)
+    with RayApp(tmp_path, settings={"cancel_grace": 5.0}, runs_per_task=1) as app:
         job = app.submit(body)
         wait_for(lambda: app.job(job["id"])["episodes_done"] > 0, 60, 0.1, "training to start")
         asked = time.monotonic()
