@@ -154,6 +154,12 @@ class LearnerParams:
             raise SpecError(f"{prefix}.horizon", "\"finite\" needs \"clock\" in inputs (the value depends on the step)")
         return self
 
+    @property
+    def first_update_at(self) -> int:
+        """The replay memory's size (transitions per agent) from which updates are due: learning_starts, and
+        never an empty memory (learning_starts 0 with n_step > 1 stores nothing at first)."""
+        return max(self.learning_starts, 1)
+
     def discount(self, scenario: ScenarioSpec) -> float:
         # Without a horizon the target always bootstraps, so an undiscounted one would never settle.
         if self.gamma is not None:
@@ -256,7 +262,7 @@ class TrainConfig:
         learning_starts transitions per agent. A round stores num_envs transitions a step once its n_step
         window is full (from step n_step) and the window's rest at its last step. 0: never trained."""
         lp, h = self.learner, self.scenario.horizon
-        starts = max(lp.learning_starts, 1)  # never from an empty memory
+        starts = lp.first_update_at
         steps, need = self.rounds * h, math.ceil(starts / lp.num_envs)  # stores of num_envs transitions each
         if lp.buffer_size < starts or need > steps:
             return 0
@@ -271,6 +277,11 @@ class TrainConfig:
             return None
         lp = self.learner
         stored = min(self.rounds * self.scenario.horizon * lp.num_envs, lp.buffer_size)
+        if stored >= lp.first_update_at:  # the memory fills, but no step that is a multiple of train_every follows
+            return (f"learner.train_every {lp.train_every} is more than the steps left once the memory holds "
+                    f"learner.learning_starts {lp.learning_starts} transitions per agent, in {self.episodes} "
+                    f"episodes of horizon {self.scenario.horizon}: no gradient update, the networks keep their "
+                    "initial weights (train more episodes or lower learner.train_every)")
         return (f"learner.learning_starts {lp.learning_starts} is more than the {stored} transitions per agent "
                 f"that {self.episodes} episodes of horizon {self.scenario.horizon} store: no gradient update, "
                 "the networks keep their initial weights (train more episodes or lower learner.learning_starts)")

@@ -173,8 +173,7 @@ class Trainer:
                 window.pop(0)
             x = x_next
             self.env_steps += 1
-            # never from an empty memory (learning_starts 0 with n_step > 1 stores nothing at first)
-            if self.memory.size >= max(self.lp.learning_starts, 1) and self.env_steps % self.lp.train_every == 0:
+            if self.memory.size >= self.lp.first_update_at and self.env_steps % self.lp.train_every == 0:
                 for _ in range(self.lp.updates_per_step):
                     self.update()
             belief_r[:, :, t] = info.belief_reward

@@ -368,6 +368,9 @@ def test_gradient_updates_is_what_the_trainer_makes(num_envs, n_step, train_ever
         t.run_round()
     assert t.updates == cfg.gradient_updates
     assert (cfg.untrained() is None) == (t.updates > 0)
+    if t.updates == 0:  # the line names the knob that stopped it: the memory never filled, or no update step came
+        assert ("learner.learning_starts" if t.memory.size < lp.first_update_at else "learner.train_every") \
+            in cfg.untrained().split(" is more than")[0]
 
 
 def test_a_budget_that_never_trains_says_so():
