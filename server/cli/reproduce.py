@@ -20,6 +20,7 @@ from core.studies import variants as study_variants
 from ..progress import Progress
 from ..report import write_report
 from ..versioning import code_version
+from .kept_runs import DIR, KeptRuns
 from .workers import add_workers, workers
 from .workers import run as run_workers
 
@@ -85,7 +86,18 @@ def run(args: argparse.Namespace) -> int:
     unique: dict[tuple, str] = {}
     for n, p in plans.items():
         unique.setdefault(plan_key(p), n)
-    total = sum(plans[n].total_episodes for n in unique.values())
+    trained = list(unique.values())
+    # Runs an earlier try of this command finished are kept in OUT/runs: only the rest is trained.
+    kept = KeptRuns(args.out, code_version())
+    have, rest = {}, {}
+    for n in trained:
+        have[n], rest[n] = kept.split(plans[n])
+    todo = [n for n in trained if rest[n] is not None]
+    n_kept = sum(len(h) for h in have.values())
+    if n_kept:
+        print(f"htlab reproduce: resuming: {n_kept} of {sum(len(plans[n].items) for n in trained)} runs were "
+              f"kept in {args.out / DIR} by an earlier try (delete it to train them again)", file=sys.stderr)
+    total = sum(rest[n].total_episodes for n in todo)
     w = workers_of(args)
     bar = Progress(total, f"reproduce ({'quick' if quick else 'full'}"
                           f"{f', {w} worker processes' if w and w > 1 else ''})")
@@ -99,9 +111,19 @@ def run(args: argparse.Namespace) -> int:
         bar.update(done - last[0])
         last[0] = done
 
-    trained = list(unique.values())
     warm = references_beside(list(plans.values())) if w and w > 1 else None
-    cache = dict(zip(unique, runner([plans[n] for n in trained], progress), strict=True))
+    try:
+        got = dict(zip(todo, runner([rest[n] for n in todo], progress,
+                                    lambda i, r: kept.keep(rest[todo[i]].name, r)), strict=True))
+    except BaseException:  # a crash or Ctrl-C: say what is not lost
+        if kept.saved + n_kept:
+            print(f"htlab reproduce: {kept.saved + n_kept} finished runs are kept in {args.out / DIR}: the same "
+                  "command again resumes from them", file=sys.stderr)
+        raise
+    cache = {}
+    for key, n in unique.items():
+        both = {**have[n], **got.get(n, {})}
+        cache[key] = {lab: both[lab] for g in plans[n].groups for lab in g.labels}
     if warm is not None:
         warm.join()
     results = {"claims": [], "studies": {}}
@@ -120,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
                        "started_at": started, "finished_at": time.time(),
                        "machine": machine(), "executor": args.executor, "workers": w, "studies": names,
                        "variants": variants or [one], "variant": one, "pieces": pieces, "learner": args.learner,
+                       "kept_runs": n_kept,  # runs an earlier, cut-off try of this command had finished
                        # the machine is shared: the 1-, 5- and 15-minute load averages when the run started and ended
                        "load": {"start": list(load0), "end": list(os.getloadavg())}}
     write_report(results, args.out)
@@ -205,11 +228,14 @@ def workers_of(args) -> int | None:
 
 
 def executor(args, pieces: list | None = None):
-    """plans, progress(done, total) -> each plan's results: on Ray (one plan after the other, each spread over
-    the cluster), on local worker processes (every plan's pieces sharing them), or in this process."""
+    """plans, progress(done, total), on_done(i, results) -> each plan's results: on Ray (one plan after the
+    other, each spread over the cluster), on local worker processes (every plan's pieces sharing them), or in
+    this process. `on_done` hears finished runs (reproduce keeps them: kept_runs.py)."""
     if args.executor == "ray":
         from ..executors.ray_study import run_plan_on_ray  # optional extra
 
-        return lambda plans, progress: run_workers(plans, 1, progress, one=lambda plan, pr: run_plan_on_ray(
-            plan, pr, address=args.ray_address))
-    return lambda plans, progress: run_workers(plans, workers_of(args), progress, pieces, one=studies.run)
+        return lambda plans, progress, on_done: run_workers(plans, 1, progress, on_done=on_done,
+                                                            one=lambda plan, pr: run_plan_on_ray(
+                                                                plan, pr, address=args.ray_address))
+    return lambda plans, progress, on_done: run_workers(plans, workers_of(args), progress, pieces,
+                                                        one=studies.run, on_done=on_done)

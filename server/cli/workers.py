@@ -31,14 +31,17 @@ def workers(value: int | None) -> int:
 
 
 def run(plans: list[pipeline.Plan], n: int, progress=None, pieces: list | None = None,
-        one=pipeline.run) -> list[dict]:
+        one=pipeline.run, on_done=None) -> list[dict]:
     """Each plan's results: on n worker processes (every plan's pieces sharing them), or with n = 1 in this
-    process by `one(plan, progress)`, plan after plan, the progress counted over all of them."""
+    process by `one(plan, progress)`, plan after plan, the progress counted over all of them.
+    `on_done(i, results)` hears finished runs of plan i: after each piece on processes, else after each plan."""
     if n > 1:
-        return run_plans(plans, n, progress, pieces_out=pieces)
+        return run_plans(plans, n, progress, pieces_out=pieces, on_done=on_done)
     total, before, out = sum(p.total_episodes for p in plans), 0, []
     for p in plans:
         out.append(one(p, None if progress is None else
                        lambda done, _t, before=before: progress(before + done, total)))
+        if on_done is not None:
+            on_done(len(out) - 1, out[-1])
         before += p.total_episodes
     return out

@@ -76,9 +76,11 @@ def _run_piece(key: int, piece: pipeline.Group, baselines, hooks_for=None) -> tu
 
 
 def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: float = 0.2,
-              pieces_out: list | None = None, hooks_for=None) -> list[dict[str, dict]]:
+              pieces_out: list | None = None, hooks_for=None,
+              on_done: Callable[[int, dict[str, dict]], None] | None = None) -> list[dict[str, dict]]:
     """Every plan's runs on `workers` processes -> one `pipeline.run` result per plan, in plan order.
     `pieces_out` (a list) gets one entry per piece: its plan, runs, estimated cost and seconds taken.
+    `on_done(i, results)` hears each piece's runs as it finishes (plan i's labels; reproduce keeps them).
     `hooks_for(piece) -> pipeline.Hooks` (picklable: a module-level function or a partial of one) adds the
     caller's hooks to every piece in its process (htlab train: checkpoints to its runs' directories)."""
     groups = [(i, g) for i, p in enumerate(plans) for g in p.groups]
@@ -107,6 +109,8 @@ def run_plans(plans: list[pipeline.Plan], workers: int, progress=None, tick: flo
                                        f"{', '.join(pieces[k][1].labels)}") from None
                 i, piece = pieces[k]
                 out[i].update(result)
+                if on_done is not None:
+                    on_done(i, result)
                 if pieces_out is not None:
                     pieces_out.append({"plan": plans[i].name, "runs": len(piece), "first": piece.labels[0],
                                        "estimate": piece_cost(piece), "seconds": round(seconds, 2)})
