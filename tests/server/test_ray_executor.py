@@ -187,6 +187,7 @@ def test_a_database_that_refuses_a_write_requeues_the_job_and_the_dispatcher_bac
     assert got == (ref := local_outcome(client, settings, body)), differences(got, ref)[:5]
 
 
+@pytest.mark.timeout(420)  # its own waits are 60 + 180 s, then the local reference trains the same body
 def test_stop_checkpoints_and_requeues_then_resumes(ray_instance, tmp_path, client, settings):
     # long enough that a loaded machine cannot finish it between "some training" and the stop
     body = train_body(3200, checkpoint_every=400, evaluation={"trials": 20}, horizon=10)
